@@ -1,0 +1,1 @@
+"""The net as a networkx graph and its renderings."""

@@ -1,0 +1,392 @@
+"""Skill-level declarations: names, world, params, frames, signals, limits, randomize, verify."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import TYPE_CHECKING, Optional, Union
+
+from amp_dsl.lang import model as m
+from amp_dsl.lang import nodes as n
+from amp_dsl.lang.checker.expressions import BOOL, BUILTIN_FRAMES, ERROR, NUM, Context, Info
+from amp_dsl.lang.diagnostics import did_you_mean, one_of
+from amp_dsl.lang.units import ANGLE, AXES, DIMENSIONLESS, FORCE, LENGTH, LINEAR_AXES, LINEAR_VELOCITY, TIME, TORQUE
+from amp_dsl.lang.worlds import WORLDS, WorldFileError, WorldSpec, load_world_file
+
+if TYPE_CHECKING:
+    from amp_dsl.lang.checker.skill import SkillChecker
+
+RESERVED_STATES = ("success", "failure")
+
+
+def collect_names(ck: "SkillChecker") -> None:
+    """E010: names are unique across primitives, calls, frames, signals, params, trajectories."""
+    seen: dict[str, n.Ident] = {}
+    for item in ck.skill.items:
+        ident = None
+        if isinstance(item, (n.Primitive, n.CallState, n.FrameDecl, n.Signal, n.Param, n.Trajectory)):
+            ident = item.name
+        if ident is None:
+            continue
+        if ident.name in RESERVED_STATES:
+            ck.r.report("E010", ident.span, f"`{ident.name}` is reserved for the terminal state; choose another name")
+            continue
+        if ident.name in BUILTIN_FRAMES and isinstance(item, n.FrameDecl):
+            ck.r.report("E010", ident.span, f"`{ident.name}` is a built-in frame; choose another name")
+            continue
+        if ident.name in seen:
+            first = seen[ident.name]
+            ck.r.report("E010", ident.span, f"`{ident.name}` is already declared on line {first.span.line}")
+            continue
+        seen[ident.name] = ident
+    for kind in (n.WorldBuiltin, n.StartDecl, n.Limits, n.Randomize, n.Defaults, n.Verify):
+        found = [i for i in ck.skill.items if isinstance(i, kind) or (kind is n.WorldBuiltin and isinstance(i, n.WorldFile))]
+        for extra in found[1:]:
+            ck.r.report("E010", extra.span, f"only one `{_keyword(extra)}` per skill (the first is on line {found[0].span.line})")
+
+
+def _keyword(item) -> str:
+    return {n.WorldBuiltin: "world", n.WorldFile: "world", n.StartDecl: "start", n.Limits: "limits",
+            n.Randomize: "randomize", n.Defaults: "defaults", n.Verify: "verify"}[type(item)]
+
+
+# ---- world ----------------------------------------------------------------------
+
+
+def check_world(ck: "SkillChecker") -> None:
+    worlds = [i for i in ck.skill.items if isinstance(i, (n.WorldBuiltin, n.WorldFile))]
+    if not worlds:
+        ck.r.report("E060", ck.skill.name.span, "the skill names no world; add e.g. `world peg_in_hole`")
+        return
+    item = worlds[0]
+    if isinstance(item, n.WorldFile):
+        path = (ck.base_dir / item.path)
+        try:
+            base, params, sites = load_world_file(path)
+        except WorldFileError as error:
+            ck.r.report(error.code, item.path_span, str(error))
+            return
+        spec = WORLDS[base]
+        objects = {o: spec.objects[o] + sites.get(o, ()) for o in spec.objects}
+        ck.world_spec = WorldSpec(spec.name, spec.scene, spec.params, objects, extends=base)
+        values = _world_file_params(ck, item, spec, params)
+        ck.world = m.World(name=base, params=values, file=str(item.path))
+        return
+    spec = WORLDS.get(item.name.name)
+    if spec is None:
+        ck.r.report("E060", item.name.span, f"unknown world `{item.name.name}`" + did_you_mean(item.name.name, WORLDS)
+                    + f"; built-in worlds are {one_of(WORLDS)}")
+        return
+    ck.world_spec = spec
+    values = {k: p.default for k, p in spec.params.items()}
+    for kw in item.args:
+        param = spec.params.get(kw.name.name)
+        if param is None:
+            ck.r.report("E060", kw.name.span, f"world `{spec.name}` has no parameter `{kw.name.name}`"
+                        + did_you_mean(kw.name.name, spec.params) + f"; its parameters are {one_of(spec.params)}")
+            continue
+        info = ck.expr.check(kw.value, Context())
+        value = _param_value(ck, kw.value, info, param, f"world parameter `{kw.name.name}`")
+        if value is not None:
+            values[kw.name.name] = value
+    ck.world = m.World(name=spec.name, params=values)
+
+
+def _param_value(ck, node, info: Info, param, what: str) -> Optional[Union[float, bool]]:
+    if info.type == ERROR:
+        return None
+    if param.is_bool:
+        if info.type != BOOL or info.const is None:
+            ck.r.report("E031", node.span, f"{what} is `true` or `false`")
+            return None
+        return bool(info.const)
+    if not ck.expr.expect_dim(node, info, param.dim, "E030", what):
+        return None
+    return ck.expr.constant(node, info, what)
+
+
+def _world_file_params(ck, item: n.WorldFile, spec: WorldSpec, params: dict) -> dict:
+    from amp_dsl.lang.parser import parse_expression
+
+    values = {k: p.default for k, p in spec.params.items()}
+    for key, raw in params.items():
+        param = spec.params.get(key)
+        if param is None:
+            ck.r.report("E060", item.path_span, f"world file sets unknown parameter `{key}` of `{spec.name}`"
+                        + did_you_mean(key, spec.params))
+            continue
+        if isinstance(raw, bool) or (param.is_bool and isinstance(raw, bool)):
+            values[key] = raw
+            continue
+        node = parse_expression(str(raw).lower() if isinstance(raw, bool) else str(raw))
+        if node is None:
+            ck.r.report("E060", item.path_span, f"world file: `{key} = {raw!r}` is not a quantity")
+            continue
+        relocated = node.model_copy(update={"span": item.path_span})
+        info = ck.expr.check(relocated, Context())
+        value = _param_value(ck, relocated, info, param, f"world parameter `{key}` (in the world file)")
+        if value is not None:
+            values[key] = value
+    return values
+
+
+# ---- params, frames, signals -------------------------------------------------------
+
+
+def check_params(ck: "SkillChecker") -> None:
+    """Params are constants; later params may use earlier ones; `--set` overrides apply."""
+    for item in ck.skill.items:
+        if not isinstance(item, n.Param) or item.name.name in ck.scope.params:
+            continue
+        override = ck.overrides.get(item.name.name)
+        info = ck.expr.check(item.value, Context())
+        if info.type == ERROR:
+            continue
+        if info.type == BOOL or info.const is None or isinstance(info.const, bool):
+            ck.r.report("E031", item.value.span, f"param `{item.name.name}` must be a constant quantity "
+                        "(numbers with units and other params)")
+            continue
+        value, dim = float(info.const), info.dim
+        if override is not None:
+            value = override.apply(ck, item, dim, value)
+        ck.scope.params[item.name.name] = Info(NUM, m.Const(value=value), dim, const=value)
+        ck.params[item.name.name] = m.Param(name=item.name.name, value=value, unit=dim.si_unit(), span=item.span)
+    for name, override in ck.overrides.items():
+        if name not in ck.params:
+            override.unknown(ck, name, list(ck.params))
+
+
+def check_frames(ck: "SkillChecker") -> None:
+    decls = {i.name.name: i for i in ck.skill.items if isinstance(i, n.FrameDecl)}
+    objects = ck.world_spec.objects if ck.world_spec else {}
+    privileged: dict[str, bool] = {}
+
+    def resolve(name: str, trail: tuple[str, ...]) -> Optional[bool]:
+        if name in privileged:
+            return privileged[name]
+        decl = decls[name]
+        ref = decl.ref
+        result: Optional[bool] = False
+        if ref.kind == "frame":
+            target = ref.name.name
+            if target in BUILTIN_FRAMES:
+                result = False
+            elif target in decls:
+                if target in trail:
+                    ck.r.report("E011", ref.name.span, f"frame `{name}` is defined through itself ("
+                                + " -> ".join(trail + (target,)) + ")")
+                    result = None
+                else:
+                    ck.scope.used.add(target)
+                    result = resolve(target, trail + (target,))
+            else:
+                names = list(decls) + list(BUILTIN_FRAMES)
+                ck.r.report("E011", ref.name.span, f"unknown frame `{target}`" + did_you_mean(target, names)
+                            + "; use `object OBJ.SITE` for a world object")
+                result = None
+        else:
+            obj = ref.name.name
+            if ck.world_spec is not None and obj not in objects:
+                ck.r.report("E060", ref.name.span, f"world `{ck.world_spec.name}` has no object `{obj}`"
+                            + did_you_mean(obj, objects) + f"; its objects are {one_of(objects)}")
+                result = None
+            elif ref.site is not None and ck.world_spec is not None and ref.site.name not in objects[obj]:
+                ck.r.report("E060", ref.site.span, f"object `{obj}` has no site `{ref.site.name}`"
+                            + did_you_mean(ref.site.name, objects[obj]) + f"; its sites are {one_of(objects[obj])}")
+                result = None
+            else:
+                result = ref.kind == "truth"
+        privileged[name] = result
+        return result
+
+    for name, decl in decls.items():
+        flag = resolve(name, (name,))
+        offset = _triple(ck, decl.offset, LENGTH, "an offset") if decl.offset else (0.0, 0.0, 0.0)
+        rotate = _triple(ck, decl.rotate, ANGLE, "a rotation") if decl.rotate else (0.0, 0.0, 0.0)
+        if flag is None or offset is None or rotate is None:
+            ck.scope.frames[name] = False
+            continue
+        ck.scope.frames[name] = flag
+        ref = decl.ref
+        if ref.kind == "frame":
+            target = ref.name.name
+            kind = target if target in BUILTIN_FRAMES else "frame"
+            parent = None if target in BUILTIN_FRAMES else target
+            ck.frames[name] = m.Frame(name=name, ref=kind, parent=parent, offset=offset, rotate=rotate, span=decl.span)
+        else:
+            ck.frames[name] = m.Frame(name=name, ref=ref.kind, object=ref.name.name,
+                                      site=ref.site.name if ref.site else None,
+                                      offset=offset, rotate=rotate, span=decl.span)
+
+
+def frame_root(ck: "SkillChecker", name: str) -> str:
+    """The built-in frame or reference kind a frame is ultimately built on."""
+    seen = set()
+    while name in ck.frames and name not in seen:
+        seen.add(name)
+        frame = ck.frames[name]
+        if frame.ref != "frame":
+            return frame.ref
+        name = frame.parent
+    return name
+
+
+def _triple(ck, triple: n.Triple, dim, what: str) -> Optional[tuple[float, float, float]]:
+    values = []
+    for node in triple.items:
+        info = ck.expr.check(node, Context())
+        if not ck.expr.expect_dim(node, info, dim, "E030", what):
+            return None
+        value = ck.expr.constant(node, info, what)
+        if value is None:
+            return None
+        values.append(value)
+    return tuple(values)
+
+
+def prepare_signals(ck: "SkillChecker") -> None:
+    decls = {i.name.name: i for i in ck.skill.items if isinstance(i, n.Signal)}
+    ck.scope.signal_names = set(decls)
+    done: dict[str, Info] = {}
+    active: list[str] = []
+
+    def resolve(name: str, use: Optional[n.Name]) -> Optional[Info]:
+        if name in done:
+            return done[name]
+        if name in active:
+            ck.r.report("E011", decls[name].name.span, f"signal `{name}` is defined through itself ("
+                        + " -> ".join(active[active.index(name):] + [name]) + ")")
+            done[name] = Info(ERROR)
+            return done[name]
+        active.append(name)
+        info = ck.expr.check(decls[name].value, Context(privileged_ok=True))
+        active.pop()
+        if name not in done:
+            done[name] = info
+            if info.type != ERROR:
+                ck.signals[name] = m.Signal(name=name, value=ck.expr.checked(decls[name].value, info))
+        return done[name]
+
+    ck.scope.signal_resolver = resolve
+    for name in decls:
+        resolve(name, None)
+
+
+# ---- limits, randomize, verify ------------------------------------------------------------
+
+
+_LIMIT_DIMS = {"force": FORCE, "torque": TORQUE, "velocity": LINEAR_VELOCITY, "time": TIME}
+
+
+def check_limits(ck: "SkillChecker") -> None:
+    values: dict = {}
+    for block in (i for i in ck.skill.items if isinstance(i, n.Limits)):
+        for entry in block.entries:
+            key = entry.kind if isinstance(entry, n.Limit) else "workspace"
+            if key in values:
+                ck.r.report("E010", entry.span, f"limit `{key}` is given twice")
+                continue
+            if isinstance(entry, n.WorkspaceLimit):
+                low = _triple(ck, entry.low, LENGTH, "a workspace corner")
+                high = _triple(ck, entry.high, LENGTH, "a workspace corner")
+                if low and high:
+                    if any(lo >= hi for lo, hi in zip(low, high)):
+                        ck.r.report("E023", entry.span, "the workspace's first corner must be below the second "
+                                    "on every axis")
+                    else:
+                        values["workspace"] = (low, high)
+                continue
+            info = ck.expr.check(entry.value, Context())
+            what = f"the `{entry.kind}` limit"
+            if ck.expr.expect_dim(entry.value, info, _LIMIT_DIMS[entry.kind], "E030", what):
+                value = ck.expr.constant(entry.value, info, what)
+                if value is not None and value <= 0:
+                    ck.r.report("E023", entry.value.span, f"{what} must be positive")
+                elif value is not None:
+                    values[entry.kind] = value
+    ck.limits = m.Limits(**values)
+
+
+def randomize_target(ck: "SkillChecker", target: n.Dotted) -> Optional[tuple]:
+    """(scope, object, axis) of a randomize target, or report E061."""
+    parts = target.parts
+    objects = ck.world_spec.objects if ck.world_spec else {}
+    axis = parts[-1]
+    if parts[0] == "start" and len(parts) == 2 and axis in AXES:
+        return "start", None, axis
+    if parts[0] in objects and len(parts) == 2 and axis in AXES:
+        return "object", parts[0], axis
+    if parts[0] in objects and len(parts) == 3 and parts[1] == "estimate" and axis in AXES:
+        return "estimate", parts[0], axis
+    choices = ["start.x"] + [f"{o}.x" for o in objects] + [f"{o}.estimate.x" for o in objects]
+    if ck.world_spec is None:
+        return None
+    ck.r.report("E061", target.span, f"unknown randomize target `{target.dotted}`" + did_you_mean(target.dotted, choices)
+                + "; targets are `start.AXIS`, `OBJ.AXIS` or `OBJ.estimate.AXIS` with OBJ one of "
+                + one_of(objects) + " and AXIS one of x y z a b c")
+    return None
+
+
+def check_randomize(ck: "SkillChecker") -> None:
+    seen: dict[str, n.RandomEntry] = {}
+    for block in (i for i in ck.skill.items if isinstance(i, n.Randomize)):
+        for entry in block.entries:
+            resolved = randomize_target(ck, entry.target)
+            if resolved is None:
+                continue
+            scope, obj, axis = resolved
+            key = entry.target.dotted
+            if key in seen:
+                ck.r.report("E010", entry.target.span, f"`{key}` is randomized twice (first on line {seen[key].span.line})")
+                continue
+            seen[key] = entry
+            dim = LENGTH if axis in LINEAR_AXES else ANGLE
+            if len(entry.args) != 2:
+                ck.r.report("E032", entry.span, f"`{entry.distribution}` takes two arguments, got {len(entry.args)}")
+                continue
+            args = []
+            for node in entry.args:
+                info = ck.expr.check(node, Context())
+                if ck.expr.expect_dim(node, info, dim, "E030", f"a randomization of `{key}`"):
+                    value = ck.expr.constant(node, info, "a randomization")
+                    if value is not None:
+                        args.append(value)
+            if len(args) != 2:
+                continue
+            if entry.distribution == "normal" and args[1] < 0:
+                ck.r.report("E023", entry.args[1].span, "a standard deviation cannot be negative")
+                continue
+            if entry.distribution == "uniform" and args[0] > args[1]:
+                ck.r.report("E023", entry.span, "`uniform(LOW, HIGH)` needs LOW <= HIGH")
+                continue
+            ck.randomize.append(m.RandomEntry(target=key, scope=scope, object=obj, axis=axis,
+                                              distribution=entry.distribution, args=tuple(args), span=entry.span))
+
+
+_VERIFY_DIMS = {"runs": DIMENSIONLESS, "success": DIMENSIONLESS, "duration": TIME, "peak_force": FORCE}
+
+
+def check_verify(ck: "SkillChecker") -> None:
+    blocks = [i for i in ck.skill.items if isinstance(i, n.Verify)]
+    if not blocks:
+        return
+    values: dict = {}
+    for item in blocks[0].items:
+        info = ck.expr.check(item.value, Context())
+        what = f"verify `{item.kind}`"
+        if not ck.expr.expect_dim(item.value, info, _VERIFY_DIMS[item.kind], "E030", what):
+            continue
+        value = ck.expr.constant(item.value, info, what)
+        if value is None:
+            continue
+        if item.kind == "runs" and (value < 1 or value != int(value)):
+            ck.r.report("E023", item.value.span, "`runs` must be a whole number of at least 1")
+            continue
+        if item.kind == "success" and not 0 <= value <= 1:
+            ck.r.report("E023", item.value.span, "`success` is a fraction between 0% and 100%")
+            continue
+        values[item.kind] = int(value) if item.kind == "runs" else value
+    ck.verify = m.Verify(span=blocks[0].span, **values)
+
+
+def skill_dir(path: str) -> Path:
+    return Path(path).resolve().parent if not path.startswith("<") else Path.cwd()

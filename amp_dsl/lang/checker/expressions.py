@@ -1,0 +1,476 @@
+"""Expressions: name resolution, types and dimensions (E011, E030-E032, W106)."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Callable, Optional, Union
+
+from amp_dsl.lang import model as m
+from amp_dsl.lang import nodes as n
+from amp_dsl.lang.diagnostics import Reporter, did_you_mean
+from amp_dsl.lang.printer import expression as expression_text
+from amp_dsl.lang.units import (
+    ANGLE, AXES, DIMENSIONLESS, FREQUENCY, LINEAR_AXES, ANGULAR_AXES, TIME, UNITS, Dim, example_unit,
+)
+
+NUM, BOOL, ERROR = "num", "bool", "error"
+
+BUILTIN_FRAMES = ("world", "base", "tcp")
+SEGMENTS = ("transfer", "assembly")
+_SENSORS = {"force": LINEAR_AXES, "torque": ANGULAR_AXES, "pose": AXES, "velocity": AXES}
+_POINTWISE = ("abs", "min", "max", "norm", "exp", "log", "sin", "cos", "sqrt")
+_WINDOWED = ("mean", "max_over", "min_over", "change", "lowpass", "holds_for")
+FUNCTIONS = _POINTWISE + _WINDOWED + tuple(_SENSORS)
+
+
+@dataclass
+class Info:
+    """What the checker knows of one expression."""
+
+    type: str
+    node: Optional[m.Expr] = None
+    dim: Dim = DIMENSIONLESS
+    bare: bool = False            # a plain number written without a unit
+    const: Optional[Union[float, bool]] = None
+    reads_signals: bool = False   # reads anything but literals, params and `time`
+    reads_time: bool = False
+    privileged: bool = False      # depends on a `truth` frame
+
+    @property
+    def is_bare_zero(self) -> bool:
+        return self.bare and self.const == 0
+
+
+ERR = Info(ERROR)
+
+
+@dataclass
+class Scope:
+    """The names an expression may use; filled by the declarations pass."""
+
+    params: dict[str, Info] = field(default_factory=dict)
+    frames: dict[str, bool] = field(default_factory=dict)          # name -> privileged
+    trajectories: set[str] = field(default_factory=set)
+    signal_resolver: Optional[Callable[[str, n.Name], Optional[Info]]] = None
+    signal_names: set[str] = field(default_factory=set)
+    used: set[str] = field(default_factory=set)
+
+
+@dataclass
+class Context:
+    """Where an expression stands: what it may read and how strictly it is judged."""
+
+    privileged_ok: bool = False
+    learned_axes: tuple[str, ...] = ()
+    in_adaptive: bool = False
+
+
+def _dim_name(info: Info) -> str:
+    if info.type == BOOL:
+        return "a condition (true/false)"
+    return info.dim.describe()
+
+
+class ExpressionChecker:
+    def __init__(self, reporter: Reporter, scope: Scope):
+        self.r = reporter
+        self.scope = scope
+
+    # ---- public helpers ----------------------------------------------------
+
+    def check(self, node: n.Expr, ctx: Context) -> Info:
+        return self._expr(node, ctx)
+
+    def checked(self, node: n.Expr, info: Info) -> m.Expression:
+        unit = "bool" if info.type == BOOL else info.dim.si_unit()
+        return m.Expression(expr=info.node or m.Const(value=0.0), text=expression_text(node),
+                            unit=unit, span=node.span)
+
+    def expect_dim(self, node: n.Expr, info: Info, dim: Dim, code: str, what: str) -> bool:
+        """Report `code` unless `info` is a number of `dim` (a bare 0 fits any)."""
+        if info.type == ERROR:
+            return False
+        if info.type == BOOL:
+            self.r.report("E031", node.span, f"{what} must be {dim.describe()}, not a condition")
+            return False
+        if info.dim == dim or info.is_bare_zero:
+            return True
+        text = expression_text(node)
+        if info.bare and not dim.is_dimensionless:
+            self.r.report(code, node.span, f"{what} needs {dim.describe()}, but `{text}` has no unit; "
+                          f"write it with one, e.g. `{text} {example_unit(dim)}`")
+        else:
+            self.r.report(code, node.span, f"{what} needs {dim.describe()}, but `{text}` is {_dim_name(info)}")
+        return False
+
+    def expect_bool(self, node: n.Expr, info: Info, what: str) -> bool:
+        if info.type == NUM:
+            self.r.report("E031", node.span, f"{what} must be a condition (true/false), "
+                          f"but `{expression_text(node)}` is {_dim_name(info)}")
+            return False
+        return info.type == BOOL
+
+    def expect_num(self, node: n.Expr, info: Info, what: str) -> bool:
+        if info.type == BOOL:
+            self.r.report("E031", node.span, f"{what} must be a number, but `{expression_text(node)}` is a condition")
+            return False
+        return info.type == NUM
+
+    def constant(self, node: n.Expr, info: Info, what: str) -> Optional[float]:
+        """The value of a constant expression, or report E031 and return None."""
+        if info.type == ERROR:
+            return None
+        if info.const is None or isinstance(info.const, bool):
+            self.r.report("E031", node.span, f"{what} must be a constant (numbers and params only)")
+            return None
+        return float(info.const)
+
+    # ---- nodes ---------------------------------------------------------------
+
+    def _expr(self, node: n.Expr, ctx: Context) -> Info:
+        method = getattr(self, "_" + type(node).__name__.lower())
+        return method(node, ctx)
+
+    def _number(self, node: n.Number, ctx: Context) -> Info:
+        value = float(node.text)
+        if node.unit is None:
+            return Info(NUM, m.Const(value=value), DIMENSIONLESS, bare=True, const=value)
+        factor, dim = UNITS[node.unit]
+        return Info(NUM, m.Const(value=value * factor), dim, const=value * factor)
+
+    def _boolean(self, node: n.Boolean, ctx: Context) -> Info:
+        return Info(BOOL, m.Const(value=node.value), const=node.value)
+
+    def _negate(self, node: n.Negate, ctx: Context) -> Info:
+        inner = self._expr(node.operand, ctx)
+        if inner.type == ERROR or not self.expect_num(node.operand, inner, "the operand of `-`"):
+            return ERR
+        const = -inner.const if inner.const is not None else None
+        out = _derive(inner, m.Unary(op="-", operand=inner.node), inner.dim, const, inner)
+        out.bare = inner.bare
+        return out
+
+    def _not(self, node: n.Not, ctx: Context) -> Info:
+        inner = self._expr(node.operand, ctx)
+        if inner.type == ERROR or not self.expect_bool(node.operand, inner, "the operand of `not`"):
+            return ERR
+        const = (not inner.const) if inner.const is not None else None
+        out = _derive(inner, m.Unary(op="not", operand=inner.node), DIMENSIONLESS, const, inner)
+        out.type = BOOL
+        return out
+
+    def _logic(self, node: n.Logic, ctx: Context) -> Info:
+        left, right = self._expr(node.left, ctx), self._expr(node.right, ctx)
+        ok_left = left.type == ERROR or self.expect_bool(node.left, left, f"each side of `{node.op}`")
+        ok_right = right.type == ERROR or self.expect_bool(node.right, right, f"each side of `{node.op}`")
+        if ERROR in (left.type, right.type) or not (ok_left and ok_right):
+            return ERR
+        const = None
+        if left.const is not None and right.const is not None:
+            const = (left.const and right.const) if node.op == "and" else (left.const or right.const)
+        out = _derive(left, m.BoolOp(op=node.op, left=left.node, right=right.node), DIMENSIONLESS, const, left, right)
+        out.type = BOOL
+        return out
+
+    def _binary(self, node: n.Binary, ctx: Context) -> Info:
+        left, right = self._expr(node.left, ctx), self._expr(node.right, ctx)
+        if ERROR in (left.type, right.type):
+            return ERR
+        ok = self.expect_num(node.left, left, f"each side of `{node.op}`")
+        ok = self.expect_num(node.right, right, f"each side of `{node.op}`") and ok
+        if not ok:
+            return ERR
+        arith = m.Arith(op=node.op, left=left.node, right=right.node)
+        if node.op in "+-":
+            dim = self._same_dim(node, node.left, left, node.right, right, f"`{node.op}`")
+            if dim is None:
+                return ERR
+            const = None
+            if left.const is not None and right.const is not None:
+                const = left.const + right.const if node.op == "+" else left.const - right.const
+            out = _derive(left, arith, dim, const, left, right)
+        else:
+            dim = left.dim * right.dim if node.op == "*" else left.dim / right.dim
+            const = None
+            if left.const is not None and right.const is not None:
+                if node.op == "*":
+                    const = left.const * right.const
+                elif right.const != 0:
+                    const = left.const / right.const
+            out = _derive(left, arith, dim, const, left, right)
+        out.bare = left.bare and right.bare
+        return out
+
+    def _same_dim(self, node, lnode, left: Info, rnode, right: Info, what: str) -> Optional[Dim]:
+        """The common dimension of two operands, or report E030."""
+        if left.dim == right.dim:
+            return left.dim
+        if left.is_bare_zero:
+            return right.dim
+        if right.is_bare_zero:
+            return left.dim
+        for bare_node, bare, other in ((lnode, left, right), (rnode, right, left)):
+            if bare.bare and not other.dim.is_dimensionless:
+                text = expression_text(bare_node)
+                self.r.report("E030", bare_node.span, f"`{text}` has no unit but is combined by {what} with "
+                              f"{other.dim.describe()}; write e.g. `{text} {example_unit(other.dim)}`")
+                return None
+        self.r.report("E030", node.span, f"{what} combines {left.dim.describe()} (`{expression_text(lnode)}`) "
+                      f"with {right.dim.describe()} (`{expression_text(rnode)}`)")
+        return None
+
+    def _compare(self, node: n.Compare, ctx: Context) -> Info:
+        infos = [self._expr(o, ctx) for o in node.operands]
+        if any(i.type == ERROR for i in infos):
+            return ERR
+        ok = True
+        for op, (ln, li), (rn, ri) in zip(node.ops, zip(node.operands, infos), zip(node.operands[1:], infos[1:])):
+            if li.type == BOOL or ri.type == BOOL:
+                if op in ("==", "!=") and li.type == ri.type:
+                    continue
+                self.r.report("E031", node.span, f"`{op}` compares numbers, but one side is a condition")
+                ok = False
+                continue
+            if self._same_dim(node, ln, li, rn, ri, f"`{op}`") is None:
+                ok = False
+        if not ok:
+            return ERR
+        const = None
+        if all(i.const is not None for i in infos):
+            const = all(_compare(op, a.const, b.const) for op, a, b in zip(node.ops, infos, infos[1:]))
+        out = _derive(infos[0], m.Compare(ops=node.ops, operands=tuple(i.node for i in infos)),
+                      DIMENSIONLESS, const, *infos)
+        out.type = BOOL
+        return out
+
+    # ---- names -----------------------------------------------------------------
+
+    def _name(self, node: n.Name, ctx: Context) -> Info:
+        parts = node.parts
+        head = parts[0]
+        if len(parts) == 1:
+            return self._simple_name(node, head, ctx)
+        if head in _SENSORS and len(parts) == 2 and head not in self.scope.frames:
+            return self._sensor(node, head, parts[1], None, ctx)
+        if head == "net" and parts[1:] == ("time",):
+            return Info(NUM, m.Clock(which="net_time"), TIME, reads_signals=True)
+        if head == "tool" and len(parts) == 2:
+            if parts[1] in ("done", "closed"):
+                return Info(BOOL, m.ToolState(which=parts[1]), reads_signals=True)
+            return self._unknown(node, f"`tool` has `tool.done` and `tool.closed`, not `{node.dotted}`")
+        if head == "action" and len(parts) == 2:
+            if parts[1] in ctx.learned_axes:
+                return Info(NUM, m.Action(axis=parts[1]), reads_signals=True)
+            if not ctx.in_adaptive:
+                return self._unknown(node, f"`{node.dotted}` exists only inside an adaptive primitive")
+            return self._unknown(node, f"`{node.dotted}`: axis `{parts[1]}` is not learned here; learned axes: "
+                                 + (", ".join(ctx.learned_axes) or "none"))
+        if head in self.scope.trajectories:
+            return self._trajectory(node, ctx)
+        if head in self.scope.frames or head in BUILTIN_FRAMES:
+            if len(parts) == 2 and parts[1] in AXES:
+                self._use_frame(node, head, ctx)
+                return Info(NUM, m.FrameCoord(frame=head, axis=parts[1]),
+                            ANGLE if parts[1] in ANGULAR_AXES else UNITS["m"][1], reads_signals=True,
+                            privileged=self.scope.frames.get(head, False))
+            return self._unknown(node, f"`{node.dotted}`: a frame has coordinates {', '.join(AXES)}")
+        candidates = [f"{s}.{a}" for s, axes in _SENSORS.items() for a in axes]
+        candidates += ["net.time", "tool.done", "tool.closed"] + [f"{f}.x" for f in self.scope.frames]
+        return self._unknown(node, f"unknown name `{node.dotted}`" + did_you_mean(node.dotted, candidates))
+
+    def _simple_name(self, node: n.Name, name: str, ctx: Context) -> Info:
+        if name == "time":
+            return Info(NUM, m.Clock(which="time"), TIME, reads_time=True)
+        if name == "steps":
+            return Info(NUM, m.Clock(which="steps"), DIMENSIONLESS, reads_signals=True)
+        if name == "pi":
+            return Info(NUM, m.Const(value=math.pi), DIMENSIONLESS, const=math.pi)
+        if name in self.scope.params:
+            self.scope.used.add(name)
+            p = self.scope.params[name]
+            return Info(p.type, p.node, p.dim, const=p.const)
+        if name in self.scope.signal_names and self.scope.signal_resolver:
+            self.scope.used.add(name)
+            info = self.scope.signal_resolver(name, node)
+            if info is None or info.type == ERROR:
+                return ERR
+            if info.privileged and not ctx.privileged_ok:
+                self.r.report("W106", node.span, f"signal `{name}` reads a `truth` frame (ground truth a real cell "
+                              "does not have); use it only in `reward` or `success`")
+            out = Info(info.type, m.SignalRef(name=name, expr=info.node), info.dim, const=None,
+                       reads_signals=info.reads_signals, reads_time=info.reads_time, privileged=info.privileged)
+            if not info.reads_signals and not info.reads_time:
+                out.const = info.const
+            return out
+        if name in self.scope.frames or name in BUILTIN_FRAMES:
+            self.r.report("E031", node.span, f"`{name}` is a frame, not a number; use `{name}.x` or `pose({name}).x`")
+            return ERR
+        if name in UNITS:
+            return self._unknown(node, f"unknown name `{name}`; a unit is written right after its number "
+                                 f"without a space before `/` (e.g. `10 mm/s`)")
+        candidates = list(self.scope.params) + list(self.scope.signal_names) + ["time", "steps", "pi"]
+        return self._unknown(node, f"unknown name `{name}`" + did_you_mean(name, candidates))
+
+    def _sensor(self, node, quantity: str, axis: str, frame: Optional[str], ctx: Context) -> Info:
+        allowed = _SENSORS[quantity]
+        if axis not in allowed:
+            hint = ""
+            if quantity == "force" and axis in ANGULAR_AXES:
+                hint = f"; rotations are `torque.{axis}`"
+            elif quantity == "torque" and axis in LINEAR_AXES:
+                hint = f"; translations are `force.{axis}`"
+            return self._unknown(node, f"`{quantity}` has axes {' '.join(allowed)}, not `{axis}`{hint}")
+        if quantity == "force":
+            dim = UNITS["N"][1]
+        elif quantity == "torque":
+            dim = UNITS["Nm"][1]
+        elif quantity == "pose":
+            dim = UNITS["m"][1] if axis in LINEAR_AXES else ANGLE
+        else:
+            dim = UNITS["m/s"][1] if axis in LINEAR_AXES else UNITS["rad/s"][1]
+        privileged = self.scope.frames.get(frame, False) if frame else False
+        return Info(NUM, m.Sensor(quantity=quantity, axis=axis, frame=frame), dim,
+                    reads_signals=True, privileged=privileged)
+
+    def _trajectory(self, node: n.Name, ctx: Context) -> Info:
+        parts = node.parts
+        self.scope.used.add(parts[0])
+        if len(parts) != 3 or parts[1] not in SEGMENTS or parts[2] not in ("phase", "done"):
+            return self._unknown(node, f"`{node.dotted}`: a trajectory offers `{parts[0]}.transfer.phase`, "
+                                 f"`{parts[0]}.transfer.done`, `{parts[0]}.assembly.phase` and `{parts[0]}.assembly.done`")
+        if parts[2] == "done":
+            return Info(BOOL, m.TrajState(trajectory=parts[0], segment=parts[1], which="done"), reads_signals=True)
+        return Info(NUM, m.TrajState(trajectory=parts[0], segment=parts[1], which="phase"), reads_signals=True)
+
+    def _use_frame(self, node, frame: str, ctx: Context) -> None:
+        self.scope.used.add(frame)
+        if self.scope.frames.get(frame, False) and not ctx.privileged_ok:
+            self.r.report("W106", node.span, f"frame `{frame}` is a `truth` frame (ground truth a real cell does "
+                          "not have); use it only in `reward` or `success`")
+
+    def _unknown(self, node, message: str) -> Info:
+        self.r.report("E011", node.span, message)
+        return ERR
+
+    # ---- calls -------------------------------------------------------------------
+
+    def _call(self, node: n.Call, ctx: Context) -> Info:
+        fn = node.function
+        if fn in _SENSORS:
+            return self._frame_sensor(node, ctx)
+        if fn not in _POINTWISE and fn not in _WINDOWED:
+            self.r.report("E032", node.function_span, f"unknown function `{fn}`" + did_you_mean(fn, FUNCTIONS))
+            return ERR
+        if node.attrs:
+            self.r.report("E032", node.span, f"`{fn}(...)` is a number; it has no `.{node.attrs[0]}`")
+            return ERR
+        if fn in _WINDOWED:
+            return self._window(node, ctx)
+        arity = {"abs": (1, 1), "exp": (1, 1), "log": (1, 1), "sin": (1, 1), "cos": (1, 1), "sqrt": (1, 1),
+                 "norm": (1, 99), "min": (2, 99), "max": (2, 99)}[fn]
+        if not arity[0] <= len(node.args) <= arity[1]:
+            want = "one argument" if arity == (1, 1) else f"at least {arity[0]} arguments"
+            self.r.report("E032", node.span, f"`{fn}` takes {want}, got {len(node.args)}")
+            return ERR
+        args = [self._expr(a, ctx) for a in node.args]
+        if any(a.type == ERROR for a in args):
+            return ERR
+        if not all(self.expect_num(an, a, f"the argument of `{fn}`") for an, a in zip(node.args, args)):
+            return ERR
+        first = args[0]
+        if fn in ("exp", "log"):
+            if not self.expect_dim(node.args[0], first, DIMENSIONLESS, "E030", f"`{fn}`"):
+                return ERR
+            dim = DIMENSIONLESS
+        elif fn in ("sin", "cos"):
+            if first.dim != ANGLE and not first.is_bare_zero:
+                text = expression_text(node.args[0])
+                self.r.report("E030", node.args[0].span, f"`{fn}` takes an angle, but `{text}` is "
+                              f"{_dim_name(first)}; write the angle with a unit, e.g. `360 deg * time / 2 s`")
+                return ERR
+            dim = DIMENSIONLESS
+        elif fn == "sqrt":
+            dim = first.dim.halved()
+            if dim is None:
+                self.r.report("E030", node.args[0].span, f"`sqrt` of {first.dim.describe()} has no dimension")
+                return ERR
+        else:
+            dim = first.dim
+            for an, a in zip(node.args[1:], args[1:]):
+                if self._same_dim(node, node.args[0], first, an, a, f"`{fn}`") is None:
+                    return ERR
+                if first.is_bare_zero:
+                    dim = a.dim
+        const = None
+        if all(a.const is not None for a in args):
+            const = _fold(fn, [float(a.const) for a in args])
+        out = _derive(first, m.Func(name=fn, args=tuple(a.node for a in args)), dim, const, *args)
+        out.bare = all(a.bare for a in args) and dim.is_dimensionless
+        return out
+
+    def _window(self, node: n.Call, ctx: Context) -> Info:
+        fn = node.function
+        if len(node.args) != 2:
+            second = "a frequency" if fn == "lowpass" else "a duration"
+            self.r.report("E032", node.span, f"`{fn}` takes two arguments (a signal and {second}), got {len(node.args)}")
+            return ERR
+        arg = self._expr(node.args[0], ctx)
+        window = self._expr(node.args[1], ctx)
+        if ERROR in (arg.type, window.type):
+            return ERR
+        if fn == "holds_for":
+            if not self.expect_bool(node.args[0], arg, "the first argument of `holds_for`"):
+                return ERR
+        elif not self.expect_num(node.args[0], arg, f"the first argument of `{fn}`"):
+            return ERR
+        want = FREQUENCY if fn == "lowpass" else TIME
+        if not self.expect_dim(node.args[1], window, want, "E030", f"the second argument of `{fn}`"):
+            return ERR
+        if window.const is None or float(window.const) <= 0:
+            self.r.report("E032", node.args[1].span, f"the second argument of `{fn}` must be a positive constant")
+            return ERR
+        out = _derive(arg, m.Window(name=fn, arg=arg.node, param=float(window.const)), arg.dim, None, arg)
+        out.type = BOOL if fn == "holds_for" else NUM
+        out.reads_signals = True
+        return out
+
+    def _frame_sensor(self, node: n.Call, ctx: Context) -> Info:
+        fn = node.function
+        if len(node.args) != 1 or not isinstance(node.args[0], n.Name) or len(node.args[0].parts) != 1:
+            self.r.report("E032", node.span, f"`{fn}(F)` takes one frame name, e.g. `{fn}(slot).z`")
+            return ERR
+        frame = node.args[0].parts[0]
+        if frame not in self.scope.frames and frame not in BUILTIN_FRAMES:
+            names = list(self.scope.frames) + list(BUILTIN_FRAMES)
+            return self._unknown(node.args[0], f"unknown frame `{frame}`" + did_you_mean(frame, names))
+        if len(node.attrs) != 1:
+            self.r.report("E032", node.span, f"`{fn}({frame})` needs one axis, e.g. `{fn}({frame}).z`")
+            return ERR
+        self._use_frame(node.args[0], frame, ctx)
+        return self._sensor(node, fn, node.attrs[0], frame, ctx)
+
+
+def _derive(base: Info, node: m.Expr, dim: Dim, const, *parts: Info) -> Info:
+    return Info(
+        base.type, node, dim, bare=False, const=const,
+        reads_signals=any(p.reads_signals for p in parts),
+        reads_time=any(p.reads_time for p in parts),
+        privileged=any(p.privileged for p in parts),
+    )
+
+
+def _compare(op: str, a, b) -> bool:
+    return {"<": a < b, "<=": a <= b, ">": a > b, ">=": a >= b, "==": a == b, "!=": a != b}[op]
+
+
+def _fold(fn: str, args: list[float]) -> Optional[float]:
+    try:
+        value = {
+            "abs": lambda: abs(args[0]), "exp": lambda: math.exp(args[0]), "log": lambda: math.log(args[0]),
+            "sin": lambda: math.sin(args[0]), "cos": lambda: math.cos(args[0]), "sqrt": lambda: math.sqrt(args[0]),
+            "min": lambda: min(args), "max": lambda: max(args), "norm": lambda: math.sqrt(sum(a * a for a in args)),
+        }[fn]()
+    except (ValueError, OverflowError):
+        return None
+    return value if math.isfinite(value) else None

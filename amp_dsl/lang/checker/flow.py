@@ -1,0 +1,134 @@
+"""The net as a state machine: start (E012), reachability and stop-condition warnings (W100-W105)."""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+from amp_dsl.lang import nodes as n
+from amp_dsl.lang.diagnostics import did_you_mean
+
+if TYPE_CHECKING:
+    from amp_dsl.lang.checker.skill import SkillChecker
+
+
+def check_start(ck: "SkillChecker") -> None:
+    starts = [i for i in ck.skill.items if isinstance(i, n.StartDecl)]
+    if not starts:
+        ck.r.report("E012", ck.skill.span, f"skill `{ck.skill.name.name}` has no `start` line; "
+                    "add `start NAME` naming the first primitive")
+        return
+    name = starts[0].name
+    if name.name not in ck.state_names:
+        ck.r.report("E012", name.span, f"`start {name.name}` must name a primitive or call"
+                    + did_you_mean(name.name, ck.state_names))
+        return
+    ck.start = name.name
+
+
+def _successors(item) -> list[str]:
+    """Targets as written, so reachability holds even where a state has errors."""
+    if isinstance(item, n.CallState):
+        targets = {b.outcome: b.target for b in item.branches}
+        return [_target_name(targets.get(o), o) for o in ("success", "failure")]
+    return [_target_name(t.target, "failure") for t in item.items if isinstance(t, n.Transition)]
+
+
+def _target_name(target, default: str) -> str:
+    if target is None:
+        return default
+    return target.name if target.kind == "state" else target.kind
+
+
+def check_reachability(ck: "SkillChecker") -> None:
+    """W100 for states the start never reaches, W103 when `success` is out of reach."""
+    if ck.start is None:
+        return
+    items = {i.name.name: i for i in ck.skill.items if isinstance(i, (n.Primitive, n.CallState))}
+    reached, todo = {ck.start}, [ck.start]
+    while todo:
+        item = items.get(todo.pop())
+        if item is None:
+            continue
+        for nxt in _successors(item):
+            if nxt not in reached:
+                reached.add(nxt)
+                todo.append(nxt)
+    for item in ck.skill.items:
+        if isinstance(item, (n.Primitive, n.CallState)) and item.name.name not in reached:
+            ck.r.report("W100", item.span, f"`{item.name.name}` is never reached from `start {ck.start}`")
+    if "success" not in reached:
+        start = next(i for i in ck.skill.items if isinstance(i, n.StartDecl))
+        ck.r.report("W103", start.span, f"no path leads from `{ck.start}` to `success`; "
+                    "every run of this net ends in failure")
+
+
+def _time_bound(node: n.Expr):
+    """The constant Q of a `time >= Q` / `time > Q` condition (or an `or` alternative), else None."""
+    if isinstance(node, n.Logic) and node.op == "or":
+        return _time_bound(node.left) or _time_bound(node.right)
+    if (isinstance(node, n.Compare) and len(node.ops) == 1 and node.ops[0] in (">", ">=")
+            and isinstance(node.operands[0], n.Name) and node.operands[0].parts == ("time",)):
+        return node.operands[1]
+    return None
+
+
+def check_stop_conditions(ck: "SkillChecker") -> None:
+    """W101 (none), W102 (no time bound), W104 (a condition that cannot fire)."""
+    for prim in (i for i in ck.skill.items if isinstance(i, n.Primitive)):
+        transitions = [i for i in prim.items if isinstance(i, n.Transition)]
+        if not transitions:
+            ck.r.report("W101", prim.span, f"primitive `{prim.name.name}` has no stop condition and never ends; "
+                        "add `until COND -> TARGET` or `timeout Q -> TARGET`")
+            continue
+        if not any(t.kind == "timeout" or _time_bound(t.condition) is not None for t in transitions):
+            ck.r.report("W102", prim.span, f"primitive `{prim.name.name}` has no time bound and may wait forever; "
+                        "add e.g. `timeout 5 s -> failure`")
+        _unreachable_conditions(ck, prim, transitions)
+
+
+def _unreachable_conditions(ck, prim: n.Primitive, transitions: list[n.Transition]) -> None:
+    seen: dict[str, int] = {}
+    earliest_timeout = None  # (seconds, line)
+    blocked_by = None
+    for priority, t in enumerate(transitions):
+        info = ck.transition_infos.get((prim.name.name, priority), (None, None))[1]
+        key = ck.transitions_text(t)
+        seconds = _timeout_seconds(ck, prim, priority, t)
+        if blocked_by is not None:
+            ck.r.report("W104", t.condition.span, f"this condition can never fire: the condition on line "
+                        f"{blocked_by} always holds first")
+        elif key in seen:
+            ck.r.report("W104", t.condition.span, f"this condition can never fire: the same condition on line "
+                        f"{seen[key]} is checked first")
+        elif seconds is not None and earliest_timeout is not None and seconds >= earliest_timeout[0]:
+            ck.r.report("W104", t.condition.span, f"this time bound can never fire: the one on line "
+                        f"{earliest_timeout[1]} is reached first")
+        seen.setdefault(key, t.span.line)
+        if seconds is not None and (earliest_timeout is None or seconds < earliest_timeout[0]):
+            earliest_timeout = (seconds, t.span.line)
+        if info is not None and info.const is True and t.kind == "until" and blocked_by is None:
+            blocked_by = t.span.line
+
+
+def _timeout_seconds(ck, prim, priority: int, t: n.Transition):
+    if t.kind == "timeout":
+        info = ck.transition_infos.get((prim.name.name, priority), (None, None))[1]
+        return float(info.const) if info is not None and info.const is not None else None
+    bound = _time_bound(t.condition)
+    if bound is None or not isinstance(t.condition, n.Compare):
+        return None
+    from amp_dsl.lang.checker.expressions import Context
+    info = ck.expr.check(bound, Context())
+    return float(info.const) if info.const is not None and not isinstance(info.const, bool) else None
+
+
+def check_unused(ck: "SkillChecker") -> None:
+    """W105 for params, frames, signals, trajectories and uses nothing refers to."""
+    for item in ck.skill.items:
+        if isinstance(item, (n.Param, n.FrameDecl, n.Signal, n.Trajectory)):
+            if item.name.name not in ck.scope.used:
+                kind = {n.Param: "param", n.FrameDecl: "frame", n.Signal: "signal", n.Trajectory: "trajectory"}[type(item)]
+                ck.r.report("W105", item.name.span, f"{kind} `{item.name.name}` is never used")
+        elif isinstance(item, n.Use) and "use:" + item.name.name not in ck.scope.used:
+            ck.r.report("W105", item.name.span, f"`use {item.name.name}` is never called; add "
+                        f"`call {item.name.name} {{ on success -> ... }}`")

@@ -1,0 +1,415 @@
+"""Primitives and calls: axes and set-points (E020-E027), stiffness, tool, transitions, limits (E050)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Optional
+
+from amp_dsl.lang import model as m
+from amp_dsl.lang import nodes as n
+from amp_dsl.lang.checker.declarations import frame_root
+from amp_dsl.lang.checker.expressions import BUILTIN_FRAMES, ERROR, SEGMENTS, Context, Info
+from amp_dsl.lang.diagnostics import did_you_mean
+from amp_dsl.lang.printer import expression as expression_text
+from amp_dsl.lang.units import ANGULAR_AXES, AXES, LINEAR_AXES, TIME, setpoint_dim, stiffness_dim, UNITS
+
+if TYPE_CHECKING:
+    from amp_dsl.lang.checker.skill import SkillChecker
+
+DEFAULT_FRAME = "tcp"
+DEFAULT_TRACKING = "fixed"
+
+
+@dataclass
+class AxisSetting:
+    """An axis line as it applies to one axis, before the primitive's context is known."""
+
+    line: n.AxisLine
+    command: Optional[m.AxisCommand]   # None when the line had an error already reported
+
+
+@dataclass
+class Defaults:
+    frame: Optional[n.FrameUse] = None
+    axes: dict = None
+    stiffness: dict = None
+
+
+def _groups(axes: tuple[n.Ident, ...]) -> list[tuple[str, ...]]:
+    linear = tuple(a.name for a in axes if a.name in LINEAR_AXES)
+    angular = tuple(a.name for a in axes if a.name in ANGULAR_AXES)
+    return [g for g in (linear, angular) if g]
+
+
+def _axis_names(ck, axes: tuple[n.Ident, ...], seen: dict[str, n.Ident], what: str) -> list[n.Ident]:
+    """Valid, not-yet-set axes of a line; E011 for unknown axes, E020 for repeats."""
+    out = []
+    for ident in axes:
+        if ident.name not in AXES:
+            ck.r.report("E011", ident.span, f"unknown axis `{ident.name}`" + did_you_mean(ident.name, AXES)
+                        + "; axes are x y z (translations) and a b c (rotations)")
+            continue
+        if ident.name in seen:
+            ck.r.report("E020", ident.span, f"{what} of axis `{ident.name}` is already set on line "
+                        f"{seen[ident.name].span.line}")
+            continue
+        seen[ident.name] = ident
+        out.append(ident)
+    return out
+
+
+def _range(ck, rng: n.Range, dim, what: str) -> Optional[tuple[float, float]]:
+    """A learned range in SI (E022 for a wrong or missing unit, E023 for a malformed range)."""
+    if rng.unit is not None:
+        for bound in (rng.low, rng.high):
+            if _has_unit(bound):
+                ck.r.report("E023", rng.unit_span, "give the unit either on the bounds or after the bracket, not both")
+                return None
+        factor, unit_dim = UNITS[rng.unit]
+    values, dims = [], []
+    for bound in (rng.low, rng.high):
+        info = ck.expr.check(bound, Context())
+        if info.type == ERROR:
+            return None
+        value = ck.expr.constant(bound, info, "a range bound")
+        if value is None:
+            return None
+        if rng.unit is not None:
+            if not info.bare:
+                ck.r.report("E023", bound.span, "a range bound must be a number when the unit follows the bracket")
+                return None
+            values.append(value * factor)
+            dims.append(unit_dim)
+        else:
+            values.append(value)
+            dims.append(None if info.bare else info.dim)
+    if rng.unit is None and dims[0] is not None and dims[1] is not None and dims[0] != dims[1]:
+        ck.r.report("E023", rng.span, f"the bounds are {dims[0].describe()} and {dims[1].describe()}; "
+                    "a range lies in one dimension")
+        return None
+    dim_seen = next((d for d in dims if d is not None), None)
+    if dim_seen is None and not all(v == 0 for v in values):
+        ck.r.report("E022", rng.span, f"{what} needs {dim.describe()}; write the unit after the bracket, "
+                    f"e.g. `[-10, 10] {_example(dim)}`")
+        return None
+    if dim_seen is not None and dim_seen != dim:
+        ck.r.report("E022", rng.span, f"{what} needs {dim.describe()}, but the range is {dim_seen.describe()}")
+        return None
+    if values[0] >= values[1]:
+        ck.r.report("E023", rng.span, f"a range needs LOW < HIGH, got [{_fmt(values[0])}, {_fmt(values[1])}]"
+                    f" {dim.si_unit()}")
+        return None
+    return values[0], values[1]
+
+
+def _has_unit(node: n.Expr) -> bool:
+    if isinstance(node, n.Number):
+        return node.unit is not None
+    if isinstance(node, n.Negate):
+        return _has_unit(node.operand)
+    return False
+
+
+def _fmt(v: float) -> str:
+    return f"{v:g}"
+
+
+def _example(dim) -> str:
+    from amp_dsl.lang.units import example_unit
+    return example_unit(dim)
+
+
+def axis_commands(ck: "SkillChecker", line: n.AxisLine, axes: list[n.Ident]) -> dict[str, m.AxisCommand]:
+    """Check one axis line for its axes; one diagnostic per line and axis group."""
+    sp = line.setpoint
+    out: dict[str, m.AxisCommand] = {}
+    for group in _groups(tuple(axes)):
+        axis = group[0]
+        label = "axis " + " ".join(group)
+        cmd = _command(ck, sp, axis, label)
+        if cmd is not None:
+            for a in group:
+                out[a] = cmd
+    return out
+
+
+def _command(ck: "SkillChecker", sp: n.Setpoint, axis: str, label: str) -> Optional[m.AxisCommand]:
+    learned = sp.kind in ("learned", "step", "residual", "residual_follow")
+    value = None
+    trajectory = segment = None
+    mode = sp.mode if sp.kind in ("fixed", "learned", "residual") else ("step" if sp.kind == "step" else "follow")
+    if sp.kind in ("fixed", "residual"):
+        info = ck.expr.check(sp.value, Context())
+        if info.type == ERROR:
+            return None
+        what = f"a {sp.mode} set-point on {label}"
+        if not ck.expr.expect_dim(sp.value, info, setpoint_dim(axis, sp.mode), "E022", what):
+            return None
+        if info.reads_signals:
+            ck.r.report("E027", sp.value.span, f"a set-point may use numbers, params and `time` only, but "
+                        f"`{expression_text(sp.value)}` reads a signal; use a stop condition to react to signals")
+            return None
+        value = ck.expr.checked(sp.value, info)
+    if sp.kind in ("follow", "residual_follow"):
+        traj, seg = sp.trajectory.parts
+        if traj not in ck.scope.trajectories:
+            ck.r.report("E011", sp.trajectory.span, f"unknown trajectory `{traj}`"
+                        + did_you_mean(traj, ck.scope.trajectories))
+            return None
+        ck.scope.used.add(traj)
+        if seg not in SEGMENTS:
+            ck.r.report("E011", sp.trajectory.span, f"trajectory `{traj}` has segments `transfer` and `assembly`, "
+                        f"not `{seg}`" + did_you_mean(seg, SEGMENTS))
+            return None
+        trajectory, segment = traj, seg
+    low = high = None
+    learned_mode = None
+    if learned:
+        learned_mode = sp.residual_mode if sp.kind.startswith("residual") else mode
+        dim = setpoint_dim(axis, learned_mode)
+        bounds = _range(ck, sp.range, dim, f"a learned {learned_mode} on {label}")
+        if bounds is None:
+            return None
+        low, high = bounds
+    unit_mode = learned_mode if mode == "follow" and learned_mode else ("position" if mode == "follow" else mode)
+    return m.AxisCommand(mode=mode, value=value, trajectory=trajectory, segment=segment, learned=learned,
+                         residual=sp.kind.startswith("residual"), learned_mode=learned_mode, low=low, high=high,
+                         unit=setpoint_dim(axis, "position" if unit_mode == "follow" else unit_mode).si_unit(),
+                         span=sp.span)
+
+
+def _stiffness(ck: "SkillChecker", line: n.StiffnessLine, axes: list[n.Ident]) -> dict[str, float]:
+    out = {}
+    for group in _groups(tuple(axes)):
+        info = ck.expr.check(line.value, Context())
+        what = "stiffness of axis " + " ".join(group)
+        if not ck.expr.expect_dim(line.value, info, stiffness_dim(group[0]), "E022", what):
+            continue
+        value = ck.expr.constant(line.value, info, what)
+        if value is None:
+            continue
+        if value <= 0:
+            ck.r.report("E023", line.value.span, f"{what} must be positive")
+            continue
+        out.update({a: value for a in group})
+    return out
+
+
+def check_defaults(ck: "SkillChecker") -> Defaults:
+    d = Defaults(axes={}, stiffness={})
+    blocks = [i for i in ck.skill.items if isinstance(i, n.Defaults)]
+    if not blocks:
+        return d
+    seen_axes: dict[str, n.Ident] = {}
+    seen_stiff: dict[str, n.Ident] = {}
+    for item in blocks[0].items:
+        if isinstance(item, n.FrameUse):
+            if d.frame is not None:
+                ck.r.report("E020", item.span, f"the default task frame is already set on line {d.frame.span.line}")
+                continue
+            _check_frame_use(ck, item)
+            d.frame = item
+        elif isinstance(item, n.AxisLine):
+            axes = _axis_names(ck, item.axes, seen_axes, "the default")
+            if item.setpoint.kind != "fixed" and item.setpoint.kind != "follow":
+                ck.r.report("E024", item.setpoint.span, "a learned set-point belongs in an adaptive primitive, "
+                            "not in `defaults`")
+                continue
+            cmds = axis_commands(ck, item, axes)
+            for a in axes:
+                d.axes[a.name] = AxisSetting(item, cmds.get(a.name))
+        elif isinstance(item, n.StiffnessLine):
+            axes = _axis_names(ck, item.axes, seen_stiff, "the default stiffness")
+            d.stiffness.update(_stiffness(ck, item, axes))
+    return d
+
+
+def _check_frame_use(ck: "SkillChecker", item: n.FrameUse) -> bool:
+    name = item.name.name
+    if name in BUILTIN_FRAMES or name in ck.scope.frames:
+        ck.scope.used.add(name)
+        if ck.scope.frames.get(name):
+            ck.r.report("W106", item.name.span, f"task frame `{name}` is a `truth` frame (ground truth a real cell "
+                        "does not have); base the task frame on `object` instead")
+        return True
+    names = list(ck.scope.frames) + list(BUILTIN_FRAMES)
+    ck.r.report("E011", item.name.span, f"unknown frame `{name}`" + did_you_mean(name, names))
+    return False
+
+
+def check_primitive(ck: "SkillChecker", prim: n.Primitive, defaults: Defaults) -> Optional[m.Primitive]:
+    ok = True
+    frame_item = None
+    axes: dict[str, Optional[m.AxisCommand]] = {}
+    lines: dict[str, n.AxisLine] = {}
+    stiffness = dict(defaults.stiffness)
+    tool = None
+    transitions: list[n.Transition] = []
+    learns: list[n.Learn] = []
+    seen_axes: dict[str, n.Ident] = {}
+    seen_stiff: dict[str, n.Ident] = {}
+    tool_item = None
+    for item in prim.items:
+        if isinstance(item, n.FrameUse):
+            if frame_item is not None:
+                ck.r.report("E020", item.span, f"the task frame is already set on line {frame_item.span.line}")
+                continue
+            ok = _check_frame_use(ck, item) and ok
+            frame_item = item
+        elif isinstance(item, n.AxisLine):
+            names = _axis_names(ck, item.axes, seen_axes, "the set-point")
+            if item.setpoint.kind in ("learned", "step", "residual", "residual_follow") and not prim.adaptive:
+                ck.r.report("E024", item.setpoint.span, f"a learned set-point needs an adaptive primitive; "
+                            f"write `adaptive primitive {prim.name.name}` and add a `learn` block")
+                ok = False
+                continue
+            cmds = axis_commands(ck, item, names)
+            for a in names:
+                axes[a.name] = cmds.get(a.name)
+                lines[a.name] = item
+        elif isinstance(item, n.StiffnessLine):
+            names = _axis_names(ck, item.axes, seen_stiff, "the stiffness")
+            stiffness.update(_stiffness(ck, item, names))
+        elif isinstance(item, n.ToolLine):
+            if tool_item is not None:
+                ck.r.report("E020", item.span, f"the tool command is already given on line {tool_item.span.line}")
+                continue
+            tool_item, tool = item, item.action
+        elif isinstance(item, n.Transition):
+            transitions.append(item)
+        elif isinstance(item, n.Learn):
+            learns.append(item)
+    for axis, setting in defaults.axes.items():
+        if axis not in axes:
+            axes[axis] = setting.command
+            lines[axis] = setting.line
+    missing = [a for a in AXES if a not in axes]
+    if missing:
+        ck.r.report("E021", prim.span, f"primitive `{prim.name.name}` does not command axis "
+                    + " ".join(missing) + "; every primitive controls x y z a b c, in the primitive or in `defaults`")
+        ok = False
+    if any(cmd is None for cmd in axes.values()):
+        ok = False
+    frame_use = frame_item or defaults.frame
+    frame = frame_use.name.name if frame_use else DEFAULT_FRAME
+    tracking = (frame_use.tracking if frame_use and frame_use.tracking else DEFAULT_TRACKING)
+    if tracking == "moving" and frame_root(ck, frame) == "tcp":
+        for axis, cmd in axes.items():
+            if cmd is not None and cmd.mode in ("position", "follow"):
+                ck.r.report("E026", cmd.span, f"a position set-point cannot be held in the moving tcp-based frame "
+                            f"`{frame}` (it moves with the tool); use `frame {frame} fixed` or a velocity set-point")
+                ok = False
+    learned = [a for a, cmd in axes.items() if cmd is not None and cmd.learned]
+    if prim.adaptive and not learned and ok:
+        ck.r.report("E025", prim.span, f"adaptive primitive `{prim.name.name}` has no learned axis; give one axis "
+                    "e.g. `x, y: velocity in [-10, 10] mm/s`")
+        ok = False
+    if prim.adaptive and not learns:
+        ck.r.report("E025", prim.span, f"adaptive primitive `{prim.name.name}` has no `learn` block")
+        ok = False
+    if not prim.adaptive and learns:
+        ck.r.report("E024", learns[0].span, f"a `learn` block needs an adaptive primitive; "
+                    f"write `adaptive primitive {prim.name.name}`")
+        ok = False
+    for extra in learns[1:]:
+        ck.r.report("E010", extra.span, f"primitive `{prim.name.name}` has a second `learn` block")
+    ctx = Context(learned_axes=tuple(learned), in_adaptive=prim.adaptive)
+    checked = check_transitions(ck, prim, transitions, ctx)
+    learn = None
+    if prim.adaptive and learns:
+        from amp_dsl.lang.checker.learning import check_learn
+        learn = check_learn(ck, prim, learns[0], ctx, transitions)
+        ok = ok and learn is not None
+    if ok:
+        check_against_limits(ck, axes, learn)
+    if not ok or checked is None:
+        return None
+    return m.Primitive(kind="adaptive" if prim.adaptive else "primitive", name=prim.name.name,
+                       description=prim.description, frame=frame, tracking=tracking,
+                       axes={a: axes[a] for a in AXES}, stiffness=stiffness, tool=tool,
+                       transitions=tuple(checked), learn=learn, span=prim.span)
+
+
+def check_target(ck: "SkillChecker", target: n.Target) -> Optional[str]:
+    if target.kind != "state":
+        return target.kind
+    if target.name in ck.state_names:
+        return target.name
+    ck.r.report("E011", target.span, f"unknown state `{target.name}`" + did_you_mean(target.name, ck.state_names)
+                + "; a target is a primitive, a call, `success` or `failure`")
+    return None
+
+
+def check_transitions(ck: "SkillChecker", prim: n.Primitive, items: list[n.Transition], ctx: Context):
+    out = []
+    ok = True
+    for priority, item in enumerate(items):
+        info = ck.expr.check(item.condition, ctx)
+        if item.kind == "timeout":
+            good = ck.expr.expect_dim(item.condition, info, TIME, "E030", "a timeout")
+            if good and info.const is not None and float(info.const) <= 0:
+                ck.r.report("E023", item.condition.span, "a timeout must be positive")
+                good = False
+            text = "time >= " + expression_text(item.condition)
+            expr = m.Expression(expr=m.Compare(ops=(">=",), operands=(m.Clock(which="time"), info.node))
+                                if good else m.Const(value=False), text=text, unit="bool", span=item.condition.span)
+        else:
+            good = info.type != ERROR and ck.expr.expect_bool(item.condition, info, "a stop condition")
+            expr = ck.expr.checked(item.condition, info) if good else None
+        target = check_target(ck, item.target)
+        if not good or target is None:
+            ok = False
+            continue
+        out.append(m.Transition(priority=priority, condition=expr, target=target, reason=item.target.reason,
+                                timeout=item.kind == "timeout", span=item.span))
+        ck.transition_infos[(prim.name.name, priority)] = (item, info)
+    return out if ok else None
+
+
+def check_call(ck: "SkillChecker", call: n.CallState) -> Optional[m.CallState]:
+    if call.name.name not in ck.uses:
+        if call.name.name not in ck.use_names:
+            ck.r.report("E011", call.name.span, f"`call {call.name.name}` needs a `use {call.name.name} from \"FILE\"`"
+                        + did_you_mean(call.name.name, ck.use_names))
+        return None
+    ck.scope.used.add("use:" + call.name.name)
+    targets = {}
+    for branch in call.branches:
+        if branch.outcome in targets:
+            ck.r.report("E010", branch.span, f"`on {branch.outcome}` is given twice")
+            continue
+        target = check_target(ck, branch.target)
+        if target is None:
+            return None
+        targets[branch.outcome] = (target, branch.target.reason)
+    succ = targets.get("success", ("success", None))
+    fail = targets.get("failure", ("failure", None))
+    return m.CallState(name=call.name.name, on_success=succ[0], on_failure=fail[0], success_reason=succ[1],
+                       failure_reason=fail[1], span=call.span)
+
+
+def check_against_limits(ck: "SkillChecker", axes: dict[str, m.AxisCommand], learn) -> None:
+    """E050: a constant set-point or a learned range that the skill's own limits forbid."""
+    lim = ck.limits
+    for axis, cmd in axes.items():
+        if cmd is None:
+            continue
+        checks = []
+        if cmd.value is not None and isinstance(cmd.value.expr, m.Const) and cmd.mode in ("velocity", "force"):
+            checks.append((cmd.mode, abs(float(cmd.value.expr.value)), cmd.value.span, "set-point"))
+        if cmd.learned:
+            bound = max(abs(cmd.low), abs(cmd.high))
+            if cmd.learned_mode == "step" and learn is not None:
+                checks.append(("velocity", bound * learn.rate, cmd.span, "step per decision at the decision rate"))
+            else:
+                checks.append((cmd.learned_mode, bound, cmd.span, "learned range"))
+        for mode, value, span, what in checks:
+            if mode == "velocity" and axis in LINEAR_AXES and lim.velocity is not None and value > lim.velocity:
+                ck.r.report("E050", span, f"the {what} on axis {axis} reaches {value * 1e3:g} mm/s, beyond the "
+                            f"velocity limit of {lim.velocity * 1e3:g} mm/s")
+            if mode == "force" and axis in LINEAR_AXES and lim.force is not None and value > lim.force:
+                ck.r.report("E050", span, f"the {what} on axis {axis} reaches {value:g} N, beyond the force limit "
+                            f"of {lim.force:g} N")
+            if mode == "force" and axis in ANGULAR_AXES and lim.torque is not None and value > lim.torque:
+                ck.r.report("E050", span, f"the {what} on axis {axis} reaches {value:g} Nm, beyond the torque "
+                            f"limit of {lim.torque:g} Nm")

@@ -1,0 +1,161 @@
+"""The checker's driver: runs every rule family over one skill and builds the checked model."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Callable, Optional
+
+from amp_dsl.lang import model as m
+from amp_dsl.lang import nodes as n
+from amp_dsl.lang.checker import declarations, flow, primitives
+from amp_dsl.lang.checker.expressions import Context, ExpressionChecker, Info, Scope
+from amp_dsl.lang.checker.trajectories import check_trajectories
+from amp_dsl.lang.diagnostics import Diagnostic, Reporter, did_you_mean
+from amp_dsl.lang.printer import expression as expression_text
+from amp_dsl.lang.units import Dim
+from amp_dsl.lang.worlds import WorldSpec
+
+
+class UsageError(Exception):
+    """A command-line mistake (exit 2), such as `--set` of an unknown param or the wrong dimension."""
+
+
+@dataclass
+class Override:
+    """A param value given from outside the skill: `--set` or a caller's `use ... with`."""
+
+    value: float
+    dim: Dim
+    text: str
+    file: Optional[str] = None   # None: from the command line
+    span: Optional[n.Span] = None
+
+    def apply(self, ck: "SkillChecker", item: n.Param, dim: Dim, default: float) -> float:
+        if self.dim == dim or (self.value == 0 and self.dim.is_dimensionless):
+            return self.value
+        message = (f"param `{item.name.name}` is {dim.describe()}, but `{self.text}` is {self.dim.describe()}")
+        if self.file is None:
+            raise UsageError(f"--set {item.name.name}={self.text}: {message}")
+        ck.r.report("E030", self.span, message, file=self.file)
+        return default
+
+    def unknown(self, ck: "SkillChecker", name: str, params: list[str]) -> None:
+        message = f"skill `{ck.skill.name.name}` has no param `{name}`" + did_you_mean(name, params)
+        if self.file is None:
+            raise UsageError(f"--set {name}={self.text}: {message}")
+        ck.r.report("E011", self.span, message, file=self.file)
+
+
+#: load(path, overrides, stack) -> (checked model or None, diagnostics)
+Loader = Callable[[Path, dict[str, Override], tuple[Path, ...]], tuple[Optional[m.Skill], list[Diagnostic]]]
+
+
+@dataclass
+class SkillChecker:
+    skill: n.Skill
+    path: str
+    overrides: dict[str, Override] = field(default_factory=dict)
+    loader: Optional[Loader] = None
+    stack: tuple[Path, ...] = ()
+
+    def __post_init__(self):
+        self.r = Reporter(self.path)
+        self.scope = Scope()
+        self.expr = ExpressionChecker(self.r, self.scope)
+        self.base_dir = declarations.skill_dir(self.path)
+        self.world_spec: Optional[WorldSpec] = None
+        self.world: Optional[m.World] = None
+        self.params: dict[str, m.Param] = {}
+        self.frames: dict[str, m.Frame] = {}
+        self.signals: dict[str, m.Signal] = {}
+        self.trajectories: dict[str, m.Trajectory] = {}
+        self.uses: dict[str, m.Skill] = {}
+        self.use_names: set[str] = set()
+        self.limits = m.Limits()
+        self.randomize: list[m.RandomEntry] = []
+        self.verify: Optional[m.Verify] = None
+        self.start: Optional[str] = None
+        self.states: dict[str, object] = {}
+        self.transition_infos: dict[tuple[str, int], tuple[n.Transition, Info]] = {}
+        self.state_names = {i.name.name for i in self.skill.items if isinstance(i, (n.Primitive, n.CallState))}
+
+    def transitions_text(self, t: n.Transition) -> str:
+        text = expression_text(t.condition)
+        return f"time >= {text}" if t.kind == "timeout" else text
+
+    def run(self) -> tuple[Optional[m.Skill], list[Diagnostic]]:
+        declarations.collect_names(self)
+        declarations.check_world(self)
+        declarations.check_params(self)
+        declarations.check_frames(self)
+        declarations.prepare_signals(self)
+        check_trajectories(self)
+        self._check_uses()
+        declarations.check_limits(self)
+        declarations.check_randomize(self)
+        declarations.check_verify(self)
+        defaults = primitives.check_defaults(self)
+        for item in self.skill.items:
+            if isinstance(item, n.Primitive):
+                state = primitives.check_primitive(self, item, defaults)
+            elif isinstance(item, n.CallState):
+                state = primitives.check_call(self, item)
+            else:
+                continue
+            if state is not None and item.name.name not in self.states:
+                self.states[item.name.name] = state
+        flow.check_start(self)
+        flow.check_stop_conditions(self)
+        flow.check_reachability(self)
+        flow.check_unused(self)
+        if self.r.has_errors or self.world is None or self.start is None:
+            return None, self.r.diagnostics
+        return m.Skill(
+            name=self.skill.name.name, description=self.skill.description, file=self.path, world=self.world,
+            params=self.params, frames=self.frames, signals=self.signals, trajectories=self.trajectories,
+            uses=self.uses, limits=self.limits, randomize=tuple(self.randomize), verify=self.verify,
+            start=self.start, states=self.states, span=self.skill.span,
+        ), self.r.diagnostics
+
+    def _check_uses(self) -> None:
+        for item in (i for i in self.skill.items if isinstance(i, n.Use)):
+            name = item.name.name
+            if name in self.use_names:
+                self.r.report("E010", item.name.span, f"`use {name}` is declared twice; "
+                              "to call a skill from two places, use it under two names")
+                continue
+            self.use_names.add(name)
+            path = (self.base_dir / item.path).resolve()
+            if path in self.stack:
+                chain = " -> ".join(p.name for p in self.stack[self.stack.index(path):] + (path,))
+                self.r.report("E080", item.path_span, f"`use` cycle: {chain}")
+                continue
+            if not path.is_file():
+                self.r.report("E002", item.path_span, f"used skill file `{item.path}` does not exist "
+                              f"(looked for {path.name} next to this skill)")
+                continue
+            overrides = {}
+            for kw in item.args:
+                info = self.expr.check(kw.value, Context())
+                value = self.expr.constant(kw.value, info, f"`{kw.name.name}`")
+                if value is not None:
+                    overrides[kw.name.name] = Override(value, info.dim, expression_text(kw.value),
+                                                       file=self.path, span=kw.span)
+            if self.loader is None:
+                continue
+            sub, diagnostics = self.loader(path, overrides, self.stack)
+            self.r.extend(diagnostics)
+            if sub is None:
+                continue
+            if self.world is not None and sub.world.name != self.world.name:
+                self.r.report("E060", item.span, f"`{item.path}` runs in world `{sub.world.name}`, but this skill "
+                              f"runs in `{self.world.name}`; a used skill must name the same world")
+                continue
+            self.uses[name] = sub
+
+
+def check(source: n.SourceFile, path: str, overrides: Optional[dict[str, Override]] = None,
+          loader: Optional[Loader] = None, stack: tuple[Path, ...] = ()) -> tuple[Optional[m.Skill], list[Diagnostic]]:
+    """Check one parsed skill: (model, diagnostics); the model is None when there is an error."""
+    return SkillChecker(source.skill, path, overrides or {}, loader, stack).run()

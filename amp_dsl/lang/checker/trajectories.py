@@ -1,0 +1,130 @@
+"""Trajectory declarations and their demonstration files (E070)."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import TYPE_CHECKING, Optional
+
+from amp_dsl.lang import model as m
+from amp_dsl.lang import nodes as n
+from amp_dsl.lang.checker.expressions import Context
+from amp_dsl.lang.diagnostics import did_you_mean
+from amp_dsl.lang.units import DIMENSIONLESS
+
+if TYPE_CHECKING:
+    from amp_dsl.lang.checker.skill import SkillChecker
+
+HEADER = ("time_s", "x", "y", "z", "qx", "qy", "qz", "qw")
+
+
+class DemonstrationError(ValueError):
+    """A demonstration file that does not follow LANGUAGE.md section 8."""
+
+
+def read_demonstration(path: Path) -> tuple[list[tuple[float, ...]], dict[str, tuple[float, ...]]]:
+    """Rows (time, x, y, z, qx, qy, qz, qw) and object poses of a demonstration CSV."""
+    try:
+        text = path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise DemonstrationError(f"demonstration file `{path.name}` does not exist")
+    except (OSError, UnicodeDecodeError) as error:
+        raise DemonstrationError(f"demonstration file `{path.name}` cannot be read: {error}")
+    objects: dict[str, tuple[float, ...]] = {}
+    rows: list[tuple[float, ...]] = []
+    header_seen = False
+    for number, line in enumerate(text.splitlines(), start=1):
+        stripped = line.strip()
+        if not stripped:
+            continue
+        if stripped.startswith("#"):
+            words = stripped[1:].split()
+            if words and words[0] == "object":
+                if len(words) != 9:
+                    raise DemonstrationError(f"{path.name}:{number}: `# object NAME x y z qx qy qz qw` needs 8 numbers")
+                objects[words[1]] = _floats(words[2:], path, number)
+            continue
+        cells = [c.strip() for c in stripped.split(",")]
+        if not header_seen:
+            if tuple(cells) != HEADER:
+                raise DemonstrationError(f"{path.name}:{number}: the header must be `{','.join(HEADER)}`")
+            header_seen = True
+            continue
+        if len(cells) != len(HEADER):
+            raise DemonstrationError(f"{path.name}:{number}: expected {len(HEADER)} values, got {len(cells)}")
+        row = _floats(cells, path, number)
+        if abs(math.sqrt(sum(q * q for q in row[4:])) - 1.0) > 1e-3:
+            raise DemonstrationError(f"{path.name}:{number}: the quaternion is not of unit length")
+        if rows and row[0] <= rows[-1][0]:
+            raise DemonstrationError(f"{path.name}:{number}: time must increase from row to row")
+        rows.append(row)
+    if not header_seen:
+        raise DemonstrationError(f"demonstration file `{path.name}` has no header `{','.join(HEADER)}`")
+    if len(rows) < 2:
+        raise DemonstrationError(f"demonstration file `{path.name}` needs at least two samples")
+    return rows, objects
+
+
+def _floats(cells, path: Path, number: int) -> tuple[float, ...]:
+    try:
+        values = tuple(float(c) for c in cells)
+    except ValueError:
+        raise DemonstrationError(f"{path.name}:{number}: not a number")
+    if not all(math.isfinite(v) for v in values):
+        raise DemonstrationError(f"{path.name}:{number}: values must be finite")
+    return values
+
+
+def check_trajectories(ck: "SkillChecker") -> None:
+    for item in (i for i in ck.skill.items if isinstance(i, n.Trajectory)):
+        ck.scope.trajectories.add(item.name.name)
+        traj = _trajectory(ck, item)
+        if traj is not None:
+            ck.trajectories[item.name.name] = traj
+
+
+def _trajectory(ck: "SkillChecker", item: n.Trajectory) -> Optional[m.Trajectory]:
+    ok = True
+    try:
+        read_demonstration(ck.base_dir / item.path)
+    except DemonstrationError as error:
+        ck.r.report("E070", item.path_span, str(error))
+        ok = False
+    values: dict = {}
+    for option in item.options:
+        if option.kind == "relative":
+            name = option.frame.name
+            if name not in ck.scope.frames:
+                ck.r.report("E011", option.frame.span, f"unknown frame `{name}`" + did_you_mean(name, ck.scope.frames)
+                            + "; `relative to` names a declared frame")
+                ok = False
+            else:
+                ck.scope.used.add(name)
+                values["relative_to"] = name
+        elif option.kind == "via_auto":
+            values["via"] = "auto"
+        else:
+            numbers = []
+            for node in option.values:
+                info = ck.expr.check(node, Context())
+                if not ck.expr.expect_dim(node, info, DIMENSIONLESS, "E030", f"`{option.kind.replace('_', ' ')}`"):
+                    ok = False
+                    continue
+                value = ck.expr.constant(node, info, "the value")
+                if value is None:
+                    ok = False
+                elif option.kind == "via_at" and not 0 < value < 1:
+                    ck.r.report("E023", node.span, "`via at` takes a phase strictly between 0 and 1")
+                    ok = False
+                elif option.kind == "kernels" and (value < 1 or value != int(value)):
+                    ck.r.report("E023", node.span, "`kernels` is a whole number of at least 1")
+                    ok = False
+                else:
+                    numbers.append(value)
+            if option.kind == "via_at":
+                values["via"] = tuple(numbers)
+            elif numbers:
+                values["kernels"] = int(numbers[0])
+    if not ok:
+        return None
+    return m.Trajectory(name=item.name.name, path=item.path, span=item.span, **values)

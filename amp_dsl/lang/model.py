@@ -1,0 +1,317 @@
+"""The checked model: names resolved, defaults applied, quantities in SI floats, spans kept.
+
+Everything downstream of the checker (graph, interpreter, learning) reads
+this model and never the syntax nodes; references between declarations are
+validated keys of the model's own dictionaries.
+"""
+
+from __future__ import annotations
+
+from typing import Literal, Optional, Union
+
+from pydantic import BaseModel, ConfigDict
+
+from amp_dsl.lang.nodes import Span
+
+Axis = Literal["x", "y", "z", "a", "b", "c"]
+
+
+class Model(BaseModel):
+    model_config = ConfigDict(frozen=True)
+
+
+# ---- expressions ------------------------------------------------------------------
+
+
+class Const(Model):
+    kind: Literal["const"] = "const"
+    value: Union[bool, float]
+
+
+class Sensor(Model):
+    """A measured signal in a frame: `force`/`torque`/`pose`/`velocity` on one axis.
+
+    `frame` None means the active primitive's task frame.
+    """
+
+    kind: Literal["sensor"] = "sensor"
+    quantity: Literal["force", "torque", "pose", "velocity"]
+    axis: Axis
+    frame: Optional[str] = None
+
+
+class FrameCoord(Model):
+    """Coordinate of a declared or built-in frame's pose in world coordinates (m, rad)."""
+
+    kind: Literal["frame_coord"] = "frame_coord"
+    frame: str
+    axis: Axis
+
+
+class Clock(Model):
+    kind: Literal["clock"] = "clock"
+    which: Literal["time", "net_time", "steps"]
+
+
+class Action(Model):
+    kind: Literal["action"] = "action"
+    axis: Axis
+
+
+class ToolState(Model):
+    kind: Literal["tool"] = "tool"
+    which: Literal["done", "closed"]
+
+
+class TrajState(Model):
+    kind: Literal["trajectory"] = "trajectory"
+    trajectory: str
+    segment: Literal["transfer", "assembly"]
+    which: Literal["phase", "done"]
+
+
+class SignalRef(Model):
+    kind: Literal["signal"] = "signal"
+    name: str
+    expr: "Expr"
+
+
+class Unary(Model):
+    kind: Literal["unary"] = "unary"
+    op: Literal["-", "not"]
+    operand: "Expr"
+
+
+class Arith(Model):
+    kind: Literal["arith"] = "arith"
+    op: Literal["+", "-", "*", "/"]
+    left: "Expr"
+    right: "Expr"
+
+
+class Compare(Model):
+    kind: Literal["compare"] = "compare"
+    ops: tuple[str, ...]
+    operands: tuple["Expr", ...]
+
+
+class BoolOp(Model):
+    kind: Literal["bool"] = "bool"
+    op: Literal["and", "or"]
+    left: "Expr"
+    right: "Expr"
+
+
+class Func(Model):
+    """A pointwise function: abs min max norm exp log sin cos sqrt."""
+
+    kind: Literal["func"] = "func"
+    name: str
+    args: tuple["Expr", ...]
+
+
+class Window(Model):
+    """A windowed function over the signal's history; `param` is seconds or, for lowpass, Hz."""
+
+    kind: Literal["window"] = "window"
+    name: Literal["mean", "max_over", "min_over", "change", "lowpass", "holds_for"]
+    arg: "Expr"
+    param: float
+
+
+Expr = Union[Const, Sensor, FrameCoord, Clock, Action, ToolState, TrajState, SignalRef,
+             Unary, Arith, Compare, BoolOp, Func, Window]
+
+
+class Expression(Model):
+    """A checked expression with its canonical text, SI unit and source span."""
+
+    expr: Expr
+    text: str
+    unit: str
+    span: Span
+
+
+# ---- declarations --------------------------------------------------------------------
+
+
+class World(Model):
+    name: str
+    params: dict[str, Union[float, bool]]
+    file: Optional[str] = None
+
+
+class Param(Model):
+    name: str
+    value: float
+    unit: str
+    span: Span
+
+
+class Frame(Model):
+    """A declared frame: `ref` is world/base/tcp/frame (another frame)/object/truth."""
+
+    name: str
+    ref: Literal["world", "base", "tcp", "frame", "object", "truth"]
+    parent: Optional[str] = None
+    object: Optional[str] = None
+    site: Optional[str] = None
+    offset: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    rotate: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    span: Span
+
+
+class Signal(Model):
+    name: str
+    value: Expression
+
+
+class Trajectory(Model):
+    name: str
+    path: str
+    relative_to: Optional[str] = None
+    via: Union[Literal["auto"], tuple[float, ...]] = "auto"
+    kernels: int = 20
+    span: Span
+
+
+class Limits(Model):
+    force: Optional[float] = None
+    torque: Optional[float] = None
+    velocity: Optional[float] = None
+    time: Optional[float] = None
+    workspace: Optional[tuple[tuple[float, float, float], tuple[float, float, float]]] = None
+
+
+class RandomEntry(Model):
+    """`target` is ('start', axis), (object, axis) or (object, 'estimate', axis)."""
+
+    target: str
+    scope: Literal["start", "object", "estimate"]
+    object: Optional[str] = None
+    axis: Axis
+    distribution: Literal["normal", "uniform"]
+    args: tuple[float, float]
+    span: Span
+
+
+class Verify(Model):
+    runs: int = 20
+    success: Optional[float] = None
+    duration: Optional[float] = None
+    peak_force: Optional[float] = None
+    span: Span
+
+
+# ---- primitives ------------------------------------------------------------------------
+
+
+class AxisCommand(Model):
+    """One axis of a primitive. Learned axes carry `low`/`high` (SI) of `learned_mode`."""
+
+    mode: Literal["position", "velocity", "force", "follow", "step"]
+    value: Optional[Expression] = None
+    trajectory: Optional[str] = None
+    segment: Optional[Literal["transfer", "assembly"]] = None
+    learned: bool = False
+    residual: bool = False
+    learned_mode: Optional[Literal["position", "velocity", "force", "step"]] = None
+    low: Optional[float] = None
+    high: Optional[float] = None
+    unit: str
+    span: Span
+
+
+class Transition(Model):
+    priority: int
+    condition: Expression
+    target: str  # a state name, "success" or "failure"
+    reason: Optional[str] = None
+    timeout: bool = False
+    span: Span
+
+
+class Noise(Model):
+    kind: Literal["gaussian", "ornstein_uhlenbeck"]
+    std: float = 0.1
+    theta: float = 0.15
+
+
+class Curriculum(Model):
+    target: str
+    start: float
+    stop: float
+    step: float
+    raise_at: float
+    lower_at: float
+
+
+class Learn(Model):
+    algorithm: str
+    observe: tuple[Expression, ...]
+    reward: Expression
+    reward_success: Optional[Expression] = None
+    reward_failure: Optional[Expression] = None
+    reward_end: Optional[Expression] = None
+    rate: float = 10.0
+    horizon: int = 50
+    horizon_fixed: bool = False
+    episodes: int = 500
+    success: Optional[Expression] = None
+    noise: Optional[Noise] = None
+    curriculum: Optional[Curriculum] = None
+    hyper: dict[str, Union[bool, float, str, tuple[float, ...]]] = {}
+    net: tuple[int, ...] = (64, 64)
+    normalize: bool = False
+    policy: str
+    span: Span
+
+
+class Primitive(Model):
+    kind: Literal["primitive", "adaptive"]
+    name: str
+    description: Optional[str] = None
+    frame: str
+    tracking: Literal["fixed", "moving"]
+    axes: dict[str, AxisCommand]
+    stiffness: dict[str, float]
+    tool: Optional[Literal["open", "close"]] = None
+    transitions: tuple[Transition, ...]
+    learn: Optional[Learn] = None
+    span: Span
+
+    @property
+    def learned_axes(self) -> tuple[str, ...]:
+        return tuple(a for a, cmd in self.axes.items() if cmd.learned)
+
+
+class CallState(Model):
+    kind: Literal["call"] = "call"
+    name: str
+    on_success: str = "success"
+    on_failure: str = "failure"
+    success_reason: Optional[str] = None
+    failure_reason: Optional[str] = None
+    span: Span
+
+
+class Skill(Model):
+    name: str
+    description: Optional[str] = None
+    file: str
+    world: World
+    params: dict[str, Param]
+    frames: dict[str, Frame]
+    signals: dict[str, Signal]
+    trajectories: dict[str, Trajectory]
+    uses: dict[str, "Skill"]
+    limits: Limits
+    randomize: tuple[RandomEntry, ...]
+    verify: Optional[Verify] = None
+    start: str
+    states: dict[str, Union[Primitive, CallState]]
+    span: Span
+
+
+for _m in (SignalRef, Unary, Arith, Compare, BoolOp, Func, Window, Expression, Skill):
+    _m.model_rebuild()

@@ -1,0 +1,163 @@
+"""Units and dimensions of the language: the closed unit table and exponent algebra.
+
+The language has a fixed set of units (LANGUAGE.md section 1), so a
+dimension is a vector of integer exponents over length, mass, time and angle
+(angle is kept as its own base so that `Nm/rad` differs from `N`). The table
+is checked against pint in the test-suite; pint itself is not imported here
+because its start-up alone exceeds the checker's whole budget.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+
+@dataclass(frozen=True)
+class Dim:
+    """Exponents of (length, mass, time, angle)."""
+
+    length: int = 0
+    mass: int = 0
+    time: int = 0
+    angle: int = 0
+
+    def __mul__(self, other: "Dim") -> "Dim":
+        return Dim(self.length + other.length, self.mass + other.mass,
+                   self.time + other.time, self.angle + other.angle)
+
+    def __truediv__(self, other: "Dim") -> "Dim":
+        return Dim(self.length - other.length, self.mass - other.mass,
+                   self.time - other.time, self.angle - other.angle)
+
+    def halved(self) -> "Dim | None":
+        """The square root's dimension, or None if an exponent is odd."""
+        exps = (self.length, self.mass, self.time, self.angle)
+        if any(e % 2 for e in exps):
+            return None
+        return Dim(*(e // 2 for e in exps))
+
+    @property
+    def is_dimensionless(self) -> bool:
+        return self == DIMENSIONLESS
+
+    def describe(self) -> str:
+        """A process expert's name for this dimension ('a force', 'length / time^3')."""
+        if self in _NAMES:
+            return _NAMES[self]
+        return f"a quantity in {self.si_unit()}"
+
+    def si_unit(self) -> str:
+        """The SI unit the checked model stores values in ('m/s', 'N', '1')."""
+        if self in _SI:
+            return _SI[self]
+        parts_up, parts_down = [], []
+        for sym, exp in (("m", self.length), ("kg", self.mass), ("s", self.time), ("rad", self.angle)):
+            target = parts_up if exp > 0 else parts_down
+            if exp:
+                target.append(sym if abs(exp) == 1 else f"{sym}^{abs(exp)}")
+        up = "*".join(parts_up) or "1"
+        return up + ("/" + "/".join(parts_down) if parts_down else "")
+
+
+DIMENSIONLESS = Dim()
+LENGTH = Dim(length=1)
+MASS = Dim(mass=1)
+TIME = Dim(time=1)
+ANGLE = Dim(angle=1)
+FREQUENCY = DIMENSIONLESS / TIME
+LINEAR_VELOCITY = LENGTH / TIME
+ANGULAR_VELOCITY = ANGLE / TIME
+FORCE = MASS * LENGTH / TIME / TIME
+TORQUE = FORCE * LENGTH
+LINEAR_STIFFNESS = FORCE / LENGTH
+ANGULAR_STIFFNESS = TORQUE / ANGLE
+
+_NAMES = {
+    DIMENSIONLESS: "a plain number",
+    LENGTH: "a length",
+    MASS: "a mass",
+    TIME: "a time",
+    ANGLE: "an angle",
+    FREQUENCY: "a frequency",
+    LINEAR_VELOCITY: "a linear velocity",
+    ANGULAR_VELOCITY: "an angular velocity",
+    FORCE: "a force",
+    TORQUE: "a torque",
+    LINEAR_STIFFNESS: "a linear stiffness",
+    ANGULAR_STIFFNESS: "an angular stiffness",
+}
+
+_SI = {
+    DIMENSIONLESS: "1",
+    LENGTH: "m",
+    MASS: "kg",
+    TIME: "s",
+    ANGLE: "rad",
+    FREQUENCY: "Hz",
+    LINEAR_VELOCITY: "m/s",
+    ANGULAR_VELOCITY: "rad/s",
+    FORCE: "N",
+    TORQUE: "Nm",
+    LINEAR_STIFFNESS: "N/m",
+    ANGULAR_STIFFNESS: "Nm/rad",
+}
+
+_DEG = 3.141592653589793 / 180.0
+
+#: unit symbol -> (factor to SI, dimension); LANGUAGE.md section 1
+UNITS: dict[str, tuple[float, Dim]] = {
+    "m": (1.0, LENGTH),
+    "cm": (1e-2, LENGTH),
+    "mm": (1e-3, LENGTH),
+    "um": (1e-6, LENGTH),
+    "rad": (1.0, ANGLE),
+    "deg": (_DEG, ANGLE),
+    "s": (1.0, TIME),
+    "ms": (1e-3, TIME),
+    "Hz": (1.0, FREQUENCY),
+    "m/s": (1.0, LINEAR_VELOCITY),
+    "cm/s": (1e-2, LINEAR_VELOCITY),
+    "mm/s": (1e-3, LINEAR_VELOCITY),
+    "rad/s": (1.0, ANGULAR_VELOCITY),
+    "deg/s": (_DEG, ANGULAR_VELOCITY),
+    "N": (1.0, FORCE),
+    "Nm": (1.0, TORQUE),
+    "N/m": (1.0, LINEAR_STIFFNESS),
+    "N/mm": (1e3, LINEAR_STIFFNESS),
+    "Nm/rad": (1.0, ANGULAR_STIFFNESS),
+    "kg": (1.0, MASS),
+    "g": (1e-3, MASS),
+    "%": (1e-2, DIMENSIONLESS),
+}
+
+LINEAR_AXES = ("x", "y", "z")
+ANGULAR_AXES = ("a", "b", "c")
+AXES = LINEAR_AXES + ANGULAR_AXES
+
+
+def setpoint_dim(axis: str, mode: str) -> Dim:
+    """Dimension of a set-point of `mode` on `axis` (LANGUAGE.md section 4)."""
+    linear = axis in LINEAR_AXES
+    if mode in ("position", "step"):
+        return LENGTH if linear else ANGLE
+    if mode == "velocity":
+        return LINEAR_VELOCITY if linear else ANGULAR_VELOCITY
+    if mode == "force":
+        return FORCE if linear else TORQUE
+    raise ValueError(mode)
+
+
+def stiffness_dim(axis: str) -> Dim:
+    return LINEAR_STIFFNESS if axis in LINEAR_AXES else ANGULAR_STIFFNESS
+
+
+def si_unit_for(axis: str, mode: str) -> str:
+    return setpoint_dim(axis, mode).si_unit()
+
+
+def example_unit(dim: Dim) -> str:
+    """A unit a person would write for `dim`, for 'write 2 mm' style hints."""
+    for symbol, (factor, d) in UNITS.items():
+        if d == dim and symbol in ("mm", "deg", "s", "Hz", "mm/s", "deg/s", "N", "Nm", "N/m", "Nm/rad", "kg"):
+            return symbol
+    return dim.si_unit()

@@ -1,0 +1,1 @@
+"""The .mpnet grammar, shipped as package data of `amp_dsl.grammars`."""

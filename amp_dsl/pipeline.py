@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import contextlib
+import gc
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Optional
@@ -49,11 +51,23 @@ def read_source(path: Path, display: str) -> tuple[Optional[str], list[Diagnosti
                                  f"(byte 0x{data[error.start]:02x} at line {line}, column {column})")]
 
 
+@contextlib.contextmanager
+def _fewer_collections():
+    """Parsing and checking allocate many small acyclic objects; like mypy, collect less often meanwhile."""
+    old = gc.get_threshold()
+    gc.set_threshold(200_000, 30, 30)
+    try:
+        yield
+    finally:
+        gc.set_threshold(*old)
+
+
 def check_text(text: str, path: str = "<string>", overrides: Optional[dict[str, Override]] = None) -> Checked:
-    source, diagnostics = parse(text, path)
-    if source is None:
-        return Checked(path, text, None, None, diagnostics)
-    model, diagnostics = check(source, path, overrides, _load_used, (_resolved(path),))
+    with _fewer_collections():
+        source, diagnostics = parse(text, path)
+        if source is None:
+            return Checked(path, text, None, None, diagnostics)
+        model, diagnostics = check(source, path, overrides, _load_used, (_resolved(path),))
     return Checked(path, text, source, model, unique_sorted(diagnostics))
 
 

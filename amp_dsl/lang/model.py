@@ -9,15 +9,14 @@ from __future__ import annotations
 
 from typing import Literal, Optional, Union
 
-from pydantic import BaseModel, ConfigDict
-
+from amp_dsl.lang.frozen import Frozen
 from amp_dsl.lang.nodes import Span
 
 Axis = Literal["x", "y", "z", "a", "b", "c"]
 
 
-class Model(BaseModel):
-    model_config = ConfigDict(frozen=True)
+class Model(Frozen):
+    """Base of the checked model."""
 
 
 # ---- expressions ------------------------------------------------------------------
@@ -312,6 +311,3 @@ class Skill(Model):
     states: dict[str, Union[Primitive, CallState]]
     span: Span
 
-
-for _m in (SignalRef, Unary, Arith, Compare, BoolOp, Func, Window, Expression, Skill):
-    _m.model_rebuild()

@@ -2,15 +2,15 @@
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from typing import Literal, Optional, Union
 
-from pydantic import BaseModel, ConfigDict
+from amp_dsl.lang.frozen import Frozen
 
 
-class Span(BaseModel):
+@dataclass(frozen=True, slots=True)
+class Span:
     """A source range; lines and columns are 1-based, `end_column` is exclusive."""
-
-    model_config = ConfigDict(frozen=True)
 
     line: int
     column: int
@@ -21,11 +21,11 @@ class Span(BaseModel):
         """The smallest span holding both `self` and `other`."""
         start = min((self.line, self.column), (other.line, other.column))
         end = max((self.end_line, self.end_column), (other.end_line, other.end_column))
-        return Span(line=start[0], column=start[1], end_line=end[0], end_column=end[1])
+        return Span(start[0], start[1], end[0], end[1])
 
 
-class Node(BaseModel):
-    model_config = ConfigDict(frozen=True)
+class Node(Frozen):
+    """Base of syntax nodes; the parser builds them with `make`."""
 
     span: Span
 
@@ -368,23 +368,15 @@ class Skill(Node):
     items: tuple[SkillItem, ...]
 
 
-class Comment(BaseModel):
-    model_config = ConfigDict(frozen=True)
-
+class Comment(Frozen):
     line: int
     column: int
     text: str
 
 
-class SourceFile(BaseModel):
-    """A parsed file: the skill plus its comments (kept for the formatter)."""
-
-    model_config = ConfigDict(frozen=True)
+class SourceFile(Frozen):
+    """A parsed file: the skill plus, when asked for, its comments (for the formatter)."""
 
     skill: Skill
     comments: tuple[Comment, ...] = ()
 
-
-for _model in list(globals().values()):
-    if isinstance(_model, type) and issubclass(_model, BaseModel) and _model is not BaseModel:
-        _model.model_rebuild()

@@ -7,11 +7,12 @@ import math
 from importlib import resources
 from typing import Optional
 
-from lark import Lark, Token, Transformer, v_args
+from lark import Lark, Token, Transformer
 from lark.exceptions import UnexpectedCharacters, UnexpectedEOF, UnexpectedInput, UnexpectedToken
 
 from amp_dsl.lang import nodes as n
 from amp_dsl.lang.diagnostics import Diagnostic, one_of
+from amp_dsl.lang.lexer import ContextualLexer, scan_comments
 
 GRAMMAR_PACKAGE = "amp_dsl.grammars"
 GRAMMAR_FILE = "mpnet.lark"
@@ -24,25 +25,82 @@ def grammar_text() -> str:
 
 @functools.lru_cache(maxsize=1)
 def _lark() -> Lark:
+    """The parser, built once per process (lark caches the LALR tables on disk).
+
+    The transformer runs inline, so nodes are built while parsing, without
+    an intermediate parse tree.
+    """
     return Lark(
         grammar_text(),
         parser="lalr",
-        propagate_positions=True,
+        keep_all_tokens=True,
         maybe_placeholders=True,
+        lexer=ContextualLexer,
+        transformer=_Build(),
         cache=True,
     )
 
 
 def _span_of_token(tok: Token) -> n.Span:
-    return n.Span(line=tok.line, column=tok.column, end_line=tok.end_line, end_column=tok.end_column)
+    return n.Span(tok.line, tok.column, tok.end_line, tok.end_column)
 
 
-def _span(meta) -> n.Span:
-    return n.Span(line=meta.line, column=meta.column, end_line=meta.end_line, end_column=meta.end_column)
+#: token kinds that carry content; all others are keywords and punctuation
+_CONTENT_TOKENS = frozenset({"NAME", "NUMBER", "STRING", "UNIT", "COMPARE", "ADD", "MUL"})
+#: rules written `!rule` in the grammar, whose keyword token is their content
+_KEYWORD_RULES = frozenset({"expr", "limit_kind", "distribution", "adaptive", "tracking", "tool_action",
+                            "setpoint_kind", "outcome", "reward_event", "fixed"})
+
+
+def _children_span(children) -> Optional[n.Span]:
+    """From the first positioned child to the last (keyword rules yield plain strings)."""
+    first = last = None
+    for child in children:
+        if isinstance(child, Token) or isinstance(child, n.Node):
+            first = child
+            break
+    if first is None:
+        return None
+    for child in reversed(children):
+        if isinstance(child, Token) or isinstance(child, n.Node):
+            last = child
+            break
+    if isinstance(first, Token):
+        line, column = first.line, first.column
+    else:
+        line, column = first.span.line, first.span.column
+    if isinstance(last, Token):
+        return n.Span(line, column, last.end_line, last.end_column)
+    return n.Span(line, column, last.span.end_line, last.span.end_column)
+
+
+def _spanned(name: str, method):
+    """Adapt `method(self, span, children)` to lark's inline callback `f(children)`.
+
+    The parser keeps all tokens, so the span runs from the rule's first
+    keyword to its last token; keywords are then dropped from the children.
+    """
+    keep_keywords = name in _KEYWORD_RULES
+
+    def callback(self, children):
+        span = _children_span(children)
+        if not keep_keywords:
+            children = [c for c in children if not isinstance(c, Token) or c.type in _CONTENT_TOKENS]
+        return method(self, span, children)
+
+    callback.__name__ = name
+    return callback
+
+
+def _spanned_methods(cls):
+    for name, method in list(vars(cls).items()):
+        if callable(method) and not name.startswith("_"):
+            setattr(cls, name, _spanned(name, method))
+    return cls
 
 
 def _ident(tok: Token) -> n.Ident:
-    return n.Ident(span=_span_of_token(tok), name=str(tok))
+    return n.Ident.make(span=_span_of_token(tok), name=str(tok))
 
 
 def _unquote(tok: Token) -> str:
@@ -68,25 +126,82 @@ def _kwargs(items) -> tuple[n.Kwarg, ...]:
     return tuple(k for k in items if isinstance(k, n.Kwarg))
 
 
-@v_args(meta=True)
+_INFIX = {"or": 1, "and": 2, "COMPARE": 4, "ADD": 5, "MUL": 6}
+_NOT_OPERAND, _NEGATE_OPERAND = 3, 7
+
+
+class _Climb:
+    """Precedence climbing over a flat `expr` (operands, prefix and infix operator tokens)."""
+
+    def __init__(self, items: list):
+        self.items = items
+        self.pos = 0
+
+    def _infix(self) -> Optional[int]:
+        if self.pos >= len(self.items):
+            return None
+        tok = self.items[self.pos]
+        if not isinstance(tok, Token):
+            return None
+        return _INFIX.get(tok.type) or _INFIX.get(str(tok))
+
+    def _operand(self) -> n.Expr:
+        item = self.items[self.pos]
+        self.pos += 1
+        if isinstance(item, Token) and str(item) == "not":
+            operand = self.expression(_NOT_OPERAND)
+            return n.Not.make(span=_span_of_token(item).cover(operand.span), operand=operand)
+        if isinstance(item, Token) and str(item) == "-":
+            operand = self.expression(_NEGATE_OPERAND)
+            return n.Negate.make(span=_span_of_token(item).cover(operand.span), operand=operand)
+        return item
+
+    def expression(self, min_level: int) -> n.Expr:
+        left = self._operand()
+        while True:
+            level = self._infix()
+            if level is None or level < min_level:
+                return left
+            if level == _INFIX["COMPARE"]:
+                left = self._comparison(left)
+                continue
+            op = str(self.items[self.pos])
+            self.pos += 1
+            right = self.expression(level + 1)
+            span = left.span.cover(right.span)
+            if level <= _INFIX["and"]:
+                left = n.Logic.make(span=span, op=op, left=left, right=right)
+            else:
+                left = n.Binary.make(span=span, op=op, left=left, right=right)
+
+    def _comparison(self, left: n.Expr) -> n.Expr:
+        operands, ops = [left], []
+        while self._infix() == _INFIX["COMPARE"]:
+            ops.append(str(self.items[self.pos]))
+            self.pos += 1
+            operands.append(self.expression(_INFIX["COMPARE"] + 1))
+        return n.Compare.make(span=left.span.cover(operands[-1].span), operands=tuple(operands), ops=tuple(ops))
+
+
+@_spanned_methods
 class _Build(Transformer):
     """Builds nodes only: no validation, no lookups."""
 
     # ---- expressions
-    def number(self, meta, c):
+    def number(self, span, c):
         num, unit = c[0], (c[1] if len(c) > 1 else None)
         if not math.isfinite(float(num)):
             raise NonFiniteNumber(num)
-        return n.Number(
-            span=_span(meta), text=str(num),
+        return n.Number.make(
+            span=span, text=str(num),
             unit=str(unit) if unit is not None else None,
             unit_span=_span_of_token(unit) if unit is not None else None,
         )
 
-    def name(self, meta, c):
-        return n.Name(span=_span(meta), parts=tuple(str(t) for t in c))
+    def name(self, span, c):
+        return n.Name.make(span=span, parts=tuple(str(t) for t in c))
 
-    def call_expr(self, meta, c):
+    def call_expr(self, span, c):
         fn = c[0]
         args, attrs = [], []
         for item in c[1:]:
@@ -94,156 +209,143 @@ class _Build(Transformer):
                 attrs.append(str(item))
             elif item is not None:
                 args.append(item)
-        return n.Call(span=_span(meta), function=str(fn), function_span=_span_of_token(fn),
+        return n.Call.make(span=span, function=str(fn), function_span=_span_of_token(fn),
                       args=tuple(args), attrs=tuple(attrs))
 
-    def paren(self, meta, c):
+    def paren(self, span, c):
         return c[0]
 
-    def true(self, meta, c):
-        return n.Boolean(span=_span(meta), value=True)
+    def true(self, span, c):
+        return n.Boolean.make(span=span, value=True)
 
-    def false(self, meta, c):
-        return n.Boolean(span=_span(meta), value=False)
+    def false(self, span, c):
+        return n.Boolean.make(span=span, value=False)
 
-    def negate(self, meta, c):
-        return n.Negate(span=_span(meta), operand=c[0])
-
-    def binary(self, meta, c):
-        return n.Binary(span=_span(meta), op=str(c[1]), left=c[0], right=c[2])
-
-    def compare(self, meta, c):
-        return n.Compare(span=_span(meta), operands=tuple(c[0::2]), ops=tuple(str(t) for t in c[1::2]))
-
-    def or_op(self, meta, c):
-        return n.Logic(span=_span(meta), op="or", left=c[0], right=c[1])
-
-    def and_op(self, meta, c):
-        return n.Logic(span=_span(meta), op="and", left=c[0], right=c[1])
-
-    def not_op(self, meta, c):
-        return n.Not(span=_span(meta), operand=c[0])
+    def expr(self, span, c):
+        if len(c) == 1:
+            return c[0]
+        return _Climb(c).expression(0)
 
     # ---- small pieces
-    def kwarg(self, meta, c):
-        return n.Kwarg(span=_span(meta), name=_ident(c[0]), value=c[1])
+    def kwarg(self, span, c):
+        return n.Kwarg.make(span=span, name=_ident(c[0]), value=c[1])
 
-    def triple(self, meta, c):
-        return n.Triple(span=_span(meta), items=tuple(c))
+    def triple(self, span, c):
+        return n.Triple.make(span=span, items=tuple(c))
 
-    def dotted(self, meta, c):
-        return n.Dotted(span=_span(meta), parts=tuple(str(t) for t in c))
+    def dotted(self, span, c):
+        return n.Dotted.make(span=span, parts=tuple(str(t) for t in c))
 
-    def axes(self, meta, c):
+    def axes(self, span, c):
         return tuple(_ident(t) for t in c)
 
-    def target_state(self, meta, c):
-        return n.Target(span=_span(meta), kind="state", name=str(c[0]))
+    def target_state(self, span, c):
+        return n.Target.make(span=span, kind="state", name=str(c[0]))
 
-    def target_success(self, meta, c):
-        return n.Target(span=_span(meta), kind="success")
+    def target_success(self, span, c):
+        return n.Target.make(span=span, kind="success")
 
-    def target_failure(self, meta, c):
+    def target_failure(self, span, c):
         reason = _unquote(c[0]) if c and c[0] is not None else None
-        return n.Target(span=_span(meta), kind="failure", reason=reason)
+        return n.Target.make(span=span, kind="failure", reason=reason)
 
-    def _keyword(self, meta, c):
+    def _keyword(self, span, c):
         return str(c[0])
 
     limit_kind = distribution = adaptive = tracking = tool_action = _keyword
     setpoint_kind = outcome = reward_event = fixed = _keyword
 
     # ---- skill level
-    def start(self, meta, c):
+    def start(self, span, c):
         return c[0]
 
-    def skill(self, meta, c):
+    def skill(self, span, c):
         desc = _unquote(c[1]) if len(c) > 1 and isinstance(c[1], Token) else None
         items = tuple(x for x in c[1:] if not isinstance(x, Token))
-        return n.Skill(span=_span(meta), name=_ident(c[0]), description=desc, items=items)
+        return n.Skill.make(span=span, name=_ident(c[0]), description=desc, items=items)
 
-    def world_builtin(self, meta, c):
-        return n.WorldBuiltin(span=_span(meta), name=_ident(c[0]), args=_kwargs(c[1:]),
+    def world_builtin(self, span, c):
+        return n.WorldBuiltin.make(span=span, name=_ident(c[0]), args=_kwargs(c[1:]),
                               has_parens=len(c) > 1)
 
-    def world_file(self, meta, c):
-        return n.WorldFile(span=_span(meta), path=_unquote(c[0]), path_span=_span_of_token(c[0]))
+    def world_file(self, span, c):
+        return n.WorldFile.make(span=span, path=_unquote(c[0]), path_span=_span_of_token(c[0]))
 
-    def param(self, meta, c):
-        return n.Param(span=_span(meta), name=_ident(c[0]), value=c[1])
+    def param(self, span, c):
+        return n.Param.make(span=span, name=_ident(c[0]), value=c[1])
 
-    def signal(self, meta, c):
-        return n.Signal(span=_span(meta), name=_ident(c[0]), value=c[1])
+    def signal(self, span, c):
+        return n.Signal.make(span=span, name=_ident(c[0]), value=c[1])
 
-    def start_decl(self, meta, c):
-        return n.StartDecl(span=_span(meta), name=_ident(c[0]))
+    def start_decl(self, span, c):
+        return n.StartDecl.make(span=span, name=_ident(c[0]))
 
-    def _ref(self, kind, meta, c):
+    def _ref(self, kind, span, c):
         site = _ident(c[1]) if len(c) > 1 and c[1] is not None else None
-        return n.FrameRef(span=_span(meta), kind=kind, name=_ident(c[0]), site=site)
+        return n.FrameRef.make(span=span, kind=kind, name=_ident(c[0]), site=site)
 
-    def ref_frame(self, meta, c):
-        return self._ref("frame", meta, c)
+    def ref_frame(self, span, c):
+        return self._ref("frame", span, c)
 
-    def ref_object(self, meta, c):
-        return self._ref("object", meta, c)
+    def ref_object(self, span, c):
+        return self._ref("object", span, c)
 
-    def ref_truth(self, meta, c):
-        return self._ref("truth", meta, c)
+    def ref_truth(self, span, c):
+        return self._ref("truth", span, c)
 
-    def frame_offset(self, meta, c):
+    def frame_offset(self, span, c):
         return ("offset", c[0])
 
-    def frame_rotate(self, meta, c):
+    def frame_rotate(self, span, c):
         return ("rotate", c[0])
 
-    def frame_decl(self, meta, c):
+    def frame_decl(self, span, c):
         extra = dict(x for x in c[2:] if isinstance(x, tuple))
-        return n.FrameDecl(span=_span(meta), name=_ident(c[0]), ref=c[1],
+        return n.FrameDecl.make(span=span, name=_ident(c[0]), ref=c[1],
                            offset=extra.get("offset"), rotate=extra.get("rotate"))
 
-    def traj_relative(self, meta, c):
-        return n.TrajOption(span=_span(meta), kind="relative", frame=_ident(c[0]))
+    def traj_relative(self, span, c):
+        return n.TrajOption.make(span=span, kind="relative", frame=_ident(c[0]))
 
-    def traj_via_auto(self, meta, c):
-        return n.TrajOption(span=_span(meta), kind="via_auto")
+    def traj_via_auto(self, span, c):
+        return n.TrajOption.make(span=span, kind="via_auto")
 
-    def traj_via_at(self, meta, c):
-        return n.TrajOption(span=_span(meta), kind="via_at", values=tuple(c))
+    def traj_via_at(self, span, c):
+        return n.TrajOption.make(span=span, kind="via_at", values=tuple(c))
 
-    def traj_kernels(self, meta, c):
-        return n.TrajOption(span=_span(meta), kind="kernels", values=(c[0],))
+    def traj_kernels(self, span, c):
+        return n.TrajOption.make(span=span, kind="kernels", values=(c[0],))
 
-    def trajectory(self, meta, c):
-        return n.Trajectory(span=_span(meta), name=_ident(c[0]), path=_unquote(c[1]),
+    def trajectory(self, span, c):
+        return n.Trajectory.make(span=span, name=_ident(c[0]), path=_unquote(c[1]),
                             path_span=_span_of_token(c[1]), options=tuple(c[2:]))
 
-    def use(self, meta, c):
-        return n.Use(span=_span(meta), name=_ident(c[0]), path=_unquote(c[1]),
+    def use(self, span, c):
+        return n.Use.make(span=span, name=_ident(c[0]), path=_unquote(c[1]),
                      path_span=_span_of_token(c[1]), args=_kwargs(c[2:]), has_with=len(c) > 2)
 
-    def limit_value(self, meta, c):
-        return n.Limit(span=_span(meta), kind=c[0], value=c[1])
+    def limit_value(self, span, c):
+        return n.Limit.make(span=span, kind=c[0], value=c[1])
 
-    def limit_workspace(self, meta, c):
-        return n.WorkspaceLimit(span=_span(meta), low=c[0], high=c[1])
+    def limit_workspace(self, span, c):
+        return n.WorkspaceLimit.make(span=span, low=c[0], high=c[1])
 
-    def limits(self, meta, c):
-        return n.Limits(span=_span(meta), entries=tuple(c))
+    def limits(self, span, c):
+        return n.Limits.make(span=span, entries=tuple(c))
 
-    def random_entry(self, meta, c):
+    def random_entry(self, span, c):
         args = tuple(x for x in c[2:] if x is not None)
-        return n.RandomEntry(span=_span(meta), target=c[0], distribution=c[1], args=args)
+        return n.RandomEntry.make(span=span, target=c[0], distribution=c[1], args=args)
 
-    def randomize(self, meta, c):
-        return n.Randomize(span=_span(meta), entries=tuple(c))
+    def randomize(self, span, c):
+        return n.Randomize.make(span=span, entries=tuple(c))
 
-    def defaults(self, meta, c):
-        return n.Defaults(span=_span(meta), items=tuple(c))
+    def defaults(self, span, c):
+        return n.Defaults.make(span=span, items=tuple(c))
 
     def _verify(kind):
-        def build(self, meta, c):
-            return n.VerifyItem(span=_span(meta), kind=kind, value=c[0])
+        def build(self, span, c):
+            return n.VerifyItem.make(span=span, kind=kind, value=c[0])
         return build
 
     verify_runs = _verify("runs")
@@ -251,126 +353,126 @@ class _Build(Transformer):
     verify_duration = _verify("duration")
     verify_peak_force = _verify("peak_force")
 
-    def verify(self, meta, c):
-        return n.Verify(span=_span(meta), items=tuple(c))
+    def verify(self, span, c):
+        return n.Verify.make(span=span, items=tuple(c))
 
     # ---- primitives
-    def primitive(self, meta, c):
+    def primitive(self, span, c):
         adaptive = c[0] == "adaptive" and not isinstance(c[0], Token)
         name = c[1] if adaptive else c[0]
         rest = c[2:] if adaptive else c[1:]
         desc = None
         if rest and isinstance(rest[0], Token) and rest[0].type == "STRING":
             desc, rest = _unquote(rest[0]), rest[1:]
-        return n.Primitive(span=_span(meta), name=_ident(name), adaptive=adaptive,
+        return n.Primitive.make(span=span, name=_ident(name), adaptive=adaptive,
                            description=desc, items=tuple(rest))
 
-    def frame_use(self, meta, c):
-        return n.FrameUse(span=_span(meta), name=_ident(c[0]), tracking=c[1] if len(c) > 1 else None)
+    def frame_use(self, span, c):
+        return n.FrameUse.make(span=span, name=_ident(c[0]), tracking=c[1] if len(c) > 1 else None)
 
-    def axis_line(self, meta, c):
-        return n.AxisLine(span=_span(meta), axes=c[0], setpoint=c[1])
+    def axis_line(self, span, c):
+        return n.AxisLine.make(span=span, axes=c[0], setpoint=c[1])
 
-    def stiffness_line(self, meta, c):
-        return n.StiffnessLine(span=_span(meta), axes=c[0], value=c[1])
+    def stiffness_line(self, span, c):
+        return n.StiffnessLine.make(span=span, axes=c[0], value=c[1])
 
-    def tool_line(self, meta, c):
-        return n.ToolLine(span=_span(meta), action=c[0])
+    def tool_line(self, span, c):
+        return n.ToolLine.make(span=span, action=c[0])
 
-    def until_line(self, meta, c):
-        return n.Transition(span=_span(meta), kind="until", condition=c[0], target=c[1])
+    def until_line(self, span, c):
+        return n.Transition.make(span=span, kind="until", condition=c[0], target=c[1])
 
-    def timeout_line(self, meta, c):
-        return n.Transition(span=_span(meta), kind="timeout", condition=c[0], target=c[1])
+    def timeout_line(self, span, c):
+        return n.Transition.make(span=span, kind="timeout", condition=c[0], target=c[1])
 
-    def range(self, meta, c):
+    def range(self, span, c):
         unit = c[2] if len(c) > 2 else None
-        return n.Range(span=_span(meta), low=c[0], high=c[1],
+        return n.Range.make(span=span, low=c[0], high=c[1],
                        unit=str(unit) if unit is not None else None,
                        unit_span=_span_of_token(unit) if unit is not None else None)
 
     def _traj(self, a, b):
-        return n.Dotted(span=_span_of_token(a).cover(_span_of_token(b)), parts=(str(a), str(b)))
+        return n.Dotted.make(span=_span_of_token(a).cover(_span_of_token(b)), parts=(str(a), str(b)))
 
-    def fixed_setpoint(self, meta, c):
-        return n.Setpoint(span=_span(meta), kind="fixed", mode=c[0], value=c[1])
+    def fixed_setpoint(self, span, c):
+        return n.Setpoint.make(span=span, kind="fixed", mode=c[0], value=c[1])
 
-    def follow_setpoint(self, meta, c):
-        return n.Setpoint(span=_span(meta), kind="follow", trajectory=self._traj(c[0], c[1]))
+    def follow_setpoint(self, span, c):
+        return n.Setpoint.make(span=span, kind="follow", trajectory=self._traj(c[0], c[1]))
 
-    def learned_setpoint(self, meta, c):
-        return n.Setpoint(span=_span(meta), kind="learned", mode=c[0], range=c[1])
+    def learned_setpoint(self, span, c):
+        return n.Setpoint.make(span=span, kind="learned", mode=c[0], range=c[1])
 
-    def step_setpoint(self, meta, c):
-        return n.Setpoint(span=_span(meta), kind="step", range=c[0])
+    def step_setpoint(self, span, c):
+        return n.Setpoint.make(span=span, kind="step", range=c[0])
 
-    def residual_setpoint(self, meta, c):
-        return n.Setpoint(span=_span(meta), kind="residual", mode=c[0], value=c[1],
+    def residual_setpoint(self, span, c):
+        return n.Setpoint.make(span=span, kind="residual", mode=c[0], value=c[1],
                           residual_mode=c[2], range=c[3])
 
-    def residual_follow_setpoint(self, meta, c):
-        return n.Setpoint(span=_span(meta), kind="residual_follow",
+    def residual_follow_setpoint(self, span, c):
+        return n.Setpoint.make(span=span, kind="residual_follow",
                           trajectory=self._traj(c[0], c[1]), residual_mode=c[2], range=c[3])
 
-    def call_branch(self, meta, c):
-        return n.CallBranch(span=_span(meta), outcome=c[0], target=c[1])
+    def call_branch(self, span, c):
+        return n.CallBranch.make(span=span, outcome=c[0], target=c[1])
 
-    def call(self, meta, c):
-        return n.CallState(span=_span(meta), name=_ident(c[0]), branches=tuple(c[1:]))
+    def call(self, span, c):
+        return n.CallState.make(span=span, name=_ident(c[0]), branches=tuple(c[1:]))
 
     # ---- learn
-    def learn(self, meta, c):
-        return n.Learn(span=_span(meta), items=tuple(c))
+    def learn(self, span, c):
+        return n.Learn.make(span=span, items=tuple(c))
 
-    def learn_algorithm(self, meta, c):
-        return n.LearnAlgorithm(span=_span(meta), name=_ident(c[0]))
+    def learn_algorithm(self, span, c):
+        return n.LearnAlgorithm.make(span=span, name=_ident(c[0]))
 
-    def learn_observe(self, meta, c):
-        return n.LearnObserve(span=_span(meta), values=tuple(c))
+    def learn_observe(self, span, c):
+        return n.LearnObserve.make(span=span, values=tuple(c))
 
-    def learn_reward(self, meta, c):
-        return n.LearnReward(span=_span(meta), value=c[0])
+    def learn_reward(self, span, c):
+        return n.LearnReward.make(span=span, value=c[0])
 
-    def learn_reward_on(self, meta, c):
-        return n.LearnReward(span=_span(meta), event=c[0], value=c[1])
+    def learn_reward_on(self, span, c):
+        return n.LearnReward.make(span=span, event=c[0], value=c[1])
 
     def _learn_value(key):
-        def build(self, meta, c):
-            return n.LearnValue(span=_span(meta), key=key, value=c[0])
+        def build(self, span, c):
+            return n.LearnValue.make(span=span, key=key, value=c[0])
         return build
 
     learn_rate = _learn_value("rate")
     learn_episodes = _learn_value("episodes")
     learn_success = _learn_value("success")
 
-    def learn_horizon(self, meta, c):
-        return n.LearnHorizon(span=_span(meta), value=c[0], fixed=len(c) > 1 and c[1] is not None)
+    def learn_horizon(self, span, c):
+        return n.LearnHorizon.make(span=span, value=c[0], fixed=len(c) > 1 and c[1] is not None)
 
-    def learn_noise_gaussian(self, meta, c):
-        std = n.Kwarg(span=c[0].span, name=n.Ident(span=c[0].span, name="std"), value=c[0])
-        return n.LearnNoise(span=_span(meta), kind="gaussian", args=(std,))
+    def learn_noise_gaussian(self, span, c):
+        std = n.Kwarg.make(span=c[0].span, name=n.Ident.make(span=c[0].span, name="std"), value=c[0])
+        return n.LearnNoise.make(span=span, kind="gaussian", args=(std,))
 
-    def learn_noise_ou(self, meta, c):
-        return n.LearnNoise(span=_span(meta), kind="ornstein_uhlenbeck", args=tuple(c))
+    def learn_noise_ou(self, span, c):
+        return n.LearnNoise.make(span=span, kind="ornstein_uhlenbeck", args=tuple(c))
 
-    def learn_curriculum(self, meta, c):
-        return n.LearnCurriculum(span=_span(meta), target=c[0], start=c[1], stop=c[2],
+    def learn_curriculum(self, span, c):
+        return n.LearnCurriculum.make(span=span, target=c[0], start=c[1], stop=c[2],
                                  step=c[3], raise_at=c[4], lower_at=c[5])
 
-    def hyper_entry(self, meta, c):
-        return n.HyperEntry(span=_span(meta), name=_ident(c[0]), value=c[1])
+    def hyper_entry(self, span, c):
+        return n.HyperEntry.make(span=span, name=_ident(c[0]), value=c[1])
 
-    def hyper_list(self, meta, c):
-        return n.HyperList(span=_span(meta), items=tuple(x for x in c if x is not None))
+    def hyper_list(self, span, c):
+        return n.HyperList.make(span=span, items=tuple(x for x in c if x is not None))
 
-    def hyper_string(self, meta, c):
-        return n.HyperString(span=_span(meta), value=_unquote(c[0]))
+    def hyper_string(self, span, c):
+        return n.HyperString.make(span=span, value=_unquote(c[0]))
 
-    def learn_hyper(self, meta, c):
-        return n.LearnHyper(span=_span(meta), entries=tuple(x for x in c if x is not None))
+    def learn_hyper(self, span, c):
+        return n.LearnHyper.make(span=span, entries=tuple(x for x in c if x is not None))
 
-    def learn_policy(self, meta, c):
-        return n.LearnPolicy(span=_span(meta), path=_unquote(c[0]))
+    def learn_policy(self, span, c):
+        return n.LearnPolicy.make(span=span, path=_unquote(c[0]))
 
 
 _TOKEN_WORDS = {
@@ -394,15 +496,16 @@ def _describe_terminal(name: str) -> str:
 
 
 def _expected(names) -> str:
-    words = sorted({_describe_terminal(t) for t in names})
-    if len(words) > 12:
-        words = words[:12] + ["..."]
+    """The terminals a parser state accepts, in words (rule names are left out)."""
+    words = sorted({_describe_terminal(t) for t in names if t.isupper() or t == "$END"})
+    if len(words) > 14:
+        return ", ".join(words[:14]) + " or another"
     return one_of(words, quote=False)
 
 
 def _token_text(tok: Token) -> str:
     if tok.type == "$END":
-        return "the end of the file"
+        return "end of file"
     return f"`{tok}`"
 
 
@@ -433,36 +536,27 @@ def _syntax_diagnostic(path: str, error: UnexpectedInput, text: str) -> Diagnost
     return Diagnostic(path, span, "E001", message)
 
 
-def parse(text: str, path: str = "<string>") -> tuple[Optional[n.SourceFile], list[Diagnostic]]:
-    """Parse skill text; on a syntax error return no tree and one E001."""
-    comments: list[n.Comment] = []
+def parse(text: str, path: str = "<string>", comments: bool = False) -> tuple[Optional[n.SourceFile], list[Diagnostic]]:
+    """Parse skill text; on a syntax error return no tree and one E001.
+
+    `comments=True` also collects the comments (the formatter needs them; checking does not).
+    """
     if not text.strip():
         span = n.Span(line=1, column=1, end_line=1, end_column=1)
         return None, [Diagnostic(path, span, "E001", "the file is empty; a skill file starts with `skill NAME {`")]
     try:
-        tree = _lark().parse(text)
+        skill = _lark().parse(text)
     except UnexpectedInput as error:
         return None, [_syntax_diagnostic(path, error, text)]
-    try:
-        skill = _Build().transform(tree)
-    except Exception as error:  # lark wraps transformer errors in VisitError
-        inner = getattr(error, "orig_exc", error)
-        if isinstance(inner, NonFiniteNumber):
-            tok = inner.token
-            return None, [Diagnostic(path, _span_of_token(tok), "E001",
-                                     f"number `{tok}` is too large to represent")]
-        raise
-    comments = _comments(text)
-    return n.SourceFile(skill=skill, comments=tuple(comments)), []
+    except NonFiniteNumber as error:
+        tok = error.token
+        return None, [Diagnostic(path, _span_of_token(tok), "E001", f"number `{tok}` is too large to represent")]
+    found = tuple(_comments(text)) if comments else ()
+    return n.SourceFile.make(skill=skill, comments=found), []
 
 
 def _comments(text: str) -> list[n.Comment]:
-    """Comments with their positions, found with the grammar's own lexer."""
-    out = []
-    for tok in _lark().lex(text, dont_ignore=True):
-        if tok.type == "COMMENT":
-            out.append(n.Comment(line=tok.line, column=tok.column, text=str(tok)))
-    return out
+    return [n.Comment.make(line=line, column=col, text=value) for line, col, value in scan_comments(text)]
 
 
 def parse_expression(text: str) -> Optional[n.Expr]:

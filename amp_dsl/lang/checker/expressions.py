@@ -24,7 +24,7 @@ _WINDOWED = ("mean", "max_over", "min_over", "change", "lowpass", "holds_for")
 FUNCTIONS = _POINTWISE + _WINDOWED + tuple(_SENSORS)
 
 
-@dataclass
+@dataclass(slots=True)
 class Info:
     """What the checker knows of one expression."""
 
@@ -76,6 +76,20 @@ class ExpressionChecker:
     def __init__(self, reporter: Reporter, scope: Scope):
         self.r = reporter
         self.scope = scope
+        self._texts: dict[int, str] = {}
+        self._dispatch = {
+            n.Number: self._number, n.Name: self._name, n.Boolean: self._boolean, n.Negate: self._negate,
+            n.Binary: self._binary, n.Compare: self._compare, n.Logic: self._logic, n.Not: self._not,
+            n.Call: self._call,
+        }
+
+    def text(self, node: n.Expr) -> str:
+        """Canonical text of a node, printed once."""
+        key = id(node)
+        text = self._texts.get(key)
+        if text is None:
+            text = self._texts[key] = expression_text(node)
+        return text
 
     # ---- public helpers ----------------------------------------------------
 
@@ -84,7 +98,7 @@ class ExpressionChecker:
 
     def checked(self, node: n.Expr, info: Info) -> m.Expression:
         unit = "bool" if info.type == BOOL else info.dim.si_unit()
-        return m.Expression(expr=info.node or m.Const(value=0.0), text=expression_text(node),
+        return m.Expression.make(expr=info.node or m.Const.make(value=0.0), text=self.text(node),
                             unit=unit, span=node.span)
 
     def expect_dim(self, node: n.Expr, info: Info, dim: Dim, code: str, what: str) -> bool:
@@ -129,25 +143,24 @@ class ExpressionChecker:
     # ---- nodes ---------------------------------------------------------------
 
     def _expr(self, node: n.Expr, ctx: Context) -> Info:
-        method = getattr(self, "_" + type(node).__name__.lower())
-        return method(node, ctx)
+        return self._dispatch[type(node)](node, ctx)
 
     def _number(self, node: n.Number, ctx: Context) -> Info:
         value = float(node.text)
         if node.unit is None:
-            return Info(NUM, m.Const(value=value), DIMENSIONLESS, bare=True, const=value)
+            return Info(NUM, m.Const.make(value=value), DIMENSIONLESS, bare=True, const=value)
         factor, dim = UNITS[node.unit]
-        return Info(NUM, m.Const(value=value * factor), dim, const=value * factor)
+        return Info(NUM, m.Const.make(value=value * factor), dim, const=value * factor)
 
     def _boolean(self, node: n.Boolean, ctx: Context) -> Info:
-        return Info(BOOL, m.Const(value=node.value), const=node.value)
+        return Info(BOOL, m.Const.make(value=node.value), const=node.value)
 
     def _negate(self, node: n.Negate, ctx: Context) -> Info:
         inner = self._expr(node.operand, ctx)
         if inner.type == ERROR or not self.expect_num(node.operand, inner, "the operand of `-`"):
             return ERR
         const = -inner.const if inner.const is not None else None
-        out = _derive(inner, m.Unary(op="-", operand=inner.node), inner.dim, const, inner)
+        out = _derive(inner, m.Unary.make(op="-", operand=inner.node), inner.dim, const, inner)
         out.bare = inner.bare
         return out
 
@@ -156,7 +169,7 @@ class ExpressionChecker:
         if inner.type == ERROR or not self.expect_bool(node.operand, inner, "the operand of `not`"):
             return ERR
         const = (not inner.const) if inner.const is not None else None
-        out = _derive(inner, m.Unary(op="not", operand=inner.node), DIMENSIONLESS, const, inner)
+        out = _derive(inner, m.Unary.make(op="not", operand=inner.node), DIMENSIONLESS, const, inner)
         out.type = BOOL
         return out
 
@@ -169,7 +182,7 @@ class ExpressionChecker:
         const = None
         if left.const is not None and right.const is not None:
             const = (left.const and right.const) if node.op == "and" else (left.const or right.const)
-        out = _derive(left, m.BoolOp(op=node.op, left=left.node, right=right.node), DIMENSIONLESS, const, left, right)
+        out = _derive(left, m.BoolOp.make(op=node.op, left=left.node, right=right.node), DIMENSIONLESS, const, left, right)
         out.type = BOOL
         return out
 
@@ -181,7 +194,7 @@ class ExpressionChecker:
         ok = self.expect_num(node.right, right, f"each side of `{node.op}`") and ok
         if not ok:
             return ERR
-        arith = m.Arith(op=node.op, left=left.node, right=right.node)
+        arith = m.Arith.make(op=node.op, left=left.node, right=right.node)
         if node.op in "+-":
             dim = self._same_dim(node, node.left, left, node.right, right, f"`{node.op}`")
             if dim is None:
@@ -239,7 +252,7 @@ class ExpressionChecker:
         const = None
         if all(i.const is not None for i in infos):
             const = all(_compare(op, a.const, b.const) for op, a, b in zip(node.ops, infos, infos[1:]))
-        out = _derive(infos[0], m.Compare(ops=node.ops, operands=tuple(i.node for i in infos)),
+        out = _derive(infos[0], m.Compare.make(ops=node.ops, operands=tuple(i.node for i in infos)),
                       DIMENSIONLESS, const, *infos)
         out.type = BOOL
         return out
@@ -254,14 +267,14 @@ class ExpressionChecker:
         if head in _SENSORS and len(parts) == 2 and head not in self.scope.frames:
             return self._sensor(node, head, parts[1], None, ctx)
         if head == "net" and parts[1:] == ("time",):
-            return Info(NUM, m.Clock(which="net_time"), TIME, reads_signals=True)
+            return Info(NUM, m.Clock.make(which="net_time"), TIME, reads_signals=True)
         if head == "tool" and len(parts) == 2:
             if parts[1] in ("done", "closed"):
-                return Info(BOOL, m.ToolState(which=parts[1]), reads_signals=True)
+                return Info(BOOL, m.ToolState.make(which=parts[1]), reads_signals=True)
             return self._unknown(node, f"`tool` has `tool.done` and `tool.closed`, not `{node.dotted}`")
         if head == "action" and len(parts) == 2:
             if parts[1] in ctx.learned_axes:
-                return Info(NUM, m.Action(axis=parts[1]), reads_signals=True)
+                return Info(NUM, m.Action.make(axis=parts[1]), reads_signals=True)
             if not ctx.in_adaptive:
                 return self._unknown(node, f"`{node.dotted}` exists only inside an adaptive primitive")
             return self._unknown(node, f"`{node.dotted}`: axis `{parts[1]}` is not learned here; learned axes: "
@@ -271,7 +284,7 @@ class ExpressionChecker:
         if head in self.scope.frames or head in BUILTIN_FRAMES:
             if len(parts) == 2 and parts[1] in AXES:
                 self._use_frame(node, head, ctx)
-                return Info(NUM, m.FrameCoord(frame=head, axis=parts[1]),
+                return Info(NUM, m.FrameCoord.make(frame=head, axis=parts[1]),
                             ANGLE if parts[1] in ANGULAR_AXES else UNITS["m"][1], reads_signals=True,
                             privileged=self.scope.frames.get(head, False))
             return self._unknown(node, f"`{node.dotted}`: a frame has coordinates {', '.join(AXES)}")
@@ -281,11 +294,11 @@ class ExpressionChecker:
 
     def _simple_name(self, node: n.Name, name: str, ctx: Context) -> Info:
         if name == "time":
-            return Info(NUM, m.Clock(which="time"), TIME, reads_time=True)
+            return Info(NUM, m.Clock.make(which="time"), TIME, reads_time=True)
         if name == "steps":
-            return Info(NUM, m.Clock(which="steps"), DIMENSIONLESS, reads_signals=True)
+            return Info(NUM, m.Clock.make(which="steps"), DIMENSIONLESS, reads_signals=True)
         if name == "pi":
-            return Info(NUM, m.Const(value=math.pi), DIMENSIONLESS, const=math.pi)
+            return Info(NUM, m.Const.make(value=math.pi), DIMENSIONLESS, const=math.pi)
         if name in self.scope.params:
             self.scope.used.add(name)
             p = self.scope.params[name]
@@ -298,7 +311,7 @@ class ExpressionChecker:
             if info.privileged and not ctx.privileged_ok:
                 self.r.report("W106", node.span, f"signal `{name}` reads a `truth` frame (ground truth a real cell "
                               "does not have); use it only in `reward` or `success`")
-            out = Info(info.type, m.SignalRef(name=name, expr=info.node), info.dim, const=None,
+            out = Info(info.type, m.SignalRef.make(name=name, expr=info.node), info.dim, const=None,
                        reads_signals=info.reads_signals, reads_time=info.reads_time, privileged=info.privileged)
             if not info.reads_signals and not info.reads_time:
                 out.const = info.const
@@ -330,7 +343,7 @@ class ExpressionChecker:
         else:
             dim = UNITS["m/s"][1] if axis in LINEAR_AXES else UNITS["rad/s"][1]
         privileged = self.scope.frames.get(frame, False) if frame else False
-        return Info(NUM, m.Sensor(quantity=quantity, axis=axis, frame=frame), dim,
+        return Info(NUM, m.Sensor.make(quantity=quantity, axis=axis, frame=frame), dim,
                     reads_signals=True, privileged=privileged)
 
     def _trajectory(self, node: n.Name, ctx: Context) -> Info:
@@ -340,8 +353,8 @@ class ExpressionChecker:
             return self._unknown(node, f"`{node.dotted}`: a trajectory offers `{parts[0]}.transfer.phase`, "
                                  f"`{parts[0]}.transfer.done`, `{parts[0]}.assembly.phase` and `{parts[0]}.assembly.done`")
         if parts[2] == "done":
-            return Info(BOOL, m.TrajState(trajectory=parts[0], segment=parts[1], which="done"), reads_signals=True)
-        return Info(NUM, m.TrajState(trajectory=parts[0], segment=parts[1], which="phase"), reads_signals=True)
+            return Info(BOOL, m.TrajState.make(trajectory=parts[0], segment=parts[1], which="done"), reads_signals=True)
+        return Info(NUM, m.TrajState.make(trajectory=parts[0], segment=parts[1], which="phase"), reads_signals=True)
 
     def _use_frame(self, node, frame: str, ctx: Context) -> None:
         self.scope.used.add(frame)
@@ -405,7 +418,7 @@ class ExpressionChecker:
         const = None
         if all(a.const is not None for a in args):
             const = _fold(fn, [float(a.const) for a in args])
-        out = _derive(first, m.Func(name=fn, args=tuple(a.node for a in args)), dim, const, *args)
+        out = _derive(first, m.Func.make(name=fn, args=tuple(a.node for a in args)), dim, const, *args)
         out.bare = all(a.bare for a in args) and dim.is_dimensionless
         return out
 
@@ -430,7 +443,7 @@ class ExpressionChecker:
         if window.const is None or float(window.const) <= 0:
             self.r.report("E032", node.args[1].span, f"the second argument of `{fn}` must be a positive constant")
             return ERR
-        out = _derive(arg, m.Window(name=fn, arg=arg.node, param=float(window.const)), arg.dim, None, arg)
+        out = _derive(arg, m.Window.make(name=fn, arg=arg.node, param=float(window.const)), arg.dim, None, arg)
         out.type = BOOL if fn == "holds_for" else NUM
         out.reads_signals = True
         return out
@@ -452,12 +465,12 @@ class ExpressionChecker:
 
 
 def _derive(base: Info, node: m.Expr, dim: Dim, const, *parts: Info) -> Info:
-    return Info(
-        base.type, node, dim, bare=False, const=const,
-        reads_signals=any(p.reads_signals for p in parts),
-        reads_time=any(p.reads_time for p in parts),
-        privileged=any(p.privileged for p in parts),
-    )
+    signals = time = privileged = False
+    for p in parts:
+        signals = signals or p.reads_signals
+        time = time or p.reads_time
+        privileged = privileged or p.privileged
+    return Info(base.type, node, dim, False, const, signals, time, privileged)
 
 
 def _compare(op: str, a, b) -> bool:

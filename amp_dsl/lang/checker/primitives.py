@@ -350,7 +350,7 @@ def check_transitions(ck: "SkillChecker", prim: n.Primitive, items: list[n.Trans
             if good and info.const is not None and float(info.const) <= 0:
                 ck.r.report("E023", item.condition.span, "a timeout must be positive")
                 good = False
-            text = "time >= " + expression_text(item.condition)
+            text = "time >= " + ck.expr.text(item.condition)
             expr = m.Expression(expr=m.Compare(ops=(">=",), operands=(m.Clock(which="time"), info.node))
                                 if good else m.Const(value=False), text=text, unit="bool", span=item.condition.span)
         else:

@@ -81,7 +81,7 @@ class SkillChecker:
         self.state_names = {i.name.name for i in self.skill.items if isinstance(i, (n.Primitive, n.CallState))}
 
     def transitions_text(self, t: n.Transition) -> str:
-        text = expression_text(t.condition)
+        text = self.expr.text(t.condition)
         return f"time >= {text}" if t.kind == "timeout" else text
 
     def run(self) -> tuple[Optional[m.Skill], list[Diagnostic]]:

@@ -1,0 +1,297 @@
+"""`amp-run fmt`: canonical layout of a parsed skill, comments and blank lines kept."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Optional
+
+from amp_dsl.lang import nodes as n
+from amp_dsl.lang.printer import expression as ex
+
+INDENT = "    "
+MAX_WIDTH = 88
+
+
+def _string(value: str) -> str:
+    return '"' + value.replace("\\", "\\\\").replace('"', '\\"') + '"'
+
+
+@dataclass
+class Unit:
+    """Printed lines standing for source lines `start`..`end`; a block has children and a closing line."""
+
+    start: int
+    end: int
+    lines: list[str]
+    children: Optional[list["Unit"]] = None
+    close: str = "}"
+
+
+def _leaf(node: n.Node, *lines: str) -> Unit:
+    return Unit(node.span.line, node.span.end_line, list(lines))
+
+
+def _block(node: n.Node, header: str, children: list[Unit]) -> Unit:
+    return Unit(node.span.line, node.span.end_line, [header + " {"], children)
+
+
+def _kwargs(args) -> str:
+    return ", ".join(f"{k.name.name} = {ex(k.value)}" for k in args)
+
+
+def _triple(t: n.Triple) -> str:
+    return "(" + ", ".join(ex(i) for i in t.items) + ")"
+
+
+def _target(t: n.Target) -> str:
+    if t.kind == "state":
+        return t.name
+    if t.kind == "failure" and t.reason is not None:
+        return f"failure {_string(t.reason)}"
+    return t.kind
+
+
+def _range(r: n.Range) -> str:
+    return f"[{ex(r.low)}, {ex(r.high)}]" + (f" {r.unit}" if r.unit else "")
+
+
+def _setpoint(s: n.Setpoint) -> str:
+    if s.kind == "fixed":
+        return f"{s.mode} {ex(s.value)}"
+    if s.kind == "follow":
+        return f"follow {s.trajectory.dotted}"
+    if s.kind == "learned":
+        return f"{s.mode} in {_range(s.range)}"
+    if s.kind == "step":
+        return f"step in {_range(s.range)}"
+    base = f"{s.mode} {ex(s.value)}" if s.kind == "residual" else f"follow {s.trajectory.dotted}"
+    return f"{base} with residual {s.residual_mode} in {_range(s.range)}"
+
+
+def _axes(axes) -> str:
+    return ", ".join(a.name for a in axes)
+
+
+def _wrapped(head: str, parts: list[str], indent: str, sep: str = ", ") -> list[str]:
+    """`head` + parts on one line, or continued under an 8-space hanging indent."""
+    one = head + sep.join(parts)
+    if len(indent) + len(one) <= MAX_WIDTH:
+        return [one]
+    lines, current = [], head
+    for i, part in enumerate(parts):
+        piece = part + (sep.rstrip() if i < len(parts) - 1 else "")
+        if current.strip() and len(indent) + len(current) + len(piece) > MAX_WIDTH and current != head:
+            lines.append(current.rstrip())
+            current = INDENT * 2 + piece + " "
+        else:
+            current += piece + " "
+    lines.append(current.rstrip())
+    return lines
+
+
+def _learn_item(item, indent: str) -> Unit:
+    if isinstance(item, n.LearnAlgorithm):
+        return _leaf(item, f"algorithm {item.name.name}")
+    if isinstance(item, n.LearnObserve):
+        return _leaf(item, *_wrapped("observe ", [ex(v) for v in item.values], indent))
+    if isinstance(item, n.LearnReward):
+        head = "reward " if item.event is None else f"reward on {item.event} "
+        return _leaf(item, head + ex(item.value))
+    if isinstance(item, n.LearnValue):
+        return _leaf(item, f"{item.key} {ex(item.value)}")
+    if isinstance(item, n.LearnHorizon):
+        return _leaf(item, f"horizon {ex(item.value)}" + (" fixed" if item.fixed else ""))
+    if isinstance(item, n.LearnNoise):
+        if item.kind == "gaussian":
+            return _leaf(item, f"noise gaussian({ex(item.args[0].value)})")
+        return _leaf(item, f"noise ornstein_uhlenbeck({_kwargs(item.args)})")
+    if isinstance(item, n.LearnCurriculum):
+        head = (f"curriculum {item.target.dotted} from {ex(item.start)} to {ex(item.stop)} "
+                f"step {ex(item.step)}")
+        tail = f"raise when success >= {ex(item.raise_at)} lower when success <= {ex(item.lower_at)}"
+        if len(indent) + len(head) + 1 + len(tail) <= MAX_WIDTH:
+            return _leaf(item, head + " " + tail)
+        return _leaf(item, head, INDENT + tail)
+    if isinstance(item, n.LearnHyper):
+        entries = []
+        for e in item.entries:
+            v = e.value
+            if isinstance(v, n.HyperList):
+                text = "[" + ", ".join(ex(i) for i in v.items) + "]"
+            elif isinstance(v, n.HyperString):
+                text = _string(v.value)
+            else:
+                text = ex(v)
+            entries.append(f"{e.name.name} = {text}")
+        one = "hyper { " + ", ".join(entries) + " }" if entries else "hyper { }"
+        if len(indent) + len(one) <= MAX_WIDTH:
+            return _leaf(item, one)
+        body = [INDENT + e + ("," if i < len(entries) - 1 else "") for i, e in enumerate(entries)]
+        return _leaf(item, "hyper {", *body, "}")
+    if isinstance(item, n.LearnPolicy):
+        return _leaf(item, f"policy {_string(item.path)}")
+    raise TypeError(type(item).__name__)
+
+
+def _prim_item(item, indent: str) -> Unit:
+    if isinstance(item, n.FrameUse):
+        return _leaf(item, f"frame {item.name.name}" + (f" {item.tracking}" if item.tracking else ""))
+    if isinstance(item, n.AxisLine):
+        return _leaf(item, f"{_axes(item.axes)}: {_setpoint(item.setpoint)}")
+    if isinstance(item, n.StiffnessLine):
+        return _leaf(item, f"stiffness {_axes(item.axes)}: {ex(item.value)}")
+    if isinstance(item, n.ToolLine):
+        return _leaf(item, f"tool {item.action}")
+    if isinstance(item, n.Transition):
+        return _leaf(item, f"{item.kind} {ex(item.condition)} -> {_target(item.target)}")
+    if isinstance(item, n.Learn):
+        inner = indent + INDENT
+        return _block(item, "learn", [_learn_item(i, inner) for i in item.items])
+    raise TypeError(type(item).__name__)
+
+
+def _skill_item(item, indent: str) -> Unit:
+    inner = indent + INDENT
+    if isinstance(item, n.WorldBuiltin):
+        args = f"({_kwargs(item.args)})" if item.args else ""
+        return _leaf(item, f"world {item.name.name}{args}")
+    if isinstance(item, n.WorldFile):
+        return _leaf(item, f"world {_string(item.path)}")
+    if isinstance(item, (n.Param, n.Signal)):
+        word = "param" if isinstance(item, n.Param) else "signal"
+        return _leaf(item, f"{word} {item.name.name} = {ex(item.value)}")
+    if isinstance(item, n.StartDecl):
+        return _leaf(item, f"start {item.name.name}")
+    if isinstance(item, n.FrameDecl):
+        ref = item.ref
+        text = ref.name.name if ref.kind == "frame" else f"{ref.kind} {ref.name.name}"
+        if ref.site is not None:
+            text += f".{ref.site.name}"
+        if item.offset is not None:
+            text += f" offset {_triple(item.offset)}"
+        if item.rotate is not None:
+            text += f" rotate {_triple(item.rotate)}"
+        return _leaf(item, f"frame {item.name.name} = {text}")
+    if isinstance(item, n.Trajectory):
+        children = []
+        for o in item.options:
+            if o.kind == "relative":
+                children.append(_leaf(o, f"relative to {o.frame.name}"))
+            elif o.kind == "via_auto":
+                children.append(_leaf(o, "via auto"))
+            elif o.kind == "via_at":
+                children.append(_leaf(o, "via at " + ", ".join(ex(v) for v in o.values)))
+            else:
+                children.append(_leaf(o, f"kernels {ex(o.values[0])}"))
+        return _block(item, f"trajectory {item.name.name} = demonstration {_string(item.path)}", children)
+    if isinstance(item, n.Use):
+        text = f"use {item.name.name} from {_string(item.path)}"
+        if item.args:
+            text += f" with ({_kwargs(item.args)})"
+        return _leaf(item, text)
+    if isinstance(item, n.Limits):
+        children = []
+        for e in item.entries:
+            if isinstance(e, n.Limit):
+                children.append(_leaf(e, f"{e.kind} {ex(e.value)}"))
+            else:
+                children.append(_leaf(e, f"workspace {_triple(e.low)} to {_triple(e.high)}"))
+        return _block(item, "limits", children)
+    if isinstance(item, n.Randomize):
+        return _block(item, "randomize", [
+            _leaf(e, f"{e.target.dotted} ~ {e.distribution}({', '.join(ex(a) for a in e.args)})")
+            for e in item.entries])
+    if isinstance(item, n.Defaults):
+        return _block(item, "defaults", [_prim_item(i, inner) for i in item.items])
+    if isinstance(item, n.Verify):
+        words = {"runs": "runs", "success": "success >=", "duration": "duration <=", "peak_force": "peak_force <="}
+        return _block(item, "verify", [_leaf(i, f"{words[i.kind]} {ex(i.value)}") for i in item.items])
+    if isinstance(item, n.Primitive):
+        head = ("adaptive " if item.adaptive else "") + f"primitive {item.name.name}"
+        if item.description is not None:
+            head += f" {_string(item.description)}"
+        return _block(item, head, [_prim_item(i, inner) for i in item.items])
+    if isinstance(item, n.CallState):
+        return _block(item, f"call {item.name.name}", [
+            _leaf(b, f"on {b.outcome} -> {_target(b.target)}") for b in item.branches])
+    raise TypeError(type(item).__name__)
+
+
+def _skill_unit(skill: n.Skill) -> Unit:
+    head = f"skill {skill.name.name}" + (f" {_string(skill.description)}" if skill.description else "")
+    return _block(skill, head, [_skill_item(i, INDENT) for i in skill.items])
+
+
+class _Layout:
+    def __init__(self, text: str, comments: tuple[n.Comment, ...]):
+        self.src = text.splitlines()
+        self.own: list[n.Comment] = []
+        self.trailing: list[n.Comment] = []
+        for c in comments:
+            before = self.src[c.line - 1][: c.column - 1] if c.line <= len(self.src) else ""
+            (self.trailing if before.strip() else self.own).append(c)
+        self.out: list[str] = []
+        self.placed: dict[int, tuple[int, int]] = {}  # out index -> source range
+
+    def _blank_between(self, after: int, before: int) -> bool:
+        return any(not self.src[k].strip() for k in range(after, min(before - 1, len(self.src))))
+
+    def emit(self, units: list[Unit], indent: str, lo: int, hi: int) -> None:
+        """Emit units and the own-line comments in (lo, hi) in source order.
+
+        A comment inside a nested block is left to that block; one inside a
+        multi-line statement goes just before the statement.
+        """
+        seq: list[tuple[int, int, object]] = [(u.start, 1, u) for u in units]
+        for c in self.own:
+            if not lo < c.line < hi:
+                continue
+            if any(u.children is not None and u.start <= c.line <= u.end for u in units):
+                continue
+            holder = next((u for u in units if u.start < c.line <= u.end), None)
+            seq.append((holder.start if holder else c.line, 0, c))
+        seq.sort(key=lambda t: (t[0], t[1], getattr(t[2], "line", 0)))
+        prev_end = None
+        for key, _, thing in seq:
+            line = thing.line if isinstance(thing, n.Comment) else thing.start
+            if prev_end is not None and line == key and self._blank_between(prev_end, line):
+                self.out.append("")
+            if isinstance(thing, n.Comment):
+                self.out.append(indent + thing.text)
+                prev_end = max(prev_end or 0, thing.line)
+            else:
+                self.unit(thing, indent)
+                prev_end = thing.end
+
+    def unit(self, u: Unit, indent: str) -> None:
+        for line in u.lines:
+            self.out.append(indent + line if line else line)
+            self.placed[len(self.out) - 1] = (u.start, u.start if u.children is not None else u.end)
+        if u.children is not None:
+            self.emit(u.children, indent + INDENT, u.start, u.end)
+            self.out.append(indent + u.close)
+            self.placed[len(self.out) - 1] = (u.end, u.end)
+
+    def attach_trailing(self) -> None:
+        for c in self.trailing:
+            target = None
+            for idx, (start, end) in self.placed.items():
+                if end == c.line:
+                    target = idx if target is None else max(target, idx)
+            if target is None:
+                for idx, (start, end) in self.placed.items():
+                    if start <= c.line <= end:
+                        target = idx if target is None else max(target, idx)
+            if target is None:
+                self.out.append(c.text)
+            else:
+                self.out[target] += "  " + c.text
+
+
+def format_source(source: n.SourceFile, text: str) -> str:
+    """The canonical text of a parsed file; formatting twice gives the same text."""
+    layout = _Layout(text, source.comments)
+    skill = _skill_unit(source.skill)
+    layout.emit([skill], "", 0, 10 ** 9)
+    layout.attach_trailing()
+    return "\n".join(layout.out).rstrip() + "\n"

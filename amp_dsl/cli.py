@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import sys
 from enum import Enum
 from pathlib import Path
@@ -165,8 +166,9 @@ def graph(
     return EXIT_OK
 
 
-def main(argv: Optional[List[str]] = None) -> None:
-    """Entry point: every user mistake becomes one line on stderr and exit code 2."""
+def run(argv: Optional[List[str]] = None) -> int:
+    """Run `amp-run` with `argv`; every user mistake becomes one line on stderr and exit code 2."""
+    os.environ.setdefault("PYDANTIC_DISABLE_PLUGINS", "__all__")  # no plugins used; saves the entry-point scan
     try:
         code = app(args=argv, prog_name="amp-run", standalone_mode=False)
     except Fail as error:
@@ -181,7 +183,16 @@ def main(argv: Optional[List[str]] = None) -> None:
             raise
         typer.echo(f"amp-run: error: {error.format_message()}", err=True)
         code = EXIT_USAGE
-    sys.exit(code if isinstance(code, int) else EXIT_OK)
+    return code if isinstance(code, int) else EXIT_OK
+
+
+def main() -> None:
+    """Console entry point. Like mypy, it exits without tearing down the heap of a large
+    checked skill (which costs as much as a third of checking it)."""
+    code = run()
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(code)
 
 
 if __name__ == "__main__":  # pragma: no cover

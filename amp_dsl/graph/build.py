@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import os
 from typing import Any
 
 import networkx as nx
@@ -70,7 +71,8 @@ def build_graph(skill: m.Skill) -> nx.MultiDiGraph:
     for name, state in skill.states.items():
         if isinstance(state, m.CallState):
             used = skill.uses[name]
-            g.add_node(name, kind="call", skill=used.name, file=used.file, line=state.span.line)
+            file = os.path.relpath(used.file, os.path.dirname(os.path.abspath(skill.file)))
+            g.add_node(name, kind="call", skill=used.name, file=file, line=state.span.line)
         else:
             g.add_node(name, **_primitive(state))
     for terminal in TERMINALS:

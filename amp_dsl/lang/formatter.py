@@ -273,19 +273,27 @@ class _Layout:
             self.placed[len(self.out) - 1] = (u.end, u.end)
 
     def attach_trailing(self) -> None:
+        """Put each trailing comment after the printed line of its source line, aligned
+        (gofmt-style) with the comments of the neighbouring lines."""
+        notes: dict[int, list[str]] = {}
         for c in self.trailing:
-            target = None
-            for idx, (start, end) in self.placed.items():
-                if end == c.line:
-                    target = idx if target is None else max(target, idx)
+            target = max((i for i, (_, end) in self.placed.items() if end == c.line), default=None)
             if target is None:
-                for idx, (start, end) in self.placed.items():
-                    if start <= c.line <= end:
-                        target = idx if target is None else max(target, idx)
+                target = max((i for i, (start, end) in self.placed.items() if start <= c.line <= end),
+                             default=None)
             if target is None:
                 self.out.append(c.text)
             else:
-                self.out[target] += "  " + c.text
+                notes.setdefault(target, []).append(c.text)
+        run: list[int] = []
+        for index in sorted(notes) + [None]:
+            if run and (index is None or index != run[-1] + 1):
+                column = max(len(self.out[i]) for i in run) + 2
+                for i in run:
+                    self.out[i] = self.out[i].ljust(column) + "  ".join(notes[i])
+                run = []
+            if index is not None:
+                run.append(index)
 
 
 def format_source(source: n.SourceFile, text: str) -> str:

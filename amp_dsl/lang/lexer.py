@@ -51,6 +51,9 @@ class ContextualLexer(Lexer):
     def __init__(self, lexer_conf):
         self.terminals = lexer_conf.terminals
         self._unit_re = re.compile(next(t for t in self.terminals if t.name == "UNIT").pattern.to_regexp())
+        regex_terminals = sorted((t for t in self.terminals if t.pattern.type == "re"
+                                  and t.name not in ("WS", "COMMENT")), key=lambda t: -t.priority)
+        self._regexes = [(t.name, re.compile(t.pattern.to_regexp())) for t in regex_terminals]
         self._candidates: dict[str, list[str]] = {}
         self._memo: dict[tuple, str] = {}  # (parser state, lexeme) -> terminal name
 
@@ -60,10 +63,7 @@ class ContextualLexer(Lexer):
         found = self._candidates.get(key)
         if found is None:
             literal = [t.name for t in self.terminals if t.pattern.type == "str" and t.pattern.value == value]
-            regex = [t for t in self.terminals if t.pattern.type == "re" and t.name not in ("WS", "COMMENT")
-                     and re.fullmatch(t.pattern.to_regexp(), value)]
-            regex.sort(key=lambda t: -t.priority)
-            found = literal + [t.name for t in regex]
+            found = literal + [name for name, regex in self._regexes if regex.fullmatch(value)]
             self._candidates[key] = found
         return found
 

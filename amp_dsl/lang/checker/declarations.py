@@ -36,6 +36,7 @@ def collect_names(ck: "SkillChecker") -> None:
         if ident.name in seen:
             first = seen[ident.name]
             ck.r.report("E010", ident.span, f"`{ident.name}` is already declared on line {first.span.line}")
+            ck.duplicates.add(id(item))
             continue
         seen[ident.name] = ident
     for kind in (n.WorldBuiltin, n.StartDecl, n.Limits, n.Randomize, n.Defaults, n.Verify):
@@ -69,7 +70,7 @@ def check_world(ck: "SkillChecker") -> None:
         objects = {o: spec.objects[o] + sites.get(o, ()) for o in spec.objects}
         ck.world_spec = WorldSpec(spec.name, spec.scene, spec.params, objects, extends=base)
         values = _world_file_params(ck, item, spec, params)
-        ck.world = m.World(name=base, params=values, file=str(item.path))
+        ck.world = m.World.make(name=base, params=values, file=str(item.path))
         return
     spec = WORLDS.get(item.name.name)
     if spec is None:
@@ -88,7 +89,7 @@ def check_world(ck: "SkillChecker") -> None:
         value = _param_value(ck, kw.value, info, param, f"world parameter `{kw.name.name}`")
         if value is not None:
             values[kw.name.name] = value
-    ck.world = m.World(name=spec.name, params=values)
+    ck.world = m.World.make(name=spec.name, params=values)
 
 
 def _param_value(ck, node, info: Info, param, what: str) -> Optional[Union[float, bool]]:
@@ -148,8 +149,8 @@ def check_params(ck: "SkillChecker") -> None:
         value, dim = float(info.const), info.dim
         if override is not None:
             value = override.apply(ck, item, dim, value)
-        ck.scope.params[item.name.name] = Info(NUM, m.Const(value=value), dim, const=value)
-        ck.params[item.name.name] = m.Param(name=item.name.name, value=value, unit=dim.si_unit(), span=item.span)
+        ck.scope.params[item.name.name] = Info(NUM, m.Const.make(value=value), dim, const=value)
+        ck.params[item.name.name] = m.Param.make(name=item.name.name, value=value, unit=dim.si_unit(), span=item.span)
     for name, override in ck.overrides.items():
         if name not in ck.params:
             override.unknown(ck, name, list(ck.params))
@@ -211,9 +212,9 @@ def check_frames(ck: "SkillChecker") -> None:
             target = ref.name.name
             kind = target if target in BUILTIN_FRAMES else "frame"
             parent = None if target in BUILTIN_FRAMES else target
-            ck.frames[name] = m.Frame(name=name, ref=kind, parent=parent, offset=offset, rotate=rotate, span=decl.span)
+            ck.frames[name] = m.Frame.make(name=name, ref=kind, parent=parent, offset=offset, rotate=rotate, span=decl.span)
         else:
-            ck.frames[name] = m.Frame(name=name, ref=ref.kind, object=ref.name.name,
+            ck.frames[name] = m.Frame.make(name=name, ref=ref.kind, object=ref.name.name,
                                       site=ref.site.name if ref.site else None,
                                       offset=offset, rotate=rotate, span=decl.span)
 
@@ -263,7 +264,7 @@ def prepare_signals(ck: "SkillChecker") -> None:
         if name not in done:
             done[name] = info
             if info.type != ERROR:
-                ck.signals[name] = m.Signal(name=name, value=ck.expr.checked(decls[name].value, info))
+                ck.signals[name] = m.Signal.make(name=name, value=ck.expr.checked(decls[name].value, info))
         return done[name]
 
     ck.scope.signal_resolver = resolve
@@ -303,7 +304,7 @@ def check_limits(ck: "SkillChecker") -> None:
                     ck.r.report("E023", entry.value.span, f"{what} must be positive")
                 elif value is not None:
                     values[entry.kind] = value
-    ck.limits = m.Limits(**values)
+    ck.limits = m.Limits.make(**values)
 
 
 def randomize_target(ck: "SkillChecker", target: n.Dotted) -> Optional[tuple]:
@@ -358,7 +359,7 @@ def check_randomize(ck: "SkillChecker") -> None:
             if entry.distribution == "uniform" and args[0] > args[1]:
                 ck.r.report("E023", entry.span, "`uniform(LOW, HIGH)` needs LOW <= HIGH")
                 continue
-            ck.randomize.append(m.RandomEntry(target=key, scope=scope, object=obj, axis=axis,
+            ck.randomize.append(m.RandomEntry.make(target=key, scope=scope, object=obj, axis=axis,
                                               distribution=entry.distribution, args=tuple(args), span=entry.span))
 
 
@@ -385,7 +386,7 @@ def check_verify(ck: "SkillChecker") -> None:
             ck.r.report("E023", item.value.span, "`success` is a fraction between 0% and 100%")
             continue
         values[item.kind] = int(value) if item.kind == "runs" else value
-    ck.verify = m.Verify(span=blocks[0].span, **values)
+    ck.verify = m.Verify.make(span=blocks[0].span, **values)
 
 
 def skill_dir(path: str) -> Path:

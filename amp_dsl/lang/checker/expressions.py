@@ -98,7 +98,10 @@ class ExpressionChecker:
 
     def checked(self, node: n.Expr, info: Info) -> m.Expression:
         unit = "bool" if info.type == BOOL else info.dim.si_unit()
-        return m.Expression.make(expr=info.node or m.Const.make(value=0.0), text=self.text(node),
+        expr = info.node or m.Const.make(value=0.0)
+        if info.const is not None and not (info.reads_signals or info.reads_time):
+            expr = m.Const.make(value=info.const)  # folded: params and literals only
+        return m.Expression.make(expr=expr, text=self.text(node),
                             unit=unit, span=node.span)
 
     def expect_dim(self, node: n.Expr, info: Info, dim: Dim, code: str, what: str) -> bool:

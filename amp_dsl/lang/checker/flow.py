@@ -125,7 +125,7 @@ def _timeout_seconds(ck, prim, priority: int, t: n.Transition):
 def check_unused(ck: "SkillChecker") -> None:
     """W105 for params, frames, signals, trajectories and uses nothing refers to."""
     for item in ck.skill.items:
-        if isinstance(item, (n.Param, n.FrameDecl, n.Signal, n.Trajectory)):
+        if isinstance(item, (n.Param, n.FrameDecl, n.Signal, n.Trajectory)) and id(item) not in ck.duplicates:
             if item.name.name not in ck.scope.used:
                 kind = {n.Param: "param", n.FrameDecl: "frame", n.Signal: "signal", n.Trajectory: "trajectory"}[type(item)]
                 ck.r.report("W105", item.name.span, f"{kind} `{item.name.name}` is never used")

@@ -128,7 +128,7 @@ def check_learn(ck: "SkillChecker", prim: n.Primitive, learn: n.Learn, ctx: Cont
     rate = values.get("rate", DEFAULT_RATE_HZ)
     horizon = values.get("horizon") or _default_horizon(ck, transitions, rate)
     policy = values.get("policy") or f"policies/{ck.skill.name.name}.{prim.name.name}.{POLICY_EXTENSION}"
-    return m.Learn(
+    return m.Learn.make(
         algorithm=algorithm, observe=tuple(observe), reward=values["reward"],
         reward_success=values.get("reward_success"), reward_failure=values.get("reward_failure"),
         reward_end=values.get("reward_end"), rate=rate, horizon=horizon,
@@ -184,8 +184,8 @@ def _noise(ck, item: n.LearnNoise) -> Optional[m.Noise]:
         ck.r.report("E032", item.span, f"`{item.kind}` needs {one_of(missing)}")
         return None
     if item.kind == "gaussian":
-        return m.Noise(kind="gaussian", std=got["std"])
-    return m.Noise(kind="ornstein_uhlenbeck", std=got["sigma"], theta=got["theta"])
+        return m.Noise.make(kind="gaussian", std=got["std"])
+    return m.Noise.make(kind="ornstein_uhlenbeck", std=got["sigma"], theta=got["theta"])
 
 
 def _curriculum(ck, item: n.LearnCurriculum) -> Optional[m.Curriculum]:
@@ -215,7 +215,7 @@ def _curriculum(ck, item: n.LearnCurriculum) -> Optional[m.Curriculum]:
     if not 0 <= lower_at < raise_at <= 1:
         ck.r.report("E023", item.span, "a curriculum needs 0% <= lower < raise <= 100%")
         return None
-    return m.Curriculum(target=item.target.dotted, start=start, stop=stop, step=step,
+    return m.Curriculum.make(target=item.target.dotted, start=start, stop=stop, step=step,
                         raise_at=raise_at, lower_at=lower_at)
 
 

@@ -172,7 +172,7 @@ def _command(ck: "SkillChecker", sp: n.Setpoint, axis: str, label: str) -> Optio
             return None
         low, high = bounds
     unit_mode = learned_mode if mode == "follow" and learned_mode else ("position" if mode == "follow" else mode)
-    return m.AxisCommand(mode=mode, value=value, trajectory=trajectory, segment=segment, learned=learned,
+    return m.AxisCommand.make(mode=mode, value=value, trajectory=trajectory, segment=segment, learned=learned,
                          residual=sp.kind.startswith("residual"), learned_mode=learned_mode, low=low, high=high,
                          unit=setpoint_dim(axis, "position" if unit_mode == "follow" else unit_mode).si_unit(),
                          span=sp.span)
@@ -262,6 +262,7 @@ def check_primitive(ck: "SkillChecker", prim: n.Primitive, defaults: Defaults) -
                 ck.r.report("E024", item.setpoint.span, f"a learned set-point needs an adaptive primitive; "
                             f"write `adaptive primitive {prim.name.name}` and add a `learn` block")
                 ok = False
+                axes.update({a.name: None for a in names})
                 continue
             cmds = axis_commands(ck, item, names)
             for a in names:
@@ -324,7 +325,7 @@ def check_primitive(ck: "SkillChecker", prim: n.Primitive, defaults: Defaults) -
         check_against_limits(ck, axes, learn)
     if not ok or checked is None:
         return None
-    return m.Primitive(kind="adaptive" if prim.adaptive else "primitive", name=prim.name.name,
+    return m.Primitive.make(kind="adaptive" if prim.adaptive else "primitive", name=prim.name.name,
                        description=prim.description, frame=frame, tracking=tracking,
                        axes={a: axes[a] for a in AXES}, stiffness=stiffness, tool=tool,
                        transitions=tuple(checked), learn=learn, span=prim.span)
@@ -351,8 +352,8 @@ def check_transitions(ck: "SkillChecker", prim: n.Primitive, items: list[n.Trans
                 ck.r.report("E023", item.condition.span, "a timeout must be positive")
                 good = False
             text = "time >= " + ck.expr.text(item.condition)
-            expr = m.Expression(expr=m.Compare(ops=(">=",), operands=(m.Clock(which="time"), info.node))
-                                if good else m.Const(value=False), text=text, unit="bool", span=item.condition.span)
+            expr = m.Expression.make(expr=m.Compare.make(ops=(">=",), operands=(m.Clock.make(which="time"), info.node))
+                                if good else m.Const.make(value=False), text=text, unit="bool", span=item.condition.span)
         else:
             good = info.type != ERROR and ck.expr.expect_bool(item.condition, info, "a stop condition")
             expr = ck.expr.checked(item.condition, info) if good else None
@@ -360,19 +361,20 @@ def check_transitions(ck: "SkillChecker", prim: n.Primitive, items: list[n.Trans
         if not good or target is None:
             ok = False
             continue
-        out.append(m.Transition(priority=priority, condition=expr, target=target, reason=item.target.reason,
+        out.append(m.Transition.make(priority=priority, condition=expr, target=target, reason=item.target.reason,
                                 timeout=item.kind == "timeout", span=item.span))
         ck.transition_infos[(prim.name.name, priority)] = (item, info)
     return out if ok else None
 
 
 def check_call(ck: "SkillChecker", call: n.CallState) -> Optional[m.CallState]:
+    if call.name.name in ck.use_names:
+        ck.scope.used.add("use:" + call.name.name)
     if call.name.name not in ck.uses:
         if call.name.name not in ck.use_names:
             ck.r.report("E011", call.name.span, f"`call {call.name.name}` needs a `use {call.name.name} from \"FILE\"`"
                         + did_you_mean(call.name.name, ck.use_names))
         return None
-    ck.scope.used.add("use:" + call.name.name)
     targets = {}
     for branch in call.branches:
         if branch.outcome in targets:
@@ -384,7 +386,7 @@ def check_call(ck: "SkillChecker", call: n.CallState) -> Optional[m.CallState]:
         targets[branch.outcome] = (target, branch.target.reason)
     succ = targets.get("success", ("success", None))
     fail = targets.get("failure", ("failure", None))
-    return m.CallState(name=call.name.name, on_success=succ[0], on_failure=fail[0], success_reason=succ[1],
+    return m.CallState.make(name=call.name.name, on_success=succ[0], on_failure=fail[0], success_reason=succ[1],
                        failure_reason=fail[1], span=call.span)
 
 

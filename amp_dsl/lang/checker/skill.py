@@ -72,7 +72,8 @@ class SkillChecker:
         self.trajectories: dict[str, m.Trajectory] = {}
         self.uses: dict[str, m.Skill] = {}
         self.use_names: set[str] = set()
-        self.limits = m.Limits()
+        self.duplicates: set[int] = set()  # ids of declarations reported as E010
+        self.limits = m.Limits.make()
         self.randomize: list[m.RandomEntry] = []
         self.verify: Optional[m.Verify] = None
         self.start: Optional[str] = None
@@ -111,7 +112,7 @@ class SkillChecker:
         flow.check_unused(self)
         if self.r.has_errors or self.world is None or self.start is None:
             return None, self.r.diagnostics
-        return m.Skill(
+        return m.Skill.make(
             name=self.skill.name.name, description=self.skill.description, file=self.path, world=self.world,
             params=self.params, frames=self.frames, signals=self.signals, trajectories=self.trajectories,
             uses=self.uses, limits=self.limits, randomize=tuple(self.randomize), verify=self.verify,
@@ -133,7 +134,7 @@ class SkillChecker:
                 continue
             if not path.is_file():
                 self.r.report("E002", item.path_span, f"used skill file `{item.path}` does not exist "
-                              f"(looked for {path.name} next to this skill)")
+                              "(paths are relative to this skill's folder)")
                 continue
             overrides = {}
             for kw in item.args:

@@ -127,4 +127,4 @@ def _trajectory(ck: "SkillChecker", item: n.Trajectory) -> Optional[m.Trajectory
                 values["kernels"] = int(numbers[0])
     if not ok:
         return None
-    return m.Trajectory(name=item.name.name, path=item.path, span=item.span, **values)
+    return m.Trajectory.make(name=item.name.name, path=item.path, span=item.span, **values)

@@ -1,0 +1,27 @@
+"""Shared test setup: repository paths and the golden-file regeneration flag."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parent.parent
+SKILLS = ROOT / "skills"
+EXAMPLES = ROOT / "examples"
+SPEC_EXAMPLES = ROOT.parent / "shared" / "spec" / "examples"
+
+
+def pytest_addoption(parser):
+    parser.addoption("--update-golden", action="store_true", default=False,
+                     help="rewrite tests/golden/*.json from the current graph output")
+
+
+@pytest.fixture
+def update_golden(request) -> bool:
+    return request.config.getoption("--update-golden")
+
+
+def all_skill_files() -> list[Path]:
+    """Every skill of the project: skills/ (with lib/) and examples/."""
+    return sorted(SKILLS.rglob("*.mpnet")) + sorted(EXAMPLES.rglob("*.mpnet"))

@@ -1,0 +1,77 @@
+"""One fixture per diagnostic code: the expected codes are written on the offending lines."""
+
+from __future__ import annotations
+
+import re
+from pathlib import Path
+
+import pytest
+
+from amp_dsl.lang.diagnostics import CODES
+from amp_dsl.pipeline import check_file
+
+FIXTURES = Path(__file__).parent / "diagnostics"
+EXPECT = re.compile(r"#\s*expect:\s*([A-Z0-9, ]+)")
+
+
+def expected(path: Path) -> set[tuple[int, str]]:
+    text = path.read_bytes().decode("latin-1")
+    out = set()
+    for number, line in enumerate(text.splitlines(), start=1):
+        match = EXPECT.search(line)
+        if match:
+            out |= {(number, code.strip()) for code in match.group(1).split(",") if code.strip()}
+    return out
+
+
+FILES = sorted(FIXTURES.glob("*.mpnet"))
+
+
+@pytest.mark.parametrize("path", FILES, ids=[p.stem for p in FILES])
+def test_fixture_reports_exactly_its_codes(path: Path):
+    result = check_file(path)
+    got = {(d.span.line, d.code) for d in result.diagnostics}
+    assert got == expected(path), "\n".join(f"{d.span.line}: {d.code} {d.message}" for d in result.diagnostics)
+
+
+def test_every_code_has_a_fixture():
+    covered = {code for path in FILES for _, code in expected(path)}
+    assert covered == set(CODES)
+
+
+def test_several_defects_are_reported_in_one_run():
+    result = check_file(FIXTURES / "many_defects.mpnet")
+    assert len({d.span.line for d in result.diagnostics}) == 6
+    assert result.model is None
+
+
+def test_diagnostics_are_precise_and_explained():
+    result = check_file(FIXTURES / "E011_unknown_name.mpnet")
+    first = result.diagnostics[0]
+    assert first.code == "E011" and "did you mean `force.z`" in first.message
+    assert (first.span.line, first.span.column, first.span.end_column) == (8, 15, 22)
+
+
+def test_unit_hint_names_the_expected_dimension():
+    result = check_file(FIXTURES / "E030_dimension_mismatch.mpnet")
+    messages = {d.span.line: d.message for d in result.diagnostics}
+    assert "a force" in messages[5] and "a time" in messages[13]
+    assert "write e.g. `2 N`" in messages[11]
+
+
+def test_unknown_hyperparameter_lists_the_allowed_ones():
+    (diagnostic,) = check_file(FIXTURES / "E041_unknown_hyperparameter.mpnet").diagnostics
+    assert "`SAC` has no hyperparameter `clip_range`" in diagnostic.message
+    assert "learning_starts" in diagnostic.message and "net" in diagnostic.message
+
+
+def test_empty_file_is_a_syntax_error(tmp_path: Path):
+    path = tmp_path / "empty.mpnet"
+    path.write_text("   \n\n")
+    (diagnostic,) = check_file(path).diagnostics
+    assert diagnostic.code == "E001" and "empty" in diagnostic.message
+
+
+def test_non_utf8_names_the_position():
+    (diagnostic,) = check_file(FIXTURES / "E002_not_utf8.mpnet").diagnostics
+    assert diagnostic.code == "E002" and (diagnostic.span.line, diagnostic.span.column) == (3, 23)

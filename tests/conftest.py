@@ -24,4 +24,5 @@ def update_golden(request) -> bool:
 
 def all_skill_files() -> list[Path]:
     """Every skill of the project: skills/ (with lib/) and examples/."""
-    return sorted(SKILLS.rglob("*.mpnet")) + sorted(EXAMPLES.rglob("*.mpnet"))
+    files = sorted(SKILLS.rglob("*.mpnet")) + sorted(EXAMPLES.rglob("*.mpnet"))
+    return [p for p in files if not p.name.startswith(".")]

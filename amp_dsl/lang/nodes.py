@@ -34,12 +34,14 @@ class Node(Frozen):
 
 
 class Number(Node):
+    rule: Literal["number"] = "number"
     text: str
     unit: Optional[str] = None
     unit_span: Optional[Span] = None
 
 
 class Name(Node):
+    rule: Literal["name"] = "name"
     parts: tuple[str, ...]
 
     @property
@@ -48,35 +50,42 @@ class Name(Node):
 
 
 class Boolean(Node):
+    rule: Literal["boolean"] = "boolean"
     value: bool
 
 
 class Negate(Node):
+    rule: Literal["negate"] = "negate"
     operand: "Expr"
 
 
 class Binary(Node):
+    rule: Literal["binary"] = "binary"
     op: Literal["+", "-", "*", "/"]
     left: "Expr"
     right: "Expr"
 
 
 class Compare(Node):
+    rule: Literal["compare"] = "compare"
     operands: tuple["Expr", ...]
     ops: tuple[str, ...]
 
 
 class Logic(Node):
+    rule: Literal["logic"] = "logic"
     op: Literal["and", "or"]
     left: "Expr"
     right: "Expr"
 
 
 class Not(Node):
+    rule: Literal["not"] = "not"
     operand: "Expr"
 
 
 class Call(Node):
+    rule: Literal["call"] = "call"
     function: str
     function_span: Span
     args: tuple["Expr", ...]
@@ -92,19 +101,24 @@ Expr = Union[Number, Name, Boolean, Negate, Binary, Compare, Logic, Not, Call]
 class Ident(Node):
     """A name token where a declaration or reference needs its own span."""
 
+    rule: Literal["ident"] = "ident"
+
     name: str
 
 
 class Kwarg(Node):
+    rule: Literal["kwarg"] = "kwarg"
     name: Ident
     value: Expr
 
 
 class Triple(Node):
+    rule: Literal["triple"] = "triple"
     items: tuple[Expr, Expr, Expr]
 
 
 class Dotted(Node):
+    rule: Literal["dotted"] = "dotted"
     parts: tuple[str, ...]
 
     @property
@@ -113,6 +127,7 @@ class Dotted(Node):
 
 
 class Target(Node):
+    rule: Literal["target"] = "target"
     kind: Literal["state", "success", "failure"]
     name: Optional[str] = None
     reason: Optional[str] = None
@@ -122,37 +137,44 @@ class Target(Node):
 
 
 class WorldBuiltin(Node):
+    rule: Literal["world_builtin"] = "world_builtin"
     name: Ident
     args: tuple[Kwarg, ...] = ()
     has_parens: bool = False
 
 
 class WorldFile(Node):
+    rule: Literal["world_file"] = "world_file"
     path: str
     path_span: Span
 
 
 class Param(Node):
+    rule: Literal["param"] = "param"
     name: Ident
     value: Expr
 
 
 class Signal(Node):
+    rule: Literal["signal"] = "signal"
     name: Ident
     value: Expr
 
 
 class StartDecl(Node):
+    rule: Literal["start_decl"] = "start_decl"
     name: Ident
 
 
 class FrameRef(Node):
+    rule: Literal["frame_ref"] = "frame_ref"
     kind: Literal["frame", "object", "truth"]
     name: Ident
     site: Optional[Ident] = None
 
 
 class FrameDecl(Node):
+    rule: Literal["frame_decl"] = "frame_decl"
     name: Ident
     ref: FrameRef
     offset: Optional[Triple] = None
@@ -160,12 +182,14 @@ class FrameDecl(Node):
 
 
 class TrajOption(Node):
+    rule: Literal["traj_option"] = "traj_option"
     kind: Literal["relative", "via_auto", "via_at", "kernels"]
     frame: Optional[Ident] = None
     values: tuple[Expr, ...] = ()
 
 
 class Trajectory(Node):
+    rule: Literal["trajectory"] = "trajectory"
     name: Ident
     path: str
     path_span: Span
@@ -173,6 +197,7 @@ class Trajectory(Node):
 
 
 class Use(Node):
+    rule: Literal["use"] = "use"
     name: Ident
     path: str
     path_span: Span
@@ -181,35 +206,42 @@ class Use(Node):
 
 
 class Limit(Node):
+    rule: Literal["limit"] = "limit"
     kind: Literal["force", "torque", "velocity", "time"]
     value: Expr
 
 
 class WorkspaceLimit(Node):
+    rule: Literal["workspace_limit"] = "workspace_limit"
     low: Triple
     high: Triple
 
 
 class Limits(Node):
+    rule: Literal["limits"] = "limits"
     entries: tuple[Union[Limit, WorkspaceLimit], ...]
 
 
 class RandomEntry(Node):
+    rule: Literal["random_entry"] = "random_entry"
     target: Dotted
     distribution: Literal["normal", "uniform"]
     args: tuple[Expr, ...]
 
 
 class Randomize(Node):
+    rule: Literal["randomize"] = "randomize"
     entries: tuple[RandomEntry, ...]
 
 
 class VerifyItem(Node):
+    rule: Literal["verify_item"] = "verify_item"
     kind: Literal["runs", "success", "duration", "peak_force"]
     value: Expr
 
 
 class Verify(Node):
+    rule: Literal["verify"] = "verify"
     items: tuple[VerifyItem, ...]
 
 
@@ -217,11 +249,13 @@ class Verify(Node):
 
 
 class FrameUse(Node):
+    rule: Literal["frame_use"] = "frame_use"
     name: Ident
     tracking: Optional[Literal["fixed", "moving"]] = None
 
 
 class Range(Node):
+    rule: Literal["range"] = "range"
     low: Expr
     high: Expr
     unit: Optional[str] = None
@@ -230,6 +264,8 @@ class Range(Node):
 
 class Setpoint(Node):
     """One axis command; `kind` says which of the grammar's set-point forms it is."""
+
+    rule: Literal["setpoint"] = "setpoint"
 
     kind: Literal["fixed", "follow", "learned", "step", "residual", "residual_follow"]
     mode: Optional[Literal["position", "velocity", "force"]] = None
@@ -240,26 +276,31 @@ class Setpoint(Node):
 
 
 class AxisLine(Node):
+    rule: Literal["axis_line"] = "axis_line"
     axes: tuple[Ident, ...]
     setpoint: Setpoint
 
 
 class StiffnessLine(Node):
+    rule: Literal["stiffness_line"] = "stiffness_line"
     axes: tuple[Ident, ...]
     value: Expr
 
 
 class ToolLine(Node):
+    rule: Literal["tool_line"] = "tool_line"
     action: Literal["open", "close"]
 
 
 class Transition(Node):
+    rule: Literal["transition"] = "transition"
     kind: Literal["until", "timeout"]
     condition: Expr
     target: Target
 
 
 class Defaults(Node):
+    rule: Literal["defaults"] = "defaults"
     items: tuple[Union[FrameUse, AxisLine, StiffnessLine], ...]
 
 
@@ -267,14 +308,17 @@ class Defaults(Node):
 
 
 class LearnAlgorithm(Node):
+    rule: Literal["learn_algorithm"] = "learn_algorithm"
     name: Ident
 
 
 class LearnObserve(Node):
+    rule: Literal["learn_observe"] = "learn_observe"
     values: tuple[Expr, ...]
 
 
 class LearnReward(Node):
+    rule: Literal["learn_reward"] = "learn_reward"
     event: Optional[Literal["success", "failure", "end"]] = None
     value: Expr
 
@@ -282,21 +326,26 @@ class LearnReward(Node):
 class LearnValue(Node):
     """`rate`, `episodes` and `success`: one keyword, one expression."""
 
+    rule: Literal["learn_value"] = "learn_value"
+
     key: Literal["rate", "episodes", "success"]
     value: Expr
 
 
 class LearnHorizon(Node):
+    rule: Literal["learn_horizon"] = "learn_horizon"
     value: Expr
     fixed: bool = False
 
 
 class LearnNoise(Node):
+    rule: Literal["learn_noise"] = "learn_noise"
     kind: Literal["gaussian", "ornstein_uhlenbeck"]
     args: tuple[Kwarg, ...]
 
 
 class LearnCurriculum(Node):
+    rule: Literal["learn_curriculum"] = "learn_curriculum"
     target: Dotted
     start: Expr
     stop: Expr
@@ -306,23 +355,28 @@ class LearnCurriculum(Node):
 
 
 class HyperList(Node):
+    rule: Literal["hyper_list"] = "hyper_list"
     items: tuple[Expr, ...]
 
 
 class HyperString(Node):
+    rule: Literal["hyper_string"] = "hyper_string"
     value: str
 
 
 class HyperEntry(Node):
+    rule: Literal["hyper_entry"] = "hyper_entry"
     name: Ident
     value: Union[Expr, HyperList, HyperString]
 
 
 class LearnHyper(Node):
+    rule: Literal["learn_hyper"] = "learn_hyper"
     entries: tuple[HyperEntry, ...]
 
 
 class LearnPolicy(Node):
+    rule: Literal["learn_policy"] = "learn_policy"
     path: str
 
 
@@ -333,6 +387,7 @@ LearnItem = Union[
 
 
 class Learn(Node):
+    rule: Literal["learn"] = "learn"
     items: tuple[LearnItem, ...]
 
 
@@ -340,6 +395,7 @@ PrimItem = Union[FrameUse, AxisLine, StiffnessLine, ToolLine, Transition, Learn]
 
 
 class Primitive(Node):
+    rule: Literal["primitive"] = "primitive"
     name: Ident
     adaptive: bool
     description: Optional[str] = None
@@ -347,11 +403,13 @@ class Primitive(Node):
 
 
 class CallBranch(Node):
+    rule: Literal["call_branch"] = "call_branch"
     outcome: Literal["success", "failure"]
     target: Target
 
 
 class CallState(Node):
+    rule: Literal["call_state"] = "call_state"
     name: Ident
     branches: tuple[CallBranch, ...]
 
@@ -363,6 +421,7 @@ SkillItem = Union[
 
 
 class Skill(Node):
+    rule: Literal["skill"] = "skill"
     name: Ident
     description: Optional[str] = None
     items: tuple[SkillItem, ...]

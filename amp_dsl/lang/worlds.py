@@ -100,11 +100,15 @@ def load_world_file(path: Path) -> tuple[str, dict[str, object], dict[str, tuple
         raise WorldFileError("E060", f"world file `{path}` must say `extends = \"<world>\"` with one of "
                              + ", ".join(sorted(WORLDS)))
     params = data.get("params", {})
+    if not isinstance(params, dict):
+        raise WorldFileError("E002", f"world file `{path}`: [params] must be a table")
     sites = {}
     for obj, entries in (data.get("sites") or {}).items():
         if obj not in WORLDS[base].objects:
             raise WorldFileError("E060", f"world file `{path}` adds sites to unknown object `{obj}`")
+        for site, position in entries.items():
+            if not (isinstance(position, list) and len(position) == 3
+                    and all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in position)):
+                raise WorldFileError("E002", f"world file `{path}`: site `{obj}.{site}` needs [x, y, z] in metres")
         sites[obj] = tuple(entries)
-    if not isinstance(params, dict):
-        raise WorldFileError("E002", f"world file `{path}`: [params] must be a table")
     return base, params, sites

@@ -1,0 +1,32 @@
+# The two commands of a fresh machine (README): `make demo` and `make test`.
+# Both create .venv, install the CPU build of torch first (an unpinned torch
+# would pull several GB of CUDA), then the project.
+
+PYTHON ?= python3
+VENV := .venv
+BIN := $(VENV)/bin
+STAMP := $(VENV)/.installed
+
+.PHONY: demo test check-speed clean
+
+$(STAMP): pyproject.toml
+	$(PYTHON) -m venv $(VENV)
+	$(BIN)/pip install --upgrade pip
+	$(BIN)/pip install torch==2.13.0
+	$(BIN)/pip install -e '.[dev]'
+	touch $(STAMP)
+
+demo: $(STAMP)
+	$(BIN)/amp-run check skills/ examples/
+	mkdir -p out
+	$(BIN)/amp-run graph skills/han_modular.mpnet --format mermaid
+	$(BIN)/amp-run graph skills/han_modular.mpnet --format png -o out/han_modular.png
+
+test: $(STAMP)
+	$(BIN)/python -m pytest -q tests
+
+check-speed: $(STAMP)
+	$(BIN)/python benchmarks/check_speed.py
+
+clean:
+	rm -rf $(VENV) out build *.egg-info

@@ -1,0 +1,111 @@
+"""`amp-run check / fmt / graph`: outputs and exit codes of CLI.md."""
+
+from __future__ import annotations
+
+import json
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from amp_dsl.cli import run
+from conftest import ROOT
+
+DIAG = Path(__file__).parent / "diagnostics"
+HAN = ROOT / "skills" / "han_modular.mpnet"
+
+
+def test_check_clean_skills_exits_0(capsys):
+    assert run(["check", str(ROOT / "skills"), str(ROOT / "examples")]) == 0
+    assert "0 errors, 0 warnings" in capsys.readouterr().err
+
+
+def test_check_text_form_has_location_code_line_and_caret(capsys):
+    assert run(["check", str(DIAG / "E011_unknown_name.mpnet")]) == 1
+    out = capsys.readouterr().out.splitlines()
+    assert out[0].endswith("E011_unknown_name.mpnet:8:15: error E011: unknown name `forse.z`; did you mean `force.z`?")
+    assert out[1] == "   8 |         until forse.z > 2 N -> success  # expect: E011"
+    assert out[2] == " " * 21 + "^~~~~~~"
+
+
+def test_check_json_is_one_document_with_the_contract_keys(capsys):
+    assert run(["check", "--format", "json", str(DIAG / "many_defects.mpnet"), str(HAN)]) == 1
+    data = json.loads(capsys.readouterr().out)
+    assert {tuple(sorted(d)) for d in data} == {("code", "column", "end_column", "end_line", "file", "line",
+                                                 "message", "severity")}
+    assert {d["code"] for d in data} == {"E030", "E022", "E011", "W105"}
+
+
+def test_warnings_pass_unless_strict():
+    assert run(["check", str(DIAG / "W105_unused.mpnet")]) == 0
+    assert run(["check", "--strict", str(DIAG / "W105_unused.mpnet")]) == 1
+
+
+@pytest.mark.parametrize("argv", [
+    ["check", "missing.mpnet"],
+    ["check", "--format", "xml", str(HAN)],
+    ["check", "--bogus", str(HAN)],
+    ["check"],
+    ["graph", str(HAN), "--format", "svg"],
+    ["check", str(HAN), "--set", "approach_speed"],
+    ["check", str(HAN), "--set", "approach_speed=3 N"],
+    ["check", str(HAN), "--set", "no_such_param=3 mm/s"],
+    ["check", str(HAN), "--set", "approach_speed=fast"],
+])
+def test_usage_mistakes_exit_2_with_one_line(argv, capsys):
+    assert run(argv) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("amp-run: error: ")
+
+
+def test_set_overrides_a_param(capsys):
+    assert run(["graph", str(HAN), "--set", "approach_speed=5mm/s"]) == 0
+    graph = json.loads(capsys.readouterr().out)
+    assert graph["graph"]["params"]["approach_speed"]["value"] == pytest.approx(0.005)
+    approach = next(n for n in graph["nodes"] if n["id"] == "approach")
+    assert approach["axes"]["z"]["value"] == pytest.approx(-0.005)
+
+
+def test_graph_formats(tmp_path: Path, capsys):
+    assert run(["graph", str(HAN), "--format", "dot"]) == 0
+    dot = capsys.readouterr().out
+    assert dot.startswith('digraph "han_modular_insert"') and '"insert" -> "failure"' in dot
+    assert run(["graph", str(HAN), "--format", "mermaid"]) == 0
+    mermaid = capsys.readouterr().out
+    assert mermaid.startswith("flowchart TD") and "state_insert -->" in mermaid
+    png = tmp_path / "han.png"
+    assert run(["graph", str(HAN), "--format", "png", "-o", str(png)]) == 0
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_graph_of_a_broken_skill_exits_1(capsys):
+    assert run(["graph", str(DIAG / "E021_axis_missing.mpnet")]) == 1
+    assert "E021" in capsys.readouterr().err
+
+
+def test_fmt_check_and_rewrite(tmp_path: Path, capsys):
+    messy = tmp_path / "messy.mpnet"
+    shutil.copy(ROOT / "skills" / "peg_spiral.mpnet", messy)
+    text = messy.read_text().replace("    frame hole = object block.hole", "  frame   hole=object block.hole # the hole")
+    messy.write_text(text)
+    assert run(["fmt", "--check", str(messy)]) == 1
+    assert messy.read_text() == text
+    assert run(["fmt", str(messy)]) == 0
+    assert "    frame hole = object block.hole  # the hole" in messy.read_text()
+    assert run(["fmt", "--check", str(messy)]) == 0
+    assert run(["fmt", "--check", str(ROOT / "skills"), str(ROOT / "examples")]) == 0
+
+
+def test_fmt_of_a_file_with_a_syntax_error_exits_1(capsys):
+    assert run(["fmt", "--check", str(DIAG / "E001_syntax.mpnet")]) == 1
+    assert "E001" in capsys.readouterr().out
+
+
+def test_console_script_exit_codes():
+    exe = [sys.executable, "-m", "amp_dsl.cli"]
+    assert subprocess.run(exe + ["check", str(HAN)], capture_output=True).returncode == 0
+    done = subprocess.run(exe + ["check", "nope.mpnet"], capture_output=True, text=True)
+    assert done.returncode == 2 and done.stderr == "amp-run: error: nope.mpnet: no such file\n"
+    assert "Traceback" not in done.stderr

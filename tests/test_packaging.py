@@ -1,0 +1,28 @@
+"""The grammar ships inside the package: one copy, loaded from the installed distribution."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+import zipfile
+from importlib import resources
+from pathlib import Path
+
+from amp_dsl.lang.parser import grammar_text
+from conftest import ROOT
+
+
+def test_grammar_is_loaded_from_the_installed_package():
+    shipped = resources.files("amp_dsl.grammars").joinpath("mpnet.lark")
+    assert shipped.read_text(encoding="utf-8") == grammar_text()
+    assert grammar_text() == (ROOT / "grammars" / "mpnet.lark").read_text(encoding="utf-8")
+    assert len(list(ROOT.rglob("*.lark"))) - len(list((ROOT / ".venv").rglob("*.lark"))) == 1
+
+
+def test_wheel_contains_the_grammar(tmp_path: Path):
+    subprocess.run([sys.executable, "-m", "pip", "wheel", "--no-deps", "--no-build-isolation", "-q",
+                    "-w", str(tmp_path), str(ROOT)], check=True, capture_output=True)
+    (wheel,) = tmp_path.glob("amp_dsl-*.whl")
+    names = zipfile.ZipFile(wheel).namelist()
+    assert "amp_dsl/grammars/mpnet.lark" in names
+    assert "amp_dsl/lang/parser.py" in names

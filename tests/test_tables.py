@@ -1,0 +1,33 @@
+"""The pure-data tables of the front end agree with the libraries they stand for."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+
+from amp_dsl.lang.algorithms import ALGORITHMS, signature_arguments
+from amp_dsl.lang.units import UNITS, Dim
+
+
+@pytest.mark.parametrize("name", sorted(ALGORITHMS))
+def test_hyperparameter_table_matches_the_installed_constructor(name: str):
+    algorithm = ALGORITHMS[name]
+    assert algorithm.arguments == signature_arguments(algorithm), "regenerate with python -m amp_dsl.lang.algorithms"
+
+
+def test_unit_table_agrees_with_pint():
+    pint = pytest.importorskip("pint")
+    ureg = pint.UnitRegistry()
+    spell = {"um": "micrometer", "Nm": "newton * meter", "Nm/rad": "newton * meter / radian", "%": "percent",
+             "Hz": "hertz", "N": "newton", "N/m": "newton / meter", "N/mm": "newton / millimeter"}
+    base = {"[length]": "length", "[mass]": "mass", "[time]": "time"}
+    for symbol, (factor, dim) in UNITS.items():
+        quantity = ureg.Quantity(1, spell.get(symbol, symbol))
+        angle = 1 if "rad" in str(quantity.units) or "deg" in str(quantity.units) else 0
+        if symbol in ("rad/s", "deg/s", "Nm/rad"):
+            angle = 1 if symbol != "Nm/rad" else -1
+        si = quantity.to_base_units()
+        assert math.isclose(si.magnitude, factor, rel_tol=1e-12), symbol
+        exponents = {base[k]: v for k, v in si.dimensionality.items() if k in base}
+        assert Dim(exponents.get("length", 0), exponents.get("mass", 0), exponents.get("time", 0), angle) == dim, symbol

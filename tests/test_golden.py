@@ -58,7 +58,7 @@ def test_graph_shape_of_han_modular():
     assert g.nodes["insert"]["kind"] == "adaptive"
     assert g.nodes["insert"]["axes"]["x"] == {"mode": "velocity", "unit": "m/s", "learned": True,
                                               "learned_mode": "velocity", "low": -0.01, "high": 0.01,
-                                              "residual": False}
+                                              "residual": False, "learned_unit": "m/s"}
     assert g.nodes["approach"]["axes"]["z"]["value"] == pytest.approx(-0.01)
     edges = sorted((d["priority"], v, d["condition"]) for u, v, d in g.edges(data=True) if u == "insert")
     assert edges[0] == (0, "open_gripper", "depth < 0.5 mm")

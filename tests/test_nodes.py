@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import pytest
+from pydantic import ValidationError
 
 from amp_dsl.lang import model as m
 from amp_dsl.lang import nodes as n
@@ -16,8 +17,8 @@ def test_make_equals_model_construct():
     made = n.Number.make(span=span, text="5", unit="mm", unit_span=span)
     assert made == n.Number.model_construct(span=span, text="5", unit="mm", unit_span=span)
     assert n.Target.make(span=span, kind="success") == n.Target.model_construct(span=span, kind="success")
-    with pytest.raises(Exception):
-        made.text = "6"  # frozen
+    with pytest.raises(ValidationError, match="frozen"):
+        made.text = "6"
 
 
 @pytest.mark.parametrize("path", all_skill_files(), ids=lambda p: p.stem)

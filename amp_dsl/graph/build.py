@@ -23,7 +23,8 @@ def _axis(cmd: m.AxisCommand) -> dict[str, Any]:
     if cmd.trajectory is not None:
         out["trajectory"] = f"{cmd.trajectory}.{cmd.segment}"
     if cmd.learned:
-        out.update(learned=True, learned_mode=cmd.learned_mode, low=cmd.low, high=cmd.high, residual=cmd.residual)
+        out.update(learned=True, learned_mode=cmd.learned_mode, low=cmd.low, high=cmd.high, residual=cmd.residual,
+                   learned_unit=cmd.learned_unit)
     return out
 
 

@@ -218,6 +218,7 @@ class AxisCommand(Model):
     low: Optional[float] = None
     high: Optional[float] = None
     unit: str
+    learned_unit: Optional[str] = None  # SI unit of low/high; for a residual it differs from `unit`
     span: Span
 
 

@@ -151,13 +151,9 @@ def stiffness_dim(axis: str) -> Dim:
     return LINEAR_STIFFNESS if axis in LINEAR_AXES else ANGULAR_STIFFNESS
 
 
-def si_unit_for(axis: str, mode: str) -> str:
-    return setpoint_dim(axis, mode).si_unit()
-
-
 def example_unit(dim: Dim) -> str:
     """A unit a person would write for `dim`, for 'write 2 mm' style hints."""
-    for symbol, (factor, d) in UNITS.items():
+    for symbol, (_, d) in UNITS.items():
         if d == dim and symbol in ("mm", "deg", "s", "Hz", "mm/s", "deg/s", "N", "Nm", "N/m", "Nm/rad", "kg"):
             return symbol
     return dim.si_unit()

@@ -7,7 +7,7 @@ from typing import TYPE_CHECKING, Optional
 
 from amp_dsl.lang import model as m
 from amp_dsl.lang import nodes as n
-from amp_dsl.lang.algorithms import ALGORITHMS, PROJECT_KEYS
+from amp_dsl.lang.algorithms import ALGORITHMS
 from amp_dsl.lang.checker.declarations import randomize_target
 from amp_dsl.lang.checker.expressions import BOOL, ERROR, NUM, Context
 from amp_dsl.lang.diagnostics import did_you_mean, one_of

@@ -8,7 +8,7 @@ from typing import TYPE_CHECKING, Optional
 from amp_dsl.lang import model as m
 from amp_dsl.lang import nodes as n
 from amp_dsl.lang.checker.declarations import frame_root
-from amp_dsl.lang.checker.expressions import BUILTIN_FRAMES, ERROR, SEGMENTS, Context, Info
+from amp_dsl.lang.checker.expressions import BUILTIN_FRAMES, ERROR, SEGMENTS, Context
 from amp_dsl.lang.diagnostics import did_you_mean
 from amp_dsl.lang.printer import expression as expression_text
 from amp_dsl.lang.units import ANGULAR_AXES, AXES, LINEAR_AXES, TIME, setpoint_dim, stiffness_dim, UNITS
@@ -171,11 +171,11 @@ def _command(ck: "SkillChecker", sp: n.Setpoint, axis: str, label: str) -> Optio
         if bounds is None:
             return None
         low, high = bounds
-    unit_mode = learned_mode if mode == "follow" and learned_mode else ("position" if mode == "follow" else mode)
     return m.AxisCommand.make(mode=mode, value=value, trajectory=trajectory, segment=segment, learned=learned,
-                         residual=sp.kind.startswith("residual"), learned_mode=learned_mode, low=low, high=high,
-                         unit=setpoint_dim(axis, "position" if unit_mode == "follow" else unit_mode).si_unit(),
-                         span=sp.span)
+                              residual=sp.kind.startswith("residual"), learned_mode=learned_mode, low=low, high=high,
+                              unit=setpoint_dim(axis, "position" if mode == "follow" else mode).si_unit(),
+                              learned_unit=setpoint_dim(axis, learned_mode).si_unit() if learned else None,
+                              span=sp.span)
 
 
 def _stiffness(ck: "SkillChecker", line: n.StiffnessLine, axes: list[n.Ident]) -> dict[str, float]:
@@ -295,7 +295,7 @@ def check_primitive(ck: "SkillChecker", prim: n.Primitive, defaults: Defaults) -
     frame = frame_use.name.name if frame_use else DEFAULT_FRAME
     tracking = (frame_use.tracking if frame_use and frame_use.tracking else DEFAULT_TRACKING)
     if tracking == "moving" and frame_root(ck, frame) == "tcp":
-        for axis, cmd in axes.items():
+        for cmd in axes.values():
             if cmd is not None and cmd.mode in ("position", "follow"):
                 ck.r.report("E026", cmd.span, f"a position set-point cannot be held in the moving tcp-based frame "
                             f"`{frame}` (it moves with the tool); use `frame {frame} fixed` or a velocity set-point")

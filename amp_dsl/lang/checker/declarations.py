@@ -232,16 +232,8 @@ def frame_root(ck: "SkillChecker", name: str) -> str:
 
 
 def _triple(ck, triple: n.Triple, dim, what: str) -> Optional[tuple[float, float, float]]:
-    values = []
-    for node in triple.items:
-        info = ck.expr.check(node, Context())
-        if not ck.expr.expect_dim(node, info, dim, "E030", what):
-            return None
-        value = ck.expr.constant(node, info, what)
-        if value is None:
-            return None
-        values.append(value)
-    return tuple(values)
+    values = [ck.expr.quantity(node, dim, what) for node in triple.items]
+    return None if None in values else tuple(values)
 
 
 def prepare_signals(ck: "SkillChecker") -> None:
@@ -296,14 +288,12 @@ def check_limits(ck: "SkillChecker") -> None:
                     else:
                         values["workspace"] = (low, high)
                 continue
-            info = ck.expr.check(entry.value, Context())
             what = f"the `{entry.kind}` limit"
-            if ck.expr.expect_dim(entry.value, info, _LIMIT_DIMS[entry.kind], "E030", what):
-                value = ck.expr.constant(entry.value, info, what)
-                if value is not None and value <= 0:
-                    ck.r.report("E023", entry.value.span, f"{what} must be positive")
-                elif value is not None:
-                    values[entry.kind] = value
+            value = ck.expr.quantity(entry.value, _LIMIT_DIMS[entry.kind], what)
+            if value is not None and value <= 0:
+                ck.r.report("E023", entry.value.span, f"{what} must be positive")
+            elif value is not None:
+                values[entry.kind] = value
     ck.limits = m.Limits.make(**values)
 
 
@@ -344,14 +334,8 @@ def check_randomize(ck: "SkillChecker") -> None:
             if len(entry.args) != 2:
                 ck.r.report("E032", entry.span, f"`{entry.distribution}` takes two arguments, got {len(entry.args)}")
                 continue
-            args = []
-            for node in entry.args:
-                info = ck.expr.check(node, Context())
-                if ck.expr.expect_dim(node, info, dim, "E030", f"a randomization of `{key}`"):
-                    value = ck.expr.constant(node, info, "a randomization")
-                    if value is not None:
-                        args.append(value)
-            if len(args) != 2:
+            args = [ck.expr.quantity(node, dim, f"a randomization of `{key}`") for node in entry.args]
+            if None in args:
                 continue
             if entry.distribution == "normal" and args[1] < 0:
                 ck.r.report("E023", entry.args[1].span, "a standard deviation cannot be negative")
@@ -372,11 +356,7 @@ def check_verify(ck: "SkillChecker") -> None:
         return
     values: dict = {}
     for item in blocks[0].items:
-        info = ck.expr.check(item.value, Context())
-        what = f"verify `{item.kind}`"
-        if not ck.expr.expect_dim(item.value, info, _VERIFY_DIMS[item.kind], "E030", what):
-            continue
-        value = ck.expr.constant(item.value, info, what)
+        value = ck.expr.quantity(item.value, _VERIFY_DIMS[item.kind], f"verify `{item.kind}`")
         if value is None:
             continue
         if item.kind == "runs" and (value < 1 or value != int(value)):

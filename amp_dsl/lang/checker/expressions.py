@@ -134,6 +134,13 @@ class ExpressionChecker:
             return False
         return info.type == NUM
 
+    def quantity(self, node: n.Expr, dim: Dim, what: str, code: str = "E030") -> Optional[float]:
+        """The SI value of a constant expression of dimension `dim`, or None after reporting why not."""
+        info = self.check(node, Context())
+        if not self.expect_dim(node, info, dim, code, what):
+            return None
+        return self.constant(node, info, what)
+
     def constant(self, node: n.Expr, info: Info, what: str) -> Optional[float]:
         """The value of a constant expression, or report E031 and return None."""
         if info.type == ERROR:

@@ -24,10 +24,7 @@ POLICY_EXTENSION = "safetensors"
 
 
 def _count(ck, node: n.Expr, what: str) -> Optional[int]:
-    info = ck.expr.check(node, Context())
-    if not ck.expr.expect_dim(node, info, DIMENSIONLESS, "E030", what):
-        return None
-    value = ck.expr.constant(node, info, what)
+    value = ck.expr.quantity(node, DIMENSIONLESS, what)
     if value is None:
         return None
     if value < 1 or value != int(value):
@@ -85,13 +82,11 @@ def check_learn(ck: "SkillChecker", prim: n.Primitive, learn: n.Learn, ctx: Cont
             ok = ok and expr is not None
             values["reward" if item.event is None else f"reward_{item.event}"] = expr
         elif isinstance(item, n.LearnValue) and item.key == "rate":
-            info = ck.expr.check(item.value, Context())
-            if ck.expr.expect_dim(item.value, info, FREQUENCY, "E030", "the decision rate"):
-                rate = ck.expr.constant(item.value, info, "the decision rate")
-                if rate is not None and rate <= 0:
-                    ck.r.report("E023", item.value.span, "the decision rate must be positive")
-                elif rate is not None:
-                    values["rate"] = rate
+            rate = ck.expr.quantity(item.value, FREQUENCY, "the decision rate")
+            if rate is not None and rate <= 0:
+                ck.r.report("E023", item.value.span, "the decision rate must be positive")
+            elif rate is not None:
+                values["rate"] = rate
         elif isinstance(item, n.LearnValue) and item.key == "episodes":
             values["episodes"] = _count(ck, item.value, "`episodes`")
         elif isinstance(item, n.LearnValue) and item.key == "success":
@@ -169,10 +164,7 @@ def _noise(ck, item: n.LearnNoise) -> Optional[m.Noise]:
         if kw.name.name not in allowed or kw.name.name in got:
             ck.r.report("E032", kw.name.span, f"`{item.kind}` takes {one_of(allowed)}, not `{kw.name.name}`")
             return None
-        info = ck.expr.check(kw.value, Context())
-        if not ck.expr.expect_dim(kw.value, info, DIMENSIONLESS, "E030", f"noise `{kw.name.name}`"):
-            return None
-        value = ck.expr.constant(kw.value, info, f"noise `{kw.name.name}`")
+        value = ck.expr.quantity(kw.value, DIMENSIONLESS, f"noise `{kw.name.name}`")
         if value is None:
             return None
         if value < 0:
@@ -201,10 +193,7 @@ def _curriculum(ck, item: n.LearnCurriculum) -> Optional[m.Curriculum]:
     for node, want, what in ((item.start, dim, "`from`"), (item.stop, dim, "`to`"), (item.step, dim, "`step`"),
                              (item.raise_at, DIMENSIONLESS, "`raise when`"),
                              (item.lower_at, DIMENSIONLESS, "`lower when`")):
-        info = ck.expr.check(node, Context())
-        if not ck.expr.expect_dim(node, info, want, "E030", f"the curriculum's {what}"):
-            return None
-        value = ck.expr.constant(node, info, f"the curriculum's {what}")
+        value = ck.expr.quantity(node, want, f"the curriculum's {what}")
         if value is None:
             return None
         got.append(value)

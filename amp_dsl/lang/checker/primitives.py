@@ -181,11 +181,8 @@ def _command(ck: "SkillChecker", sp: n.Setpoint, axis: str, label: str) -> Optio
 def _stiffness(ck: "SkillChecker", line: n.StiffnessLine, axes: list[n.Ident]) -> dict[str, float]:
     out = {}
     for group in _groups(tuple(axes)):
-        info = ck.expr.check(line.value, Context())
         what = "stiffness of axis " + " ".join(group)
-        if not ck.expr.expect_dim(line.value, info, stiffness_dim(group[0]), "E022", what):
-            continue
-        value = ck.expr.constant(line.value, info, what)
+        value = ck.expr.quantity(line.value, stiffness_dim(group[0]), what, code="E022")
         if value is None:
             continue
         if value <= 0:

@@ -8,7 +8,6 @@ from typing import TYPE_CHECKING, Optional
 
 from amp_dsl.lang import model as m
 from amp_dsl.lang import nodes as n
-from amp_dsl.lang.checker.expressions import Context
 from amp_dsl.lang.diagnostics import did_you_mean
 from amp_dsl.lang.units import DIMENSIONLESS
 
@@ -106,11 +105,7 @@ def _trajectory(ck: "SkillChecker", item: n.Trajectory) -> Optional[m.Trajectory
         else:
             numbers = []
             for node in option.values:
-                info = ck.expr.check(node, Context())
-                if not ck.expr.expect_dim(node, info, DIMENSIONLESS, "E030", f"`{option.kind.replace('_', ' ')}`"):
-                    ok = False
-                    continue
-                value = ck.expr.constant(node, info, "the value")
+                value = ck.expr.quantity(node, DIMENSIONLESS, f"`{option.kind.replace('_', ' ')}`")
                 if value is None:
                     ok = False
                 elif option.kind == "via_at" and not 0 < value < 1:

@@ -1,0 +1,1 @@
+"""Running checked nets: expression compiler, task frames, hybrid controller, interpreter, traces."""

@@ -1,0 +1,170 @@
+"""Hybrid force/motion control in a task frame: operational-space impedance through joint torques.
+
+Per task-frame axis the controller either tracks motion (position, or a
+velocity integrated into a moving target) with the skill's stiffness, or
+regulates the measured force/torque:
+
+    F_i = K_i (x_d - x)_i  +  [L (d * (v_d - v))]_i,  d_i = 2 z sqrt(K_i / L_ii)    motion axes
+    F_i = -(f_d + k_I * integral(f_d - f_meas))_i - L_ii * d_f * v_i                force axes
+    tau = J^T R F + g(q) + c(q, dq) + J_p^T m_p g + N M (k_n (q_rest - q) - d_n dq)
+
+(task frame; L: task-space inertia; N: dynamically consistent null-space
+projector). The stiffness term is the skill's true Cartesian stiffness, so a
+blocked translation does not tilt the tool (shaping it through L would); the
+damping acts through L, which keeps the light wrist stable at 1 kHz
+(damping unscaled by the task-space inertia made it chatter). Desired stiffness K comes from the skill
+or `DEFAULT_STIFFNESS`. The robot model used here is the simulated one, so
+gravity and Coriolis compensation is exact; the held part's weight is
+compensated through its own Jacobian.
+"""
+
+from __future__ import annotations
+
+import math
+import numpy as np
+
+from amp_dsl.sim.robot import RobotState
+from amp_dsl.transforms import from_abc, rotvec, to_abc
+
+#: default stiffness per axis where the skill gives none: x y z (N/m), a b c (Nm/rad); the upper
+#: end of the iiwa's Cartesian impedance range, so that position and velocity set-points are followed
+#: closely and a velocity set-point pushes with 5 N per millimetre it lags behind
+DEFAULT_STIFFNESS = np.array([5000.0, 5000.0, 5000.0, 300.0, 300.0, 300.0])
+DAMPING_RATIO = 1.0
+#: force axes: damping as a rate (1/s) times the task-space inertia, and the integral gain of the force loop
+FORCE_DAMPING_PER_S = 40.0
+FORCE_INTEGRAL_PER_S = 4.0
+FORCE_INTEGRAL_LIMIT = np.array([10.0, 10.0, 10.0, 0.5, 0.5, 0.5])  # N s, Nm s
+#: motion errors are saturated so that a far target is approached, not jumped at
+MAX_ERROR = np.array([0.02, 0.02, 0.02, 0.2, 0.2, 0.2])
+NULL_STIFFNESS, NULL_DAMPING = 16.0, 8.0     # 1/s^2 and 1/s (scaled by the joint-space inertia)
+MOTION, FORCE = 0, 1
+
+
+class ControlFault(Exception):
+    """The robot cannot follow the command (singularity, joint limit, non-finite state)."""
+
+
+class HybridController:
+    """Stateful per primitive: the task frame and gains (`begin`), the force integrators, and the
+    slowly varying dynamics terms.
+
+    The task-space inertia, the null-space projector and the gravity and
+    Coriolis torques are refreshed every `DYNAMICS_PERIOD` ticks (and when a
+    primitive begins); at assembly speeds (tens of mm/s) they change by far
+    less than a percent in that time, and computing them is most of a tick's cost.
+    """
+
+    DYNAMICS_PERIOD = 5
+
+    def __init__(self, rest_posture: np.ndarray, lower: np.ndarray, upper: np.ndarray):
+        self.rest = rest_posture
+        self.lower = lower
+        self.upper = upper
+        self.integral = np.zeros(6)
+        self._gravity = np.array([0.0, 0.0, 9.81])
+        self.r6 = np.zeros((6, 6))
+        self._age = self.DYNAMICS_PERIOD
+        self._r_des_key = None
+
+    def begin(self, frame_r: np.ndarray, frame_p: np.ndarray, angle_ref: np.ndarray, modes: np.ndarray,
+              stiffness: np.ndarray) -> None:
+        """A new task frame and axis modes; the next tick refreshes the dynamics."""
+        self.frame_r, self.frame_p, self.angle_ref = frame_r, frame_p, angle_ref
+        self.frame_rt = frame_r.T.copy()
+        self.r6[:3, :3] = frame_r
+        self.r6[3:, 3:] = frame_r
+        self.r6t = self.r6.T.copy()
+        self.modes = modes
+        self.motion = modes == MOTION
+        self.any_force = bool((modes == FORCE).any())
+        self.rotation_motion = bool(self.motion[3:].all())
+        self.stiffness = stiffness
+        self.integral[:] = 0.0
+        self._age = self.DYNAMICS_PERIOD
+        self._r_des_key = None
+
+    @property
+    def needs_dynamics(self) -> bool:
+        """Whether the next tick refreshes the dynamics (the caller then supplies mass and bias)."""
+        return self._age >= self.DYNAMICS_PERIOD
+
+    def _refresh(self, s: RobotState) -> None:
+        jac = s.jacobian
+        m_inv = np.linalg.inv(s.mass)
+        inv_lambda = jac @ m_inv @ jac.T
+        if np.linalg.cond(inv_lambda) > 1e8:
+            raise ControlFault("singularity: the arm cannot move the tool in every direction here")
+        lam_world = np.linalg.inv(inv_lambda)
+        lam = self.r6t @ lam_world @ self.r6
+        lam_diag = np.diag(lam).copy()
+        self._kn = self.stiffness / lam_diag
+        self._dn = 2.0 * DAMPING_RATIO * np.sqrt(self._kn)
+        self._force_damping = lam_diag * FORCE_DAMPING_PER_S
+        self._wrench_of_accel = self.r6 @ lam      # task accelerations -> world wrench (damping)
+        jbar = m_inv @ jac.T @ lam_world
+        self._null = (np.eye(len(s.q)) - jac.T @ jbar.T) @ s.mass
+        self._bias = s.bias
+        self._age = 0
+
+    def torques(self, s: RobotState, x: np.ndarray, twist: np.ndarray, x_d: np.ndarray, v_d: np.ndarray,
+                f_d: np.ndarray, f_meas: np.ndarray, dt: float, extra_force=None) -> np.ndarray:
+        """Joint torques (Nm) for one tick.
+
+        x, twist: the TCP's coordinates (m, rad) and twist (m/s, rad/s) in the task frame;
+        x_d, v_d: motion targets (task frame); f_d: force/torque targets (N, Nm, the environment's
+        wrench on the tool); f_meas: measured wrench in task axes; extra_force: a feed-forward
+        wrench (task axes) such as a learned residual force on a motion axis.
+        """
+        if s.mass is not None:
+            if not (np.isfinite(s.q).all() and np.isfinite(s.dq).all()):
+                raise ControlFault("the robot state is not finite")
+            self._refresh(s)
+        elif self._age >= self.DYNAMICS_PERIOD:
+            raise ValueError("the dynamics are due: pass a state read with_dynamics")
+        self._age += 1
+        error = x_d - x
+        if self.rotation_motion:
+            key = (x_d[3], x_d[4], x_d[5])
+            if key != self._r_des_key:
+                self._r_des = self.frame_r @ from_abc(*key) @ self.angle_ref
+                self._r_des_key = key
+            r_des = self._r_des
+        else:
+            targets = np.where(self.motion[3:], x_d[3:], x[3:])
+            r_des = self.frame_r @ from_abc(targets[0], targets[1], targets[2]) @ self.angle_ref
+        error[3:] = self.frame_rt @ rotvec(r_des @ s.tcp_r.T)
+        np.clip(error, -MAX_ERROR, MAX_ERROR, out=error)
+        damping = self._dn * (v_d - twist)
+        wrench_task = self.stiffness * error
+        if self.any_force:
+            damping[~self.motion] = 0.0
+            self.integral = np.where(self.motion, 0.0, np.clip(self.integral + (f_d - f_meas) * dt,
+                                                               -FORCE_INTEGRAL_LIMIT, FORCE_INTEGRAL_LIMIT))
+            wrench_task = np.where(self.motion, wrench_task, -(f_d + FORCE_INTEGRAL_PER_S * self.integral)
+                                   - self._force_damping * twist)
+        if extra_force is not None:
+            wrench_task = wrench_task - extra_force
+        wrench = self._wrench_of_accel @ damping + self.r6 @ wrench_task
+        tau = s.jacobian.T @ wrench + self._bias
+        if s.part_mass:
+            tau += s.part_jacobian.T @ (s.part_mass * self._gravity)
+        tau += self._null @ (NULL_STIFFNESS * (self.rest - s.q) - NULL_DAMPING * s.dq)
+        return tau
+
+    def check_limits(self, q: np.ndarray, margin: float = 0.01) -> None:
+        low = q < self.lower + margin
+        high = q > self.upper - margin
+        if low.any() or high.any():
+            j = int(np.argmax(low | high))
+            raise ControlFault(f"joint limit: joint {j + 1} at {math.degrees(q[j]):.1f} deg "
+                               f"(range {math.degrees(self.lower[j]):.0f} to {math.degrees(self.upper[j]):.0f} deg)")
+
+    @staticmethod
+    def coordinates(tcp_p, tcp_r, frame_r, frame_p, angle_ref) -> np.ndarray:
+        """TCP coordinates in the task frame: x y z (m) and a b c (rad) as LANGUAGE.md section 3 defines them."""
+        rt = frame_r.T
+        out = np.empty(6)
+        out[:3] = rt @ (tcp_p - frame_p)
+        out[3:] = to_abc(rt @ tcp_r @ angle_ref.T)
+        return out

@@ -1,0 +1,235 @@
+"""Checked expressions compiled once into closures over a per-tick signal table (never `eval`).
+
+Windowed functions (`mean`, `max_over`, `min_over`, `change`, `lowpass`,
+`holds_for`) keep their history in ring buffers that are updated every tick,
+before conditions are evaluated, so that short-circuiting `and`/`or` cannot
+skip a sample. Their history starts when the primitive starts: `mean` is
+over the samples so far, and `holds_for` is false until the condition has
+held for the whole duration.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Callable
+
+import numpy as np
+
+from amp_dsl.lang import model as m
+
+AXIS_INDEX = {"x": 0, "y": 1, "z": 2, "a": 3, "b": 4, "c": 5}
+
+Compiled = Callable[["Signals"], float]
+
+
+class Signals:
+    """The values expressions read in one tick; the interpreter fills it in place."""
+
+    def __init__(self, frames: list[str], learned_axes: list[str]):
+        self.time = 0.0
+        self.net_time = 0.0
+        self.steps = 0
+        self.task_force = np.zeros(6)      # measured wrench, task frame axes
+        self.task_pose = np.zeros(6)       # TCP coordinates in the task frame
+        self.task_velocity = np.zeros(6)   # TCP twist, task frame axes
+        self.world_force = np.zeros(6)     # measured wrench, world axes
+        self.world_twist = np.zeros(6)
+        self.tcp = None                    # Pose of the TCP (world)
+        self.frames: dict[str, object] = {}        # name -> Pose (world), captured at primitive start
+        self.frame_refs: dict[str, np.ndarray] = {}  # name -> angle reference C
+        self.frame_coords: dict[str, np.ndarray] = {}  # name -> x y z a b c of the frame in world
+        self.action = {axis: 0.0 for axis in learned_axes}
+        self.tool_done = True
+        self.tool_closed = True
+        self.trajectories: dict[tuple[str, str], tuple[float, bool]] = {}
+
+
+class Window:
+    """A windowed function's state: the last `n` samples of its argument (n = window / tick)."""
+
+    def __init__(self, name: str, arg: Compiled, param: float, dt: float):
+        self.name = name
+        self.arg = arg
+        self.n = max(1, int(round(param / dt)))
+        self.alpha = dt / (dt + 1.0 / (2.0 * math.pi * param)) if name == "lowpass" else 0.0
+        self.buffer = np.zeros(self.n + 1)  # one more than the window: `change` needs the value n ticks ago
+        self.reset()
+
+    def reset(self) -> None:
+        self.count = 0
+        self.index = 0
+        self.value = False if self.name == "holds_for" else 0.0
+        self.run = 0
+
+    def update(self, s: "Signals") -> None:
+        x = self.arg(s)
+        if self.name == "holds_for":
+            self.run = self.run + 1 if x else 0
+            self.value = self.run >= self.n
+            return
+        if self.name == "lowpass":
+            self.value = x if self.count == 0 else self.value + self.alpha * (x - self.value)
+            self.count = 1
+            return
+        size = self.n + 1
+        self.buffer[self.index] = x
+        self.index = (self.index + 1) % size
+        self.count = min(self.count + 1, size)
+        if self.name == "change":
+            oldest = self.buffer[self.index] if self.count == size else self.buffer[0]
+            self.value = x - oldest
+            return
+        recent = self.buffer[(self.index - 1 - np.arange(min(self.count, self.n))) % size]
+        if self.name == "mean":
+            self.value = float(recent.mean())
+        elif self.name == "max_over":
+            self.value = float(recent.max())
+        else:
+            self.value = float(recent.min())
+
+
+class Compiler:
+    """Compiles expressions of one skill; windows are collected per owner (a primitive) for updating."""
+
+    def __init__(self, signals: Signals, dt: float):
+        self.signals = signals
+        self.dt = dt
+        self.windows: list[Window] = []
+
+    def compile(self, expr: m.Expr) -> Compiled:
+        method = getattr(self, "_" + expr.kind)
+        return method(expr)
+
+    def _const(self, e: m.Const):
+        value = e.value
+        return lambda s: value
+
+    def _sensor(self, e: m.Sensor):
+        i = AXIS_INDEX[e.axis]
+        if e.frame is None:
+            array = {"force": self.signals.task_force, "torque": self.signals.task_force,
+                     "pose": self.signals.task_pose, "velocity": self.signals.task_velocity}[e.quantity]
+            return lambda s: array[i]
+        frame = e.frame
+        if e.quantity == "pose":
+            return lambda s: _pose_in(s, frame)[i]
+        if e.quantity == "velocity":
+            return lambda s: _rotate_into(s.frames[frame].r, s.world_twist)[i]
+        return lambda s: _rotate_into(s.frames[frame].r, s.world_force)[i]
+
+    def _frame_coord(self, e: m.FrameCoord):
+        frame, i = e.frame, AXIS_INDEX[e.axis]
+        return lambda s: s.frame_coords[frame][i]
+
+    def _clock(self, e: m.Clock):
+        if e.which == "time":
+            return lambda s: s.time
+        if e.which == "net_time":
+            return lambda s: s.net_time
+        return lambda s: float(s.steps)
+
+    def _action(self, e: m.Action):
+        axis = e.axis
+        return lambda s: s.action[axis]
+
+    def _tool(self, e: m.ToolState):
+        if e.which == "done":
+            return lambda s: s.tool_done
+        return lambda s: s.tool_closed
+
+    def _trajectory(self, e: m.TrajState):
+        key, index = (e.trajectory, e.segment), (0 if e.which == "phase" else 1)
+        return lambda s: s.trajectories[key][index]
+
+    def _signal(self, e: m.SignalRef):
+        return self.compile(e.expr)
+
+    def _unary(self, e: m.Unary):
+        f = self.compile(e.operand)
+        if e.op == "-":
+            return lambda s: -f(s)
+        return lambda s: not f(s)
+
+    def _arith(self, e: m.Arith):
+        a, b = self.compile(e.left), self.compile(e.right)
+        op = e.op
+        if op == "+":
+            return lambda s: a(s) + b(s)
+        if op == "-":
+            return lambda s: a(s) - b(s)
+        if op == "*":
+            return lambda s: a(s) * b(s)
+        return lambda s: _divide(a(s), b(s))
+
+    def _compare(self, e: m.Compare):
+        fs = [self.compile(o) for o in e.operands]
+        ops = [_COMPARE[op] for op in e.ops]
+        if len(ops) == 1:
+            a, b, op = fs[0], fs[1], ops[0]
+            return lambda s: op(a(s), b(s))
+
+        def chain(s):
+            left = fs[0](s)
+            for op, f in zip(ops, fs[1:]):
+                right = f(s)
+                if not op(left, right):
+                    return False
+                left = right
+            return True
+        return chain
+
+    def _bool(self, e: m.BoolOp):
+        a, b = self.compile(e.left), self.compile(e.right)
+        if e.op == "and":
+            return lambda s: bool(a(s)) and bool(b(s))
+        return lambda s: bool(a(s)) or bool(b(s))
+
+    def _func(self, e: m.Func):
+        fs = [self.compile(a) for a in e.args]
+        name = e.name
+        if name in ("abs", "exp", "log", "sin", "cos", "sqrt"):
+            fn = {"abs": abs, "exp": _safe(math.exp), "log": _safe(math.log), "sin": math.sin, "cos": math.cos,
+                  "sqrt": _safe(math.sqrt)}[name]
+            f0 = fs[0]
+            return lambda s: fn(f0(s))
+        if name == "min":
+            return lambda s: min(f(s) for f in fs)
+        if name == "max":
+            return lambda s: max(f(s) for f in fs)
+        return lambda s: math.sqrt(sum(f(s) ** 2 for f in fs))
+
+    def _window(self, e: m.Window):
+        window = Window(e.name, self.compile(e.arg), e.param, self.dt)
+        self.windows.append(window)
+        return lambda s: window.value
+
+
+def _pose_in(s: Signals, frame: str) -> np.ndarray:
+    from amp_dsl.runtime.control import HybridController
+    f = s.frames[frame]
+    return HybridController.coordinates(s.tcp.p, s.tcp.r, f.r, f.p, s.frame_refs[frame])
+
+
+def _rotate_into(r: np.ndarray, six: np.ndarray) -> np.ndarray:
+    return np.concatenate((r.T @ six[:3], r.T @ six[3:]))
+
+
+def _divide(a: float, b: float) -> float:
+    if b == 0:
+        return math.copysign(math.inf, a) if a else 0.0
+    return a / b
+
+
+def _safe(fn):
+    def call(x: float) -> float:
+        try:
+            return fn(x)
+        except (ValueError, OverflowError):
+            return math.nan
+    return call
+
+
+_COMPARE = {
+    "<": lambda a, b: a < b, "<=": lambda a, b: a <= b, ">": lambda a, b: a > b,
+    ">=": lambda a, b: a >= b, "==": lambda a, b: a == b, "!=": lambda a, b: a != b,
+}

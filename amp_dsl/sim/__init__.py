@@ -1,0 +1,1 @@
+"""Everything that talks to PyBullet: physics client, robot, gripper, wrench sensing, worlds."""

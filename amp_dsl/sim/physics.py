@@ -1,0 +1,128 @@
+"""The one owner of a PyBullet client: physics settings, stepping and primitive-shape bodies.
+
+Settings follow the measurements in the project's PyBullet notes: 1 kHz steps
+without sub-steps and 50 solver iterations keep penetration at 0.01-0.05 mm,
+small against the 0.1-0.4 mm clearances of the worlds.
+"""
+
+from __future__ import annotations
+
+import logging
+from typing import Sequence
+
+import numpy as np
+import pybullet
+import pybullet_data
+from pybullet_utils import bullet_client
+
+from amp_dsl.transforms import Pose, matrix_to_quat
+
+log = logging.getLogger(__name__)
+
+TIMESTEP_S = 1e-3
+SOLVER_ITERATIONS = 50
+BOX_MARGIN_M = 1e-4        # a box's default margin rounds its edges by about 1 mm: keep it small
+HULL_MARGIN_M = 2e-4       # hulls are shrunk by this much so the rounded shell lands on the nominal faces
+
+
+class Physics:
+    """A private PyBullet client (DIRECT unless `gui`) with the project's settings."""
+
+    def __init__(self, gui: bool = False):
+        mode = pybullet.GUI if gui else pybullet.DIRECT
+        self.client = bullet_client.BulletClient(connection_mode=mode)
+        self.client.setAdditionalSearchPath(pybullet_data.getDataPath())
+        self.client.setPhysicsEngineParameter(fixedTimeStep=TIMESTEP_S, numSubSteps=0,
+                                              numSolverIterations=SOLVER_ITERATIONS,
+                                              deterministicOverlappingPairs=1)
+        self.client.setGravity(0, 0, -9.81)
+        if gui:
+            self.client.configureDebugVisualizer(pybullet.COV_ENABLE_GUI, 0)
+        self.timestep = TIMESTEP_S
+        self.step = self.client.stepSimulation  # bound once: BulletClient wraps every attribute access
+        self._contacts = self.client.getContactPoints
+
+    def close(self) -> None:
+        try:
+            self.client.disconnect()
+        except pybullet.error:  # already gone
+            pass
+
+    # ---- bodies -------------------------------------------------------------
+
+    def box(self, half_extents: Sequence[float], pose: Pose, mass: float = 0.0,
+            rgba=(0.6, 0.6, 0.65, 1.0), friction: float = 0.5) -> int:
+        """A box body (static when `mass` is 0) with a small collision margin."""
+        c = self.client
+        shape = c.createCollisionShape(pybullet.GEOM_BOX, halfExtents=list(half_extents))
+        visual = c.createVisualShape(pybullet.GEOM_BOX, halfExtents=list(half_extents), rgbaColor=list(rgba))
+        body = c.createMultiBody(mass, shape, visual, basePosition=list(pose.p),
+                                 baseOrientation=matrix_to_quat(pose.r))
+        c.changeDynamics(body, -1, lateralFriction=friction, collisionMargin=BOX_MARGIN_M)
+        return body
+
+    def hull(self, vertices: np.ndarray, pose: Pose, rgba=(0.6, 0.6, 0.65, 1.0), friction: float = 0.5) -> int:
+        """A static convex hull body; vertices are in the body's frame (m)."""
+        c = self.client
+        points = [list(v) for v in vertices]
+        shape = c.createCollisionShape(pybullet.GEOM_MESH, vertices=points)
+        visual = c.createVisualShape(pybullet.GEOM_MESH, vertices=points, indices=_hull_indices(np.asarray(vertices)),
+                                     rgbaColor=list(rgba))
+        body = c.createMultiBody(0.0, shape, visual, basePosition=list(pose.p),
+                                 baseOrientation=matrix_to_quat(pose.r))
+        c.changeDynamics(body, -1, lateralFriction=friction, collisionMargin=HULL_MARGIN_M)
+        return body
+
+    def pieces(self, pieces: list[tuple[str, object, Pose]], pose: Pose, rgba=(0.6, 0.6, 0.65, 1.0),
+               friction: float = 0.5) -> list[tuple[int, Pose]]:
+        """Static bodies from boxes (`("box", half_extents, local)`) and hulls (`("hull", vertices, local)`),
+        as (body, pose in the object's frame) pairs. One body per piece: PyBullet misplaces
+        mesh shapes used as links of a multibody, so pieces are not joined."""
+        out = []
+        for kind, data, local in pieces:
+            world_pose = pose.compose(local)
+            if kind == "box":
+                body = self.box(data, world_pose, rgba=rgba, friction=friction)
+            else:
+                body = self.hull(np.asarray(data), world_pose, rgba=rgba, friction=friction)
+            out.append((body, local))
+        return out
+
+    def box_array(self, boxes: list[tuple[list[float], Pose]], pose: Pose, mass: float,
+                  rgba=(0.6, 0.6, 0.65, 1.0), friction: float = 0.5) -> int:
+        """One rigid body made of boxes (half extents, pose in the body's frame)."""
+        c = self.client
+        kwargs = dict(shapeTypes=[pybullet.GEOM_BOX] * len(boxes), halfExtents=[list(h) for h, _ in boxes])
+        frames = dict(collisionFramePositions=[list(p.p) for _, p in boxes],
+                      collisionFrameOrientations=[matrix_to_quat(p.r) for _, p in boxes])
+        shape = c.createCollisionShapeArray(**kwargs, **frames)
+        visual = c.createVisualShapeArray(**kwargs, rgbaColors=[list(rgba)] * len(boxes),
+                                          visualFramePositions=frames["collisionFramePositions"],
+                                          visualFrameOrientations=frames["collisionFrameOrientations"])
+        body = c.createMultiBody(mass, shape, visual, basePosition=list(pose.p), baseOrientation=matrix_to_quat(pose.r))
+        c.changeDynamics(body, -1, lateralFriction=friction, collisionMargin=BOX_MARGIN_M)
+        return body
+
+    def move(self, body: int, pose: Pose) -> None:
+        self.client.resetBasePositionAndOrientation(body, list(pose.p), matrix_to_quat(pose.r))
+
+    def remove(self, body: int) -> None:
+        self.client.removeBody(body)
+
+    def contacts(self, body: int):
+        return self._contacts(bodyA=body)
+
+
+def _hull_indices(vertices: np.ndarray) -> list[int]:
+    """Triangles of a convex polytope's surface, for its visual shape."""
+    from scipy.spatial import ConvexHull
+
+    hull = ConvexHull(vertices)
+    centre = vertices.mean(axis=0)
+    out = []
+    for simplex in hull.simplices:
+        a, b, c = vertices[simplex]
+        if np.dot(np.cross(b - a, c - a), a - centre) < 0:
+            simplex = simplex[[0, 2, 1]]
+        out.extend(int(i) for i in simplex)
+    return out

@@ -1,0 +1,142 @@
+"""The KUKA LBR iiwa 14 from pybullet_data under torque control, with its TCP kinematics.
+
+Model traps handled here (measured, see the project's PyBullet notes): joint
+damping of 0.5 that the dynamics functions ignore is set to 0; default motors
+are switched off before torque control; the Jacobian point is given from the
+link frame; the model has no flange frame, so the flange is placed
+`FLANGE_OFFSET_M` along joint 7's axis.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Optional
+
+import numpy as np
+import pybullet
+
+from amp_dsl.sim.physics import Physics
+from amp_dsl.transforms import Pose, quat_to_matrix, rotvec
+
+URDF = "kuka_iiwa/model.urdf"
+JOINTS = 7
+LAST_LINK = 6
+FLANGE_OFFSET_M = 0.045
+EFFORT_LIMIT_NM = 300.0
+#: a comfortable elbow-up posture, also the null-space rest posture (rad)
+REST_POSTURE = np.array([0.0, 0.55, 0.0, -1.45, 0.0, 1.15, 0.0])
+
+
+@dataclass
+class RobotState:
+    """The robot in one control tick (world axes), as the controller needs it."""
+
+    q: np.ndarray
+    dq: np.ndarray
+    tcp_p: np.ndarray
+    tcp_r: np.ndarray
+    jacobian: np.ndarray        # 6x7 at the TCP
+    mass: Optional[np.ndarray]  # 7x7, when asked for
+    bias: Optional[np.ndarray]  # 7: gravity + Coriolis and centrifugal torques, when asked for
+    part_jacobian: np.ndarray   # 3x7 linear Jacobian at the held part's centre of mass
+    part_mass: float            # 0 when nothing is held
+
+
+class Iiwa:
+    """Joint state, kinematics and torque command of the robot; `tcp_local` is the TCP in the last link's frame."""
+
+    def __init__(self, physics: Physics, tcp_local: Pose):
+        self.physics = physics
+        c = physics.client
+        self.c = c
+        self.body = c.loadURDF(URDF, basePosition=[0, 0, 0], useFixedBase=True,
+                               flags=pybullet.URDF_USE_INERTIA_FROM_FILE)
+        self.joints = list(range(JOINTS))
+        limits = [c.getJointInfo(self.body, j)[8:10] for j in self.joints]
+        self.lower = np.array([lo for lo, _ in limits])
+        self.upper = np.array([hi for _, hi in limits])
+        for j in self.joints:
+            c.changeDynamics(self.body, j, jointDamping=0.0, linearDamping=0.0, angularDamping=0.0)
+        c.setJointMotorControlArray(self.body, self.joints, pybullet.VELOCITY_CONTROL, forces=[0.0] * JOINTS)
+        self.tcp_local = tcp_local
+        self._tcp_point = list(tcp_local.p)
+        self._zeros = [0.0] * JOINTS
+        # bound once: BulletClient wraps every attribute access in a new partial
+        self._joint_states = c.getJointStates
+        self._link_state = c.getLinkState
+        self._jacobian = c.calculateJacobian
+        self._mass_matrix = c.calculateMassMatrix
+        self._inverse_dynamics = c.calculateInverseDynamics
+        self._motor = c.setJointMotorControlArray
+
+    # ---- state ----------------------------------------------------------------
+
+    def read(self) -> tuple[np.ndarray, np.ndarray]:
+        states = self._joint_states(self.body, self.joints)
+        return np.array([s[0] for s in states]), np.array([s[1] for s in states])
+
+    def link_pose(self) -> Pose:
+        state = self._link_state(self.body, LAST_LINK, computeForwardKinematics=True)
+        return Pose(state[4], quat_to_matrix(state[5]))
+
+    def tcp_pose(self) -> Pose:
+        return self.link_pose().compose(self.tcp_local)
+
+    def jacobian(self, q: np.ndarray, point_local=None) -> np.ndarray:
+        """6x7 geometric Jacobian (linear rows first) of a point on the last link, in world axes."""
+        lin, ang = self._jacobian(self.body, LAST_LINK, point_local if point_local is not None
+                                  else self._tcp_point, q.tolist(), self._zeros, self._zeros)
+        return np.array(lin + ang)
+
+    def mass_matrix(self, q: np.ndarray) -> np.ndarray:
+        return np.array(self._mass_matrix(self.body, q.tolist()))
+
+    def bias_torques(self, q: np.ndarray, dq: np.ndarray) -> np.ndarray:
+        """Gravity plus Coriolis and centrifugal torques (Nm)."""
+        return np.array(self._inverse_dynamics(self.body, q.tolist(), dq.tolist(), self._zeros))
+
+    def state(self, part_offset: np.ndarray, part_mass: float, with_dynamics: bool = True) -> RobotState:
+        """Everything of one tick in a few batched calls; `part_offset` is the part's centre of
+        mass relative to the TCP in the last link's frame; mass matrix and bias torques only
+        `with_dynamics`."""
+        q, dq = self.read()
+        link = self.link_pose()
+        tcp = link.compose(self.tcp_local)
+        jac = self.jacobian(q)
+        r = link.r @ part_offset  # lever from the TCP to the part's centre of mass, world axes
+        part_jac = jac[:3] - _skew(r) @ jac[3:]
+        if with_dynamics:
+            return RobotState(q, dq, tcp.p, tcp.r, jac, self.mass_matrix(q), self.bias_torques(q, dq),
+                              part_jac, part_mass)
+        return RobotState(q, dq, tcp.p, tcp.r, jac, None, None, part_jac, part_mass)
+
+    # ---- command ----------------------------------------------------------------
+
+    def command(self, torques: np.ndarray) -> None:
+        limit = EFFORT_LIMIT_NM
+        tau = [limit if t > limit else -limit if t < -limit else t for t in torques.tolist()]
+        self._motor(self.body, self.joints, pybullet.TORQUE_CONTROL, forces=tau)
+
+    def set_joints(self, q: np.ndarray) -> None:
+        for j, value in zip(self.joints, q):
+            self.c.resetJointState(self.body, j, float(value), 0.0)
+
+    def place(self, target: Pose, iterations: int = 200) -> np.ndarray:
+        """Joint angles putting the TCP at `target` (damped least squares from the rest posture)."""
+        q = REST_POSTURE.copy()
+        for _ in range(iterations):
+            self.set_joints(q)
+            current = self.tcp_pose()
+            error = np.concatenate((target.p - current.p, rotvec(target.r @ current.r.T)))
+            if np.linalg.norm(error[:3]) < 1e-7 and np.linalg.norm(error[3:]) < 1e-7:
+                break
+            jac = self.jacobian(q)
+            step = jac.T @ np.linalg.solve(jac @ jac.T + 1e-6 * np.eye(6), error)
+            null = (np.eye(JOINTS) - np.linalg.pinv(jac) @ jac) @ (REST_POSTURE - q) * 0.1
+            q = np.clip(q + step + null, self.lower + 1e-3, self.upper - 1e-3)
+        self.set_joints(q)
+        return q
+
+
+def _skew(v: np.ndarray) -> np.ndarray:
+    return np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])

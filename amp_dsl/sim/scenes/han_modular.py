@@ -1,0 +1,58 @@
+"""`han_modular`: a connector module above a frame slot with a 1 mm x 45 deg chamfer and a snap-in detent.
+
+The module (16 x 34 mm section) goes 15 mm deep. Over the last millimetre a
+latch pushes back: from nothing 1 mm above the seat rising to `snap_force`
+0.4 mm above it, where the latch gives way; from then on the module is
+snapped in and the latch no longer resists. The latch force acts on the part
+like a contact, so the wrist reading shows it.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from amp_dsl.sim.scenes.walls import hole_walls
+from amp_dsl.sim.world import TABLE_TOP_M, WORKPIECE_XY, World
+from amp_dsl.transforms import Pose
+
+MODULE_X_M, MODULE_Y_M, MODULE_LENGTH_M = 0.034, 0.016, 0.045
+INSERTION_M = 0.015
+DETENT_M = 0.001        # the latch starts resisting this far above the seat
+CLICK_M = 0.0004        # ... and gives way here, at its peak force
+WALL_M = 0.015
+
+
+class HanModular(World):
+    name = "han_modular"
+    target = ("frame", "slot")
+
+    def build(self) -> None:
+        p = self.params
+        self.make_part([MODULE_X_M / 2, MODULE_Y_M / 2, MODULE_LENGTH_M / 2], rgba=(0.25, 0.3, 0.35, 1))
+        c = p["clearance"]
+        rim = Pose([WORKPIECE_XY[0], WORKPIECE_XY[1], TABLE_TOP_M + INSERTION_M + 0.01], np.eye(3))
+        bodies = self.physics.pieces(hole_walls(MODULE_X_M + c, MODULE_Y_M + c, INSERTION_M, p["chamfer"], WALL_M),
+                                     rim, rgba=(0.55, 0.55, 0.5, 1), friction=p["friction"])
+        self.add_object("frame", rim, bodies,
+                        {"slot": Pose.identity(), "seat": Pose([0.0, 0.0, -INSERTION_M], np.eye(3))})
+        self.snapped = False
+
+    def reset(self, *args, **kwargs) -> None:
+        super().reset(*args, **kwargs)
+        self.snapped = False
+
+    def external_force(self, tcp: np.ndarray):
+        """The latch: `snap_force` against insertion over the last millimetre, until passed."""
+        if self.snapped or not self.gripper.closed:
+            return None
+        seat = self.objects["frame"].site("seat", self.objects["frame"].true_pose)
+        height = float(seat.point_in(tcp)[2])
+        lateral = seat.point_in(tcp)[:2]
+        inside = abs(lateral[0]) < MODULE_X_M / 2 and abs(lateral[1]) < MODULE_Y_M / 2
+        if not inside or height >= DETENT_M:
+            return None
+        if height <= CLICK_M:
+            self.snapped = True
+            return None
+        force = self.params["snap_force"] * (DETENT_M - height) / (DETENT_M - CLICK_M)
+        return tcp, seat.r[:, 2] * force

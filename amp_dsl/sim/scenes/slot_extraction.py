@@ -1,0 +1,41 @@
+"""`slot_extraction`: an object seated in a slot of a fixture, grasped (after Serrano-Munoz et al. 2021).
+
+Fixture 0.1 x 0.1 x 0.03 m with a slot 0.1 x 0.02 x 0.01 m through it along
+its x; the object (0.1 x 0.02 x 0.04 m) sits in the slot with 0.15 mm
+clearance and slides out along x. The site `fixture.slot` is the centre of
+the slot's floor, x along the slot; the fixture turns by `rotation` about z.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from amp_dsl.sim.world import TABLE_TOP_M, WORKPIECE_XY, World
+from amp_dsl.transforms import FLIP_X, Pose, rot_z
+
+FIXTURE = (0.1, 0.1, 0.03)
+SLOT = (0.1, 0.02, 0.01)
+OBJECT = (0.1, 0.02, 0.04)
+CLEARANCE_M = 0.00015
+
+
+class SlotExtraction(World):
+    name = "slot_extraction"
+    target = ("fixture", "slot")
+    start_in_target = Pose([0.0, 0.0, 0.0], FLIP_X)  # seated, not above the site
+
+    def build(self) -> None:
+        p = self.params
+        self.make_part([OBJECT[0] / 2, OBJECT[1] / 2 - CLEARANCE_M / 2, OBJECT[2] / 2], mass=0.2)
+        floor_z = FIXTURE[2] - SLOT[2]
+        rail_w = (FIXTURE[1] - SLOT[1] - CLEARANCE_M) / 2
+        pieces = [
+            ("box", [FIXTURE[0] / 2, FIXTURE[1] / 2, floor_z / 2], Pose([0, 0, -floor_z / 2 - 0.0], np.eye(3))),
+            ("box", [FIXTURE[0] / 2, rail_w / 2, SLOT[2] / 2],
+             Pose([0, SLOT[1] / 2 + CLEARANCE_M / 2 + rail_w / 2, SLOT[2] / 2], np.eye(3))),
+            ("box", [FIXTURE[0] / 2, rail_w / 2, SLOT[2] / 2],
+             Pose([0, -(SLOT[1] / 2 + CLEARANCE_M / 2 + rail_w / 2), SLOT[2] / 2], np.eye(3))),
+        ]
+        slot = Pose([WORKPIECE_XY[0], WORKPIECE_XY[1], TABLE_TOP_M + floor_z], rot_z(p["rotation"]))
+        bodies = self.physics.pieces(pieces, slot, rgba=(0.5, 0.55, 0.5, 1), friction=p["friction"])
+        self.add_object("fixture", slot, bodies, {"slot": Pose.identity()})

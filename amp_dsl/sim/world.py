@@ -1,0 +1,169 @@
+"""A built-in world: the robot, its held part in the gripper, objects with sites, and one control tick of sensing.
+
+Layout (world frame z up, origin on the floor under the robot base): a table
+whose top is at `TABLE_TOP_M`, objects centred at `WORKPIECE_XY` on it, the
+tool pointing down. Scenes (sim/scenes/) build their objects and held part;
+this class owns resetting them, the nominal start, and the sensor reading.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Optional
+
+import numpy as np
+import pybullet
+
+from amp_dsl.sim.gripper import Gripper
+from amp_dsl.sim.physics import Physics
+from amp_dsl.sim.robot import FLANGE_OFFSET_M, Iiwa
+from amp_dsl.sim.wrench import WristSensor, contact_wrench
+from amp_dsl.transforms import FLIP_X, Pose, from_abc, matrix_to_quat, quat_to_matrix, rot_z
+
+TABLE_TOP_M = 0.20
+WORKPIECE_XY = (0.60, 0.0)
+GRIPPER_LENGTH_M = 0.04   # flange face to the held part's top face
+START_HEIGHT_M = 0.010    # nominal start: the part's lowest face this far above the target site
+#: compliance of the held part's surface and the gripper's fingers: a rigid part stopped a 3.5 kg
+#: effective mass at 10 mm/s within one millisecond (31 N); this contact spring keeps a first
+#: contact below 20 N and yields 17 um under 5 N
+PART_CONTACT_STIFFNESS = 3e5   # N/m
+PART_CONTACT_DAMPING = 600.0   # N s/m
+
+
+@dataclass
+class SceneObject:
+    """An object: bodies at fixed poses in its frame, and named sites (poses in its frame)."""
+
+    name: str
+    nominal: Pose
+    bodies: list[tuple[int, Pose]] = field(default_factory=list)
+    sites: dict[str, Pose] = field(default_factory=dict)
+    true_pose: Optional[Pose] = None
+
+    def site(self, name: str, frame: Pose) -> Pose:
+        return frame.compose(self.sites[name])
+
+
+@dataclass
+class HeldPart:
+    body: int
+    length: float      # along the tool axis, top face to lowest face (m)
+    mass: float        # kg
+    com_below_top: float
+
+
+class World:
+    """Base of the scenes. Subclasses set `name`, `target` and implement `build`."""
+
+    name = ""
+    target = ("", "")           # (object, site) the nominal start is aligned with
+    start_in_target: Optional[Pose] = None  # TCP pose in the target site frame at the nominal start
+
+    def __init__(self, params: dict, gui: bool = False, seed: int = 0):
+        self.params = params
+        self.physics = Physics(gui=gui)
+        self.objects: dict[str, SceneObject] = {}
+        self.part: Optional[HeldPart] = None
+        self.table = self.physics.box([0.35, 0.35, TABLE_TOP_M / 2], Pose([WORKPIECE_XY[0], 0.0, TABLE_TOP_M / 2],
+                                      np.eye(3)), rgba=(0.75, 0.7, 0.6, 1), friction=params.get("friction", 0.5))
+        self.build()
+        assert self.part is not None, "a scene must create its held part"
+        link_to_tcp = FLANGE_OFFSET_M + GRIPPER_LENGTH_M + self.part.length
+        # the gripper is mounted turned 180 deg about the flange axis, so that at the rest posture
+        # the tool's x points along the world's x
+        self.tcp_local = Pose([0.0, 0.0, link_to_tcp], rot_z(math.pi))
+        self.robot = Iiwa(self.physics, self.tcp_local)
+        part_in_tcp = Pose([0.0, 0.0, -self.part.length / 2], np.eye(3))
+        self.part_in_tcp = part_in_tcp
+        self.gripper = Gripper(self.physics, self.robot, self.part.body, self.tcp_local.compose(part_in_tcp))
+        self.sensor = WristSensor(self.physics.timestep, np.random.default_rng(seed))
+        self.true_wrench = np.zeros(6)
+        self.contact_force = 0.0
+        self._extra = None
+        for obj in self.objects.values():
+            self.place_object(obj.name, obj.nominal)
+
+    # ---- scene construction (subclasses) -------------------------------------------------
+
+    def build(self) -> None:  # pragma: no cover - abstract
+        raise NotImplementedError
+
+    def add_object(self, name: str, nominal: Pose, bodies: list[tuple[int, Pose]], sites: dict[str, Pose]) -> None:
+        self.objects[name] = SceneObject(name, nominal, bodies, sites)
+
+    def make_part(self, half_extents, mass: float = 0.1, rgba=(0.85, 0.35, 0.2, 1.0)) -> None:
+        """A box part held with its long axis along the tool axis."""
+        body = self.physics.box(half_extents, Pose([0, 0, 1.0], np.eye(3)), mass=mass, rgba=rgba,
+                                friction=self.params.get("friction", 0.5))
+        self.set_part(HeldPart(body, 2 * half_extents[2], mass, half_extents[2]))
+
+    def set_part(self, part: HeldPart) -> None:
+        self.part = part
+        for link in range(-1, self.physics.client.getNumJoints(part.body)):
+            self.physics.client.changeDynamics(part.body, link, contactStiffness=PART_CONTACT_STIFFNESS,
+                                               contactDamping=PART_CONTACT_DAMPING)
+
+    # ---- episode ---------------------------------------------------------------------------
+
+    def place_object(self, name: str, pose: Pose) -> None:
+        obj = self.objects[name]
+        obj.true_pose = pose
+        for body, local in obj.bodies:
+            self.physics.move(body, pose.compose(local))
+
+    def nominal_start(self, believed: dict[str, Pose]) -> Pose:
+        obj, site = self.target
+        frame = self.objects[obj].site(site, believed[obj])
+        local = self.start_in_target or Pose([0.0, 0.0, START_HEIGHT_M], FLIP_X)
+        return frame.compose(local)
+
+    def reset(self, true_poses: dict[str, Pose], believed: dict[str, Pose], start_offset: np.ndarray,
+              rng: np.random.Generator) -> None:
+        """Objects at their true poses, the robot at the nominal start plus `start_offset`
+        (x y z in m, a b c in rad, world axes about the TCP), the part grasped, the sensor zeroed."""
+        for name, pose in true_poses.items():
+            self.place_object(name, pose)
+        start = self.nominal_start(believed)
+        start = Pose(start.p + start_offset[:3], from_abc(*start_offset[3:]) @ start.r)
+        self.robot.place(start)
+        part_pose = start.compose(self.part_in_tcp)
+        self.physics.client.resetBasePositionAndOrientation(self.part.body, list(part_pose.p),
+                                                            matrix_to_quat(part_pose.r))
+        self.physics.client.resetBaseVelocity(self.part.body, [0, 0, 0], [0, 0, 0])
+        self.gripper.grasp_now()
+        self.physics.client.performCollisionDetection()  # contacts of the new poses, not the last episode's
+        self.sensor.reset(rng)
+        self.true_wrench = np.zeros(6)
+        self.contact_force = 0.0
+        self._extra = None
+
+    # ---- per tick ----------------------------------------------------------------------------
+
+    def external_force(self, tcp: np.ndarray):
+        """A force the scene applies to the part besides contacts (the snap-in detent), or None."""
+        return None
+
+    def sense(self, tcp: np.ndarray) -> np.ndarray:
+        """Update ground truth and the filtered, noisy wrist reading (world axes, about the TCP)."""
+        contacts = self.physics.contacts(self.part.body) if self.gripper.closed else ()
+        self.true_wrench, self.contact_force = contact_wrench(contacts, tcp, self._extra)
+        return self.sensor.update(self.true_wrench)
+
+    def step(self, tcp: np.ndarray) -> None:
+        """Apply the scene's own forces on the part, then advance the physics by one tick."""
+        self._extra = self.external_force(tcp)
+        if self._extra is not None:
+            point, force = self._extra
+            self.physics.client.applyExternalForce(self.part.body, -1, list(force), list(point),
+                                                   pybullet.WORLD_FRAME)
+        self.physics.step()
+        self.gripper.update(self.physics.timestep)
+
+    def part_pose(self) -> Pose:
+        p, q = self.physics.client.getBasePositionAndOrientation(self.part.body)
+        return Pose(p, quat_to_matrix(q))
+
+    def close(self) -> None:
+        self.physics.close()

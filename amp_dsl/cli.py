@@ -166,6 +166,136 @@ def graph(
     return EXIT_OK
 
 
+def _runnable(file: Path, sets: dict[str, str]):
+    """The checked model of a skill to run, or diagnostics and exit 1."""
+    from amp_dsl.lang import report
+
+    (result,) = _checked([file], sets)
+    if not result.ok:
+        typer.echo(report.format_text(result.diagnostics, _texts([result])), err=True)
+        raise typer.Exit(EXIT_SKILL)
+    return result.model
+
+
+def _episodes(model, episodes: int, seed: int, policy: str, record: bool, gui: bool, on_episode, quiet: bool):
+    from amp_dsl.runtime.policy import PolicyError
+    from amp_dsl.runtime.session import WorldError, run_episodes
+
+    if policy not in ("auto", "zero", "random") and not Path(policy).exists():
+        raise Fail(f"--policy {policy}: no such policy file (or use auto, zero or random)")
+    progress = None
+    if not quiet:
+        from rich.progress import (
+            BarColumn,
+            MofNCompleteColumn,
+            Progress,
+            TextColumn,
+            TimeElapsedColumn,
+        )
+
+        from amp_dsl.reporting import console
+
+        progress = Progress(TextColumn("episodes"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
+                            console=console, transient=True)
+        task = progress.add_task("run", total=episodes)
+        progress.start()
+
+    def finished(result):
+        on_episode(result)
+        if progress is not None:
+            progress.advance(task)
+
+    try:
+        return run_episodes(model, episodes, seed, policy=policy, record=record, gui=gui, on_episode=finished)
+    except (PolicyError, WorldError, NotImplementedError) as error:
+        raise Fail(str(error))
+    finally:
+        if progress is not None:
+            progress.stop()
+
+
+@app.command("run")
+def run_command(
+    file: Path = typer.Argument(..., help="A skill file."),
+    episodes: int = typer.Option(1, "--episodes", min=1, help="Number of episodes."),
+    seed: int = typer.Option(0, "--seed", help="Seed of the first episode; episode n uses seed + n."),
+    policy: str = typer.Option("auto", "--policy", help="auto (trained policy files), zero, random, or a policy file."),
+    trace: Optional[Path] = typer.Option(None, "--trace", help="Write DIR/episode_<n>.csv and .png."),
+    gui: bool = typer.Option(False, "--gui", help="Show the PyBullet window."),
+    record: Optional[Path] = typer.Option(None, "--record", help="Write a GIF or MP4 of the first episode."),
+    json_out: bool = typer.Option(False, "--json", help="Print one JSON document on stdout."),
+    set_: Optional[List[str]] = SetOption,
+) -> int:
+    """Execute the net in its world."""
+    import json
+
+    from amp_dsl import reporting
+
+    if record is not None and record.suffix.lower() not in (".gif", ".mp4"):
+        raise Fail(f"--record {record}: the file must end in .gif or .mp4")
+    model = _runnable(file, _sets(set_))
+    if trace is not None:
+        try:
+            trace.mkdir(parents=True, exist_ok=True)
+        except OSError as error:
+            raise Fail(f"--trace {trace}: cannot create the folder: {error.strerror}")
+    counter = iter(range(episodes))
+
+    def keep(result):
+        n = next(counter)
+        if trace is not None and result.trace is not None:
+            result.trace.write_csv(trace / f"episode_{n}.csv")
+            result.trace.plot(trace / f"episode_{n}.png", f"{model.name}, episode {n} (seed {result.seed}): "
+                              f"{result.outcome}" + (f" ({result.reason})" if result.reason else ""))
+    summary = _episodes(model, episodes, seed, policy, trace is not None, gui, keep, json_out)
+    if record is not None and not summary.interrupted:
+        from amp_dsl.runtime.recording import RecordingError, record_episode
+
+        try:
+            frames = record_episode(model, seed, policy, record)
+        except RecordingError as error:
+            raise Fail(str(error))
+        if not json_out:
+            reporting.console.print(f"wrote {record} ({frames} frames of episode 0)")
+    if json_out:
+        typer.echo(json.dumps(summary.as_json()))
+    else:
+        reporting.run_table(summary)
+    return 130 if summary.interrupted else EXIT_OK
+
+
+@app.command()
+def verify(
+    file: Path = typer.Argument(..., help="A skill file with a verify block."),
+    seed: int = typer.Option(0, "--seed", help="Seed of the first run."),
+    policy: str = typer.Option("auto", "--policy", help="auto, zero, random, or a policy file."),
+    set_: Optional[List[str]] = SetOption,
+) -> int:
+    """Run the skill's verify block; exit 1 when a bound fails."""
+    from amp_dsl import reporting
+
+    model = _runnable(file, _sets(set_))
+    if model.verify is None:
+        raise Fail(f"{file}: the skill has no verify block")
+    v = model.verify
+    summary = _episodes(model, v.runs, seed, policy, False, False, lambda result: None, False)
+    if summary.interrupted:
+        return 130
+    rows = []
+    if v.success is not None:
+        rows.append(("success", f">= {v.success:.0%}", f"{summary.success_rate:.0%}", summary.success_rate >= v.success))
+    if v.duration is not None:
+        mean = summary.mean_duration_s
+        rows.append(("duration", f"<= {v.duration:g} s", "no success" if mean is None else f"{mean:.2f} s",
+                     mean is not None and mean <= v.duration))
+    if v.peak_force is not None:
+        peak = max(e.peak_force_n for e in summary.episodes)
+        rows.append(("peak_force", f"<= {v.peak_force:g} N", f"{peak:.1f} N", peak <= v.peak_force))
+    reporting.verify_table(rows)
+    reporting.console.print(f"{v.runs} runs: " + ("all bounds hold" if all(r[3] for r in rows) else "a bound fails"))
+    return EXIT_OK if all(r[3] for r in rows) else EXIT_SKILL
+
+
 def run(argv: Optional[List[str]] = None) -> int:
     """Run `amp-run` with `argv`; every user mistake becomes one line on stderr and exit code 2."""
     os.environ.setdefault("PYDANTIC_DISABLE_PLUGINS", "__all__")  # no plugins used; saves the entry-point scan
@@ -174,6 +304,8 @@ def run(argv: Optional[List[str]] = None) -> int:
     except Fail as error:
         typer.echo(f"amp-run: error: {error}", err=True)
         code = EXIT_USAGE
+    except typer.Exit as done:
+        code = done.exit_code
     except (typer.Abort, KeyboardInterrupt):
         typer.echo("amp-run: interrupted", err=True)
         code = 130

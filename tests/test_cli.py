@@ -9,9 +9,9 @@ import sys
 from pathlib import Path
 
 import pytest
+from conftest import ROOT
 
 from amp_dsl.cli import run
-from conftest import ROOT
 
 DIAG = Path(__file__).parent / "diagnostics"
 HAN = ROOT / "skills" / "han_modular.mpnet"

@@ -5,10 +5,10 @@ from __future__ import annotations
 from pathlib import Path
 
 import pytest
+from conftest import ROOT, SPEC_EXAMPLES, all_skill_files
 
 from amp_dsl.graph.build import build_graph, to_json
 from amp_dsl.pipeline import check_file
-from conftest import ROOT, SPEC_EXAMPLES, all_skill_files
 
 GOLDEN = Path(__file__).parent / "golden"
 FILES = all_skill_files()

@@ -3,13 +3,13 @@
 from __future__ import annotations
 
 import pytest
+from conftest import all_skill_files
 from pydantic import ValidationError
 
 from amp_dsl.lang import model as m
 from amp_dsl.lang import nodes as n
 from amp_dsl.lang.parser import parse
 from amp_dsl.pipeline import check_file
-from conftest import all_skill_files
 
 
 def test_make_equals_model_construct():

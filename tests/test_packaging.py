@@ -9,8 +9,9 @@ import zipfile
 from importlib import resources
 from pathlib import Path
 
-from amp_dsl.lang.parser import grammar_text
 from conftest import ROOT
+
+from amp_dsl.lang.parser import grammar_text
 
 
 def test_grammar_is_loaded_from_the_installed_package():

@@ -9,6 +9,7 @@ import json
 import os
 from pathlib import Path
 
+from conftest import all_skill_files
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
@@ -18,7 +19,6 @@ from amp_dsl.lang.diagnostics import CODES
 from amp_dsl.lang.formatter import format_source
 from amp_dsl.lang.parser import parse
 from amp_dsl.pipeline import check_text
-from conftest import all_skill_files
 
 EXAMPLES = int(os.environ.get("AMP_FUZZ_EXAMPLES", "300"))
 SETTINGS = settings(max_examples=EXAMPLES, deadline=None, suppress_health_check=list(HealthCheck))

@@ -8,7 +8,12 @@ from importlib import resources
 from typing import Optional
 
 from lark import Lark, Token, Transformer
-from lark.exceptions import UnexpectedCharacters, UnexpectedEOF, UnexpectedInput, UnexpectedToken
+from lark.exceptions import (
+    UnexpectedCharacters,
+    UnexpectedEOF,
+    UnexpectedInput,
+    UnexpectedToken,
+)
 
 from amp_dsl.lang import nodes as n
 from amp_dsl.lang.diagnostics import Diagnostic, one_of

@@ -21,6 +21,7 @@ compensated through its own Jacobian.
 from __future__ import annotations
 
 import math
+
 import numpy as np
 
 from amp_dsl.sim.robot import RobotState

@@ -17,13 +17,19 @@ rate, exactly, so `timeout 3 s` fires on tick 3000.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Optional
 
 import numpy as np
 
 from amp_dsl.lang import model as m
-from amp_dsl.runtime.control import DEFAULT_STIFFNESS, FORCE, MOTION, ControlFault, HybridController
+from amp_dsl.runtime.control import (
+    DEFAULT_STIFFNESS,
+    FORCE,
+    MOTION,
+    ControlFault,
+    HybridController,
+)
 from amp_dsl.runtime.expressions import AXIS_INDEX, Compiler, Signals
 from amp_dsl.runtime.frames import FrameResolver
 from amp_dsl.runtime.policy import Policy, adaptive_primitives
@@ -111,6 +117,7 @@ class Runner:
         self.learned_columns = sorted({axis for _, p in adaptive_primitives(skill) for axis in p.learned_axes},
                                       key="xyzabc".index)
         self.external = False
+        self.on_tick = None  # called after every tick (recording)
         self.spreads: Optional[dict[str, float]] = None
         self._part_offset = world.tcp_local.r @ world.part_in_tcp.p
 
@@ -334,6 +341,8 @@ class Runner:
         self.world.step(state.tcp_p)
         self.tick += 1
         self.net_tick += 1
+        if self.on_tick is not None:
+            self.on_tick(self)
 
     # ---- states ------------------------------------------------------------------------------
 
@@ -430,8 +439,14 @@ class Runner:
             self._enter(target)
 
     def _end(self, outcome: str, reason: Optional[str]) -> None:
+        """End the episode; the trace's last row is this tick, labelled with the outcome."""
         self.outcome = outcome
         self.reason = reason
+        state = getattr(self, "robot_state", None)
+        if self.trace is not None and state is not None and self.net_tick > 0:
+            s = self.stack[-1].skill.signals if self.stack else self.skills[self.model.file].signals
+            self.trace.add(self.net_tick / CONTROL_RATE_HZ, outcome, state.tcp_p, state.tcp_r, s.task_force,
+                           self.world.contact_force, [math.nan] * len(self.learned_columns))
 
     # ---- limits ---------------------------------------------------------------------------------
 

@@ -3,9 +3,11 @@
 from __future__ import annotations
 
 import numpy as np
-import pybullet
 
-from amp_dsl.sim.physics import Physics
+from amp_dsl.sim.physics import (
+    Physics,
+    pybullet,  # imported quietly there
+)
 from amp_dsl.sim.robot import LAST_LINK, Iiwa
 from amp_dsl.transforms import Pose, matrix_to_quat, quat_to_matrix
 

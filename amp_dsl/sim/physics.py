@@ -7,13 +7,38 @@ small against the 0.1-0.4 mm clearances of the worlds.
 
 from __future__ import annotations
 
+import contextlib
 import logging
+import os
+import sys
 from typing import Sequence
 
 import numpy as np
-import pybullet
-import pybullet_data
-from pybullet_utils import bullet_client
+
+
+@contextlib.contextmanager
+def _quiet_stdout():
+    """PyBullet's C code prints its build time and `argv[0]=`; keep stdout clean for `--json`
+    and stderr for the project's own messages."""
+    sys.stdout.flush()
+    sys.stderr.flush()
+    saved = [os.dup(1), os.dup(2)]
+    devnull = os.open(os.devnull, os.O_WRONLY)
+    try:
+        os.dup2(devnull, 1)
+        os.dup2(devnull, 2)
+        yield
+    finally:
+        os.dup2(saved[0], 1)
+        os.dup2(saved[1], 2)
+        for fd in saved + [devnull]:
+            os.close(fd)
+
+
+with _quiet_stdout():
+    import pybullet
+    import pybullet_data
+    from pybullet_utils import bullet_client
 
 from amp_dsl.transforms import Pose, matrix_to_quat
 
@@ -30,7 +55,8 @@ class Physics:
 
     def __init__(self, gui: bool = False):
         mode = pybullet.GUI if gui else pybullet.DIRECT
-        self.client = bullet_client.BulletClient(connection_mode=mode)
+        with _quiet_stdout():
+            self.client = bullet_client.BulletClient(connection_mode=mode)
         self.client.setAdditionalSearchPath(pybullet_data.getDataPath())
         self.client.setPhysicsEngineParameter(fixedTimeStep=TIMESTEP_S, numSubSteps=0,
                                               numSolverIterations=SOLVER_ITERATIONS,
@@ -102,6 +128,16 @@ class Physics:
         body = c.createMultiBody(mass, shape, visual, basePosition=list(pose.p), baseOrientation=matrix_to_quat(pose.r))
         c.changeDynamics(body, -1, lateralFriction=friction, collisionMargin=BOX_MARGIN_M)
         return body
+
+    def camera_image(self, target, distance: float = 0.55, yaw: float = 50.0, pitch: float = -25.0,
+                     size=(480, 360)) -> np.ndarray:
+        """An RGB frame (height x width x 3, uint8) from the software renderer, which works in DIRECT mode."""
+        c = self.client
+        view = c.computeViewMatrixFromYawPitchRoll(cameraTargetPosition=list(target), distance=distance, yaw=yaw,
+                                                   pitch=pitch, roll=0, upAxisIndex=2)
+        projection = c.computeProjectionMatrixFOV(fov=45, aspect=size[0] / size[1], nearVal=0.01, farVal=5.0)
+        _, _, rgba, _, _ = c.getCameraImage(size[0], size[1], view, projection, renderer=pybullet.ER_TINY_RENDERER)
+        return np.asarray(rgba, dtype=np.uint8).reshape(size[1], size[0], 4)[:, :, :3]
 
     def move(self, body: int, pose: Pose) -> None:
         self.client.resetBasePositionAndOrientation(body, list(pose.p), matrix_to_quat(pose.r))

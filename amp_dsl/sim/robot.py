@@ -13,9 +13,11 @@ from dataclasses import dataclass
 from typing import Optional
 
 import numpy as np
-import pybullet
 
-from amp_dsl.sim.physics import Physics
+from amp_dsl.sim.physics import (
+    Physics,
+    pybullet,  # imported quietly there
+)
 from amp_dsl.transforms import Pose, quat_to_matrix, rotvec
 
 URDF = "kuka_iiwa/model.urdf"

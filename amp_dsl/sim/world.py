@@ -13,13 +13,22 @@ from dataclasses import dataclass, field
 from typing import Optional
 
 import numpy as np
-import pybullet
 
 from amp_dsl.sim.gripper import Gripper
-from amp_dsl.sim.physics import Physics
+from amp_dsl.sim.physics import (
+    Physics,
+    pybullet,  # imported quietly there
+)
 from amp_dsl.sim.robot import FLANGE_OFFSET_M, Iiwa
 from amp_dsl.sim.wrench import WristSensor, contact_wrench
-from amp_dsl.transforms import FLIP_X, Pose, from_abc, matrix_to_quat, quat_to_matrix, rot_z
+from amp_dsl.transforms import (
+    FLIP_X,
+    Pose,
+    from_abc,
+    matrix_to_quat,
+    quat_to_matrix,
+    rot_z,
+)
 
 TABLE_TOP_M = 0.20
 WORKPIECE_XY = (0.60, 0.0)

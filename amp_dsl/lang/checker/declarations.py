@@ -7,9 +7,26 @@ from typing import TYPE_CHECKING, Optional, Union
 
 from amp_dsl.lang import model as m
 from amp_dsl.lang import nodes as n
-from amp_dsl.lang.checker.expressions import BOOL, BUILTIN_FRAMES, ERROR, NUM, Context, Info
+from amp_dsl.lang.checker.expressions import (
+    BOOL,
+    BUILTIN_FRAMES,
+    ERROR,
+    NUM,
+    Context,
+    Info,
+)
 from amp_dsl.lang.diagnostics import did_you_mean, one_of
-from amp_dsl.lang.units import ANGLE, AXES, DIMENSIONLESS, FORCE, LENGTH, LINEAR_AXES, LINEAR_VELOCITY, TIME, TORQUE
+from amp_dsl.lang.units import (
+    ANGLE,
+    AXES,
+    DIMENSIONLESS,
+    FORCE,
+    LENGTH,
+    LINEAR_AXES,
+    LINEAR_VELOCITY,
+    TIME,
+    TORQUE,
+)
 from amp_dsl.lang.worlds import WORLDS, WorldFileError, WorldSpec, load_world_file
 
 if TYPE_CHECKING:

@@ -11,7 +11,16 @@ from amp_dsl.lang import nodes as n
 from amp_dsl.lang.diagnostics import Reporter, did_you_mean
 from amp_dsl.lang.printer import expression as expression_text
 from amp_dsl.lang.units import (
-    ANGLE, AXES, DIMENSIONLESS, FREQUENCY, LINEAR_AXES, ANGULAR_AXES, TIME, UNITS, Dim, example_unit,
+    ANGLE,
+    ANGULAR_AXES,
+    AXES,
+    DIMENSIONLESS,
+    FREQUENCY,
+    LINEAR_AXES,
+    TIME,
+    UNITS,
+    Dim,
+    example_unit,
 )
 
 NUM, BOOL, ERROR = "num", "bool", "error"

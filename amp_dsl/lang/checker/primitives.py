@@ -11,7 +11,15 @@ from amp_dsl.lang.checker.declarations import frame_root
 from amp_dsl.lang.checker.expressions import BUILTIN_FRAMES, ERROR, SEGMENTS, Context
 from amp_dsl.lang.diagnostics import did_you_mean
 from amp_dsl.lang.printer import expression as expression_text
-from amp_dsl.lang.units import ANGULAR_AXES, AXES, LINEAR_AXES, TIME, setpoint_dim, stiffness_dim, UNITS
+from amp_dsl.lang.units import (
+    ANGULAR_AXES,
+    AXES,
+    LINEAR_AXES,
+    TIME,
+    UNITS,
+    setpoint_dim,
+    stiffness_dim,
+)
 
 if TYPE_CHECKING:
     from amp_dsl.lang.checker.skill import SkillChecker

@@ -14,8 +14,7 @@ import math
 import numpy as np
 
 from amp_dsl.sim.geometry import regular_prism
-from amp_dsl.sim.world import TABLE_TOP_M, WORKPIECE_XY, World
-from amp_dsl.sim.world import HeldPart
+from amp_dsl.sim.world import TABLE_TOP_M, WORKPIECE_XY, HeldPart, World
 from amp_dsl.transforms import Pose, rot_z
 
 SHAFT_R_M, SHAFT_H_M = 0.008, 0.025

@@ -1,0 +1,38 @@
+"""Tables and summaries for people (rich), printed to stderr so that --json keeps stdout clean."""
+
+from __future__ import annotations
+
+from rich.console import Console
+from rich.table import Table
+
+console = Console(stderr=True, highlight=False)
+
+
+def run_table(summary) -> None:
+    table = Table(title=f"{summary.skill} in {summary.world}", title_justify="left")
+    for column, justify in (("episode", "right"), ("seed", "right"), ("outcome", "left"), ("duration", "right"),
+                            ("peak force", "right"), ("path / reason", "left")):
+        table.add_column(column, justify=justify)
+    for n, e in enumerate(summary.episodes):
+        style = "green" if e.outcome == "success" else "red"
+        detail = " > ".join(e.path) + (f"\n{e.reason}" if e.reason else "")
+        table.add_row(str(n), str(e.seed), f"[{style}]{e.outcome}[/]", f"{e.duration_s:.3f} s",
+                      f"{e.peak_force_n:.1f} N", detail)
+    console.print(table)
+    successes = sum(e.outcome == "success" for e in summary.episodes)
+    mean = summary.mean_duration_s
+    line = (f"success {successes}/{len(summary.episodes)} ({summary.success_rate:.0%})"
+            + (f", mean duration {mean:.2f} s" if mean is not None else "")
+            + f", {summary.ticks_per_s:,.0f} control ticks/s")
+    if summary.interrupted:
+        line += " (interrupted: finished episodes only)"
+    console.print(line)
+
+
+def verify_table(rows: list[tuple[str, str, str, bool]]) -> None:
+    table = Table(title="verify", title_justify="left")
+    for column in ("bound", "required", "measured", "holds"):
+        table.add_column(column)
+    for name, required, measured, ok in rows:
+        table.add_row(name, required, measured, "[green]yes[/]" if ok else "[red]no[/]")
+    console.print(table)

@@ -1,0 +1,45 @@
+"""`run --record`: a GIF or MP4 of one episode, rendered by PyBullet's software renderer."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from amp_dsl.lang import model as m
+from amp_dsl.runtime.interpreter import Runner
+from amp_dsl.runtime.policy import choose_policies
+from amp_dsl.runtime.session import open_world
+
+FRAMES_PER_S = 25
+
+
+class RecordingError(Exception):
+    """The video cannot be written (exit 2)."""
+
+
+def record_episode(skill: m.Skill, seed: int, policy: str, path: Path) -> int:
+    """Run one episode (seed `seed`) and write every 40th tick as a frame; returns the frame count."""
+    import imageio.v2 as imageio
+
+    world = open_world(skill, seed=seed)
+    frames = []
+    try:
+        runner = Runner(skill, world, choose_policies(skill, policy))
+        every = int(round(1.0 / (FRAMES_PER_S * runner.dt)))
+        target = world.objects[world.target[0]].true_pose.p
+
+        def capture(r: Runner) -> None:
+            if r.net_tick % every == 0:
+                frames.append(world.physics.camera_image(target))
+
+        runner.on_tick = capture
+        runner.run_episode(seed)
+    finally:
+        world.close()
+    try:
+        if path.suffix.lower() == ".gif":
+            imageio.mimsave(path, frames, duration=1.0 / FRAMES_PER_S, loop=0)
+        else:
+            imageio.mimsave(path, frames, fps=FRAMES_PER_S)
+    except (OSError, ValueError, ImportError) as error:
+        raise RecordingError(f"--record {path}: cannot write the video ({error}); a .gif needs no extra package")
+    return len(frames)

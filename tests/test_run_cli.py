@@ -1,0 +1,110 @@
+"""`amp-run run` and `verify`: JSON, traces, exit codes, interruption, and every project skill."""
+
+from __future__ import annotations
+
+import csv
+import json
+from pathlib import Path
+
+import pytest
+
+from amp_dsl.cli import run
+from amp_dsl.pipeline import check_file
+from amp_dsl.runtime import session
+from conftest import ROOT
+
+SIM = Path(__file__).parent / "sim_skills"
+HAN = ROOT / "skills" / "han_modular.mpnet"
+
+
+def test_run_json_follows_the_contract(capsys):
+    assert run(["run", str(SIM / "press.mpnet"), "--episodes", "2", "--seed", "4", "--json"]) == 0
+    out = capsys.readouterr().out
+    data = json.loads(out)  # exactly one document on stdout
+    assert set(data) == {"skill", "world", "episodes", "success_rate", "mean_duration_s", "ticks_per_s"}
+    assert [e["seed"] for e in data["episodes"]] == [4, 5]
+    first = data["episodes"][0]
+    assert set(first) == {"seed", "outcome", "reason", "duration_s", "path", "peak_force_n"}
+    assert first["outcome"] == "success" and first["path"] == ["approach", "press"]
+    assert data["success_rate"] == 1.0 and data["ticks_per_s"] > 0
+
+
+def test_trace_files_have_the_contract_columns(tmp_path: Path, capsys):
+    assert run(["run", str(HAN), "--policy", "random", "--seed", "1", "--trace", str(tmp_path)]) == 0
+    with (tmp_path / "episode_0.csv").open() as handle:
+        rows = list(csv.reader(handle))
+    assert rows[0] == ["time_s", "state", "tcp_x", "tcp_y", "tcp_z", "tcp_a", "tcp_b", "tcp_c", "force_x", "force_y",
+                       "force_z", "torque_a", "torque_b", "torque_c", "contact_force_n", "action_x", "action_y"]
+    states = {r[1] for r in rows[1:]}
+    assert {"approach", "insert"} <= states
+    inserting = [r for r in rows[1:] if r[1] == "insert"]
+    assert all(-1.0 <= float(r[15]) <= 1.0 for r in inserting)
+    assert (tmp_path / "episode_0.png").read_bytes()[:4] == b"\x89PNG"
+
+
+@pytest.mark.parametrize("argv, words", [
+    (["run", "missing.mpnet"], "no such file"),
+    (["run", str(HAN)], "has no trained policy"),
+    (["run", str(HAN), "--policy", "nowhere.safetensors"], "no such policy file"),
+    (["run", str(HAN), "--episodes", "0"], "--episodes"),
+    (["run", str(HAN), "--policy", "zero", "--set", "approach_speed=2 N"], "linear velocity"),
+    (["run", str(HAN), "--policy", "zero", "--record", "out.avi"], ".gif or .mp4"),
+    (["verify", str(HAN), "--policy", "zero"], "no verify block"),
+])
+def test_run_mistakes_exit_2_with_one_line(argv, words, capsys):
+    assert run(argv) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("amp-run: error: ") and words in err[0]
+
+
+def test_a_broken_skill_does_not_run(capsys):
+    assert run(["run", str(Path(__file__).parent / "diagnostics" / "E021_axis_missing.mpnet")]) == 1
+    assert "E021" in capsys.readouterr().err
+
+
+def test_interrupt_keeps_the_finished_episodes(tmp_path: Path, monkeypatch, capsys):
+    original = session.Runner.run_episode
+    calls = []
+
+    def interrupted(self, seed):
+        calls.append(seed)
+        if len(calls) == 2:
+            raise KeyboardInterrupt
+        return original(self, seed)
+
+    monkeypatch.setattr(session.Runner, "run_episode", interrupted)
+    assert run(["run", str(SIM / "press.mpnet"), "--episodes", "5", "--trace", str(tmp_path), "--json"]) == 130
+    data = json.loads(capsys.readouterr().out)
+    assert len(data["episodes"]) == 1
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["episode_0.csv", "episode_0.png"]
+
+
+def test_record_writes_a_gif(tmp_path: Path, capsys):
+    gif = tmp_path / "press.gif"
+    assert run(["run", str(SIM / "press.mpnet"), "--record", str(gif)]) == 0
+    assert gif.read_bytes()[:6] == b"GIF89a"
+
+
+SKILLS = sorted(p for p in (ROOT / "skills").glob("*.mpnet"))
+
+
+@pytest.mark.parametrize("path", SKILLS, ids=lambda p: p.stem)
+def test_every_skill_runs_to_a_meaningful_outcome(path: Path):
+    model = check_file(path).model
+    summary = session.run_episodes(model, 2, 0, policy="zero")
+    for e in summary.episodes:
+        assert e.outcome in ("success", "failure") and e.path and e.path[0] == model.start
+        assert e.outcome == "success" or e.reason  # a failure always says why
+        assert not (e.reason or "").startswith("control:"), e.reason  # the robot could follow every command
+
+
+def test_peg_spiral_verify_block_passes(capsys):
+    assert run(["verify", str(ROOT / "skills" / "peg_spiral.mpnet")]) == 0
+    assert "all bounds hold" in capsys.readouterr().err
+
+
+def test_han_modular_with_the_zero_policy_succeeds_only_for_small_errors():
+    model = check_file(HAN).model
+    summary = session.run_episodes(model, 20, 0, policy="zero")
+    rate = summary.success_rate
+    assert 0.0 < rate < 0.5

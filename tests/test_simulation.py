@@ -1,0 +1,101 @@
+"""The robot in its worlds: tracking, force regulation, contact truth, tick timing, limits, determinism."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from amp_dsl.pipeline import check_file
+from amp_dsl.runtime.interpreter import Runner
+from amp_dsl.runtime.policy import choose_policies
+from amp_dsl.runtime.session import open_world, run_episodes
+
+SKILLS = Path(__file__).parent / "sim_skills"
+TABLE_TOP = 0.20
+
+
+def episode(name: str, seed: int = 0, **params):
+    model = check_file(SKILLS / f"{name}.mpnet", {k: v for k, v in params.items()}).model
+    summary = run_episodes(model, 1, seed, policy="zero", record=True)
+    return summary.episodes[0]
+
+
+def segment(result, state: str, last_s: float = None):
+    states = result.trace.column("state")
+    rows = np.flatnonzero(states == state)
+    if last_s is not None:
+        rows = rows[-int(round(last_s * 1000)):]
+    return rows
+
+
+def test_position_is_held_within_a_tenth_of_a_millimetre_and_degree():
+    result = episode("free_space")
+    rows = segment(result, "hold", last_s=0.5)  # after settling
+    t = result.trace
+    target = np.array([0.600 + 0.003, -0.002, TABLE_TOP + 0.040])
+    position = np.stack([t.column(c)[rows] for c in ("tcp_x", "tcp_y", "tcp_z")], axis=1)
+    assert np.abs(position - target).max() < 1e-4
+    a = np.abs(np.abs(t.column("tcp_a")[rows]) - np.pi)  # tool pointing down: a = 180 deg
+    assert max(a.max(), np.abs(t.column("tcp_b")[rows]).max(), np.abs(t.column("tcp_c")[rows]).max()) < np.radians(0.1)
+
+
+def test_velocity_is_tracked_within_five_percent():
+    result = episode("free_space")
+    rows = segment(result, "slide")[300:]  # the constant segment, after the start transient
+    x = result.trace.column("tcp_x")[rows]
+    speed = np.diff(x) / 1e-3
+    assert abs(speed.mean() - 0.010) < 0.0005
+    assert np.abs(speed - 0.010).max() < 0.0005
+
+
+def test_force_set_point_settles_and_first_contact_stays_gentle():
+    result = episode("press")
+    assert result.outcome == "success", result.reason
+    t = result.trace
+    rows = segment(result, "press", last_s=0.5)
+    measured = t.column("force_z")[rows]
+    truth = t.column("contact_force_n")[rows]
+    assert abs(measured.mean() - 5.0) < 0.3
+    assert measured.std() <= 0.5
+    assert np.abs(measured - truth).max() < 0.5  # the wrist reading agrees with the contact truth
+    assert result.peak_force_n < 25.0            # first contact at 10 mm/s
+
+
+@pytest.mark.parametrize("offset, outcome", [("0 mm", "success"), ("1 mm", "failure")])
+def test_tight_clearance_push_enters_aligned_and_catches_when_offset(offset, outcome):
+    result = episode("push", offset=offset)
+    assert result.outcome == outcome
+    if outcome == "failure":
+        assert result.reason == "caught on the rim"
+        force = result.trace.column("force_z")
+        assert (force[-50:] > 15.0).all()       # holds_for(force.z > 15 N, 50 ms) held for its window
+    else:
+        rim = TABLE_TOP + 0.030                  # the block stands 30 mm high; the hole is 20 mm deep
+        assert rim - result.trace.column("tcp_z")[-1] > 0.0189  # in to `depth < 1 mm`
+
+
+def test_stop_condition_fires_on_the_first_tick_it_holds_and_limits_end_the_run():
+    result = episode("timing", seed=3)
+    t = result.trace
+    states = t.column("state")
+    height = t.column("tcp_z") - TABLE_TOP
+    first = int(np.argmax(height < 0.0045))
+    assert states[first] == "crush" and states[first - 1] == "down"
+    assert result.outcome == "failure" and result.reason.startswith("limit: force ")
+    assert result.path == ["down", "crush"]
+
+
+def test_same_seed_same_trace():
+    model = check_file(SKILLS / "timing.mpnet").model
+    traces = []
+    for _ in range(2):
+        world = open_world(model)
+        runner = Runner(model, world, choose_policies(model, "zero"), record=True)
+        runner.run_episode(5)
+        traces.append(runner.trace.rows[: runner.trace.n].copy())
+        world.close()
+    assert np.array_equal(traces[0], traces[1])
+    other = run_episodes(model, 1, 6, policy="zero", record=True).episodes[0].trace
+    assert not np.array_equal(traces[0][:100, 1:3], other.rows[:100, 1:3])  # another seed starts elsewhere

@@ -7,7 +7,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: demo test check-speed clean
+.PHONY: demo test check-speed runtime-speed clean
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -19,14 +19,17 @@ $(STAMP): pyproject.toml
 demo: $(STAMP)
 	$(BIN)/amp-run check skills/ examples/
 	mkdir -p out
-	$(BIN)/amp-run graph skills/han_modular.mpnet --format mermaid
 	$(BIN)/amp-run graph skills/han_modular.mpnet --format png -o out/han_modular.png
+	$(BIN)/amp-run run skills/han_modular.mpnet --policy zero --episodes 5 --trace out/han_modular
 
 test: $(STAMP)
-	$(BIN)/python -m pytest -q tests
+	$(BIN)/python -m pytest -q -n 2 tests
 
 check-speed: $(STAMP)
 	$(BIN)/python benchmarks/check_speed.py
+
+runtime-speed: $(STAMP)
+	$(BIN)/python benchmarks/runtime_speed.py
 
 clean:
 	rm -rf $(VENV) out build *.egg-info

@@ -60,20 +60,21 @@ def _wrap(angle: float) -> float:
 
 def rotvec(r: np.ndarray) -> np.ndarray:
     """The rotation vector (axis times angle, rad) of a rotation matrix."""
-    cos = (r[0, 0] + r[1, 1] + r[2, 2] - 1.0) * 0.5
-    cos = min(1.0, max(-1.0, cos))
+    (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = r.tolist()
+    cos = min(1.0, max(-1.0, (r00 + r11 + r22 - 1.0) * 0.5))
     angle = math.acos(cos)
-    w = np.array([r[2, 1] - r[1, 2], r[0, 2] - r[2, 0], r[1, 0] - r[0, 1]])
     if angle < 1e-9:
-        return 0.5 * w
-    if math.pi - angle < 1e-6:  # near 180 deg: the axis from the symmetric part
-        axis = np.sqrt(np.maximum((np.diag(r) + 1.0) * 0.5, 0.0))
-        k = int(np.argmax(axis))
-        for i in range(3):
-            if i != k and r[k, i] + r[i, k] < 0:
-                axis[i] = -axis[i]
-        return axis / np.linalg.norm(axis) * angle
-    return w * (angle / (2.0 * math.sin(angle)))
+        return np.array((0.5 * (r21 - r12), 0.5 * (r02 - r20), 0.5 * (r10 - r01)))
+    if math.pi - angle >= 1e-6:
+        k = angle / (2.0 * math.sin(angle))
+        return np.array((k * (r21 - r12), k * (r02 - r20), k * (r10 - r01)))
+    # near 180 deg: the axis from the symmetric part
+    axis = np.sqrt(np.maximum((np.diag(r) + 1.0) * 0.5, 0.0))
+    k = int(np.argmax(axis))
+    for i in range(3):
+        if i != k and r[k, i] + r[i, k] < 0:
+            axis[i] = -axis[i]
+    return axis / np.linalg.norm(axis) * angle
 
 
 def quat_to_matrix(q) -> np.ndarray:

@@ -6,7 +6,7 @@ regulates the measured force/torque:
 
     F_i = K_i (x_d - x)_i  +  [L (d * (v_d - v))]_i,  d_i = 2 z sqrt(K_i / L_ii)    motion axes
     F_i = -(f_d + k_I * integral(f_d - f_meas))_i - L_ii * d_f * v_i                force axes
-    tau = J^T R F + g(q) + c(q, dq) + J_p^T m_p g + N M (k_n (q_rest - q) - d_n dq)
+    tau = J^T (R F + W_p) + g(q) + c(q, dq) + N M (k_n (q_rest - q) - d_n dq)
 
 (task frame; L: task-space inertia; N: dynamically consistent null-space
 projector). The stiffness term is the skill's true Cartesian stiffness, so a
@@ -15,7 +15,7 @@ damping acts through L, which keeps the light wrist stable at 1 kHz
 (damping unscaled by the task-space inertia made it chatter). Desired stiffness K comes from the skill
 or `DEFAULT_STIFFNESS`. The robot model used here is the simulated one, so
 gravity and Coriolis compensation is exact; the held part's weight is
-compensated through its own Jacobian.
+compensated by the wrench W_p that carries it at the TCP.
 """
 
 from __future__ import annotations
@@ -56,16 +56,17 @@ class HybridController:
     less than a percent in that time, and computing them is most of a tick's cost.
     """
 
-    DYNAMICS_PERIOD = 5
+    DYNAMICS_PERIOD = 10
+    SINGULARITY_CHECK_PERIOD = 5  # in refreshes: the condition number needs an SVD
 
     def __init__(self, rest_posture: np.ndarray, lower: np.ndarray, upper: np.ndarray):
         self.rest = rest_posture
         self.lower = lower
         self.upper = upper
         self.integral = np.zeros(6)
-        self._gravity = np.array([0.0, 0.0, 9.81])
         self.r6 = np.zeros((6, 6))
         self._age = self.DYNAMICS_PERIOD
+        self._refreshes = 0
         self._r_des_key = None
 
     def begin(self, frame_r: np.ndarray, frame_p: np.ndarray, angle_ref: np.ndarray, modes: np.ndarray,
@@ -78,11 +79,14 @@ class HybridController:
         self.r6t = self.r6.T.copy()
         self.modes = modes
         self.motion = modes == MOTION
+        self.motion_mask = self.motion.astype(float)
+        self.force_mask = 1.0 - self.motion_mask
         self.any_force = bool((modes == FORCE).any())
         self.rotation_motion = bool(self.motion[3:].all())
         self.stiffness = stiffness
         self.integral[:] = 0.0
         self._age = self.DYNAMICS_PERIOD
+        self._refreshes = 0
         self._r_des_key = None
 
     @property
@@ -94,7 +98,8 @@ class HybridController:
         jac = s.jacobian
         m_inv = np.linalg.inv(s.mass)
         inv_lambda = jac @ m_inv @ jac.T
-        if np.linalg.cond(inv_lambda) > 1e8:
+        self._refreshes += 1
+        if self._refreshes % self.SINGULARITY_CHECK_PERIOD == 1 and np.linalg.cond(inv_lambda) > 1e8:
             raise ControlFault("singularity: the arm cannot move the tool in every direction here")
         lam_world = np.linalg.inv(inv_lambda)
         lam = self.r6t @ lam_world @ self.r6
@@ -104,15 +109,17 @@ class HybridController:
         self._force_damping = lam_diag * FORCE_DAMPING_PER_S
         self._wrench_of_accel = self.r6 @ lam      # task accelerations -> world wrench (damping)
         jbar = m_inv @ jac.T @ lam_world
-        self._null = (np.eye(len(s.q)) - jac.T @ jbar.T) @ s.mass
-        self._bias = s.bias
+        null = (np.eye(len(s.q)) - jac.T @ jbar.T) @ s.mass
+        # posture control in the null space is slow (4 rad/s): refreshed with the dynamics
+        self._bias = s.bias + null @ (NULL_STIFFNESS * (self.rest - s.q) - NULL_DAMPING * s.dq)
         self._age = 0
 
     def torques(self, s: RobotState, x: np.ndarray, twist: np.ndarray, x_d: np.ndarray, v_d: np.ndarray,
                 f_d: np.ndarray, f_meas: np.ndarray, dt: float, extra_force=None) -> np.ndarray:
         """Joint torques (Nm) for one tick.
 
-        x, twist: the TCP's coordinates (m, rad) and twist (m/s, rad/s) in the task frame;
+        x, twist: the TCP's coordinates (m, rad; the angles are read only where a rotation is
+        force-controlled) and twist (m/s, rad/s) in the task frame;
         x_d, v_d: motion targets (task frame); f_d: force/torque targets (N, Nm, the environment's
         wrench on the tool); f_meas: measured wrench in task axes; extra_force: a feed-forward
         wrench (task axes) such as a learned residual force on a motion axis.
@@ -135,23 +142,21 @@ class HybridController:
             targets = np.where(self.motion[3:], x_d[3:], x[3:])
             r_des = self.frame_r @ from_abc(targets[0], targets[1], targets[2]) @ self.angle_ref
         error[3:] = self.frame_rt @ rotvec(r_des @ s.tcp_r.T)
-        np.clip(error, -MAX_ERROR, MAX_ERROR, out=error)
+        np.minimum(np.maximum(error, -MAX_ERROR, out=error), MAX_ERROR, out=error)
         damping = self._dn * (v_d - twist)
         wrench_task = self.stiffness * error
         if self.any_force:
-            damping[~self.motion] = 0.0
-            self.integral = np.where(self.motion, 0.0, np.clip(self.integral + (f_d - f_meas) * dt,
-                                                               -FORCE_INTEGRAL_LIMIT, FORCE_INTEGRAL_LIMIT))
-            wrench_task = np.where(self.motion, wrench_task, -(f_d + FORCE_INTEGRAL_PER_S * self.integral)
-                                   - self._force_damping * twist)
+            damping *= self.motion_mask
+            integral = self.integral + (f_d - f_meas) * (dt * self.force_mask)
+            self.integral = np.minimum(np.maximum(integral, -FORCE_INTEGRAL_LIMIT), FORCE_INTEGRAL_LIMIT)
+            wrench_task = (self.motion_mask * wrench_task
+                           - self.force_mask * (f_d + FORCE_INTEGRAL_PER_S * self.integral + self._force_damping * twist))
         if extra_force is not None:
             wrench_task = wrench_task - extra_force
         wrench = self._wrench_of_accel @ damping + self.r6 @ wrench_task
-        tau = s.jacobian.T @ wrench + self._bias
-        if s.part_mass:
-            tau += s.part_jacobian.T @ (s.part_mass * self._gravity)
-        tau += self._null @ (NULL_STIFFNESS * (self.rest - s.q) - NULL_DAMPING * s.dq)
-        return tau
+        if s.part_wrench is not None:
+            wrench += s.part_wrench
+        return s.jacobian.T @ wrench + self._bias
 
     def check_limits(self, q: np.ndarray, margin: float = 0.01) -> None:
         low = q < self.lower + margin

@@ -16,6 +16,7 @@ from typing import Callable
 import numpy as np
 
 from amp_dsl.lang import model as m
+from amp_dsl.transforms import to_abc
 
 AXIS_INDEX = {"x": 0, "y": 1, "z": 2, "a": 3, "b": 4, "c": 5}
 
@@ -42,6 +43,17 @@ class Signals:
         self.tool_done = True
         self.tool_closed = True
         self.trajectories: dict[tuple[str, str], tuple[float, bool]] = {}
+        self.task_r = np.eye(3)               # task frame axes and angle reference, set per primitive
+        self.angle_ref = np.eye(3)
+        self._angles_tick = -1
+        self.tick_id = 0
+
+    def task_angles(self) -> np.ndarray:
+        """a b c of the TCP in the task frame, computed on first use in a tick (most ticks need none)."""
+        if self._angles_tick != self.tick_id:
+            self.task_pose[3:] = to_abc(self.task_r.T @ self.tcp.r @ self.angle_ref.T)
+            self._angles_tick = self.tick_id
+        return self.task_pose[3:]
 
 
 class Window:
@@ -107,10 +119,14 @@ class Compiler:
     def _sensor(self, e: m.Sensor):
         i = AXIS_INDEX[e.axis]
         if e.frame is None:
+            if e.quantity == "pose" and i >= 3:
+                return lambda s: s.task_angles()[i - 3]
             array = {"force": self.signals.task_force, "torque": self.signals.task_force,
                      "pose": self.signals.task_pose, "velocity": self.signals.task_velocity}[e.quantity]
             return lambda s: array[i]
         frame = e.frame
+        if e.quantity == "pose" and i < 3:
+            return lambda s: float(s.frames[frame].r[:, i] @ (s.tcp.p - s.frames[frame].p))
         if e.quantity == "pose":
             return lambda s: _pose_in(s, frame)[i]
         if e.quantity == "velocity":

@@ -240,6 +240,7 @@ class Runner:
         tcp = Pose(state.tcp_p, state.tcp_r)
         if self.tracking_moving:
             self.task = frame.skill.frames.pose(prim.model.frame, tcp)
+            s.task_r = self.task.r
             controller.begin(self.task.r, self.task.p, self.angle_ref, prim.modes, prim.stiffness)
         r6t = controller.r6t
         s.tcp = tcp
@@ -249,8 +250,10 @@ class Runner:
         s.world_twist[:] = twist
         s.task_force[:] = r6t @ measured
         s.task_velocity[:] = r6t @ twist
-        s.task_pose[:] = HybridController.coordinates(state.tcp_p, state.tcp_r, self.task.r, self.task.p,
-                                                      self.angle_ref)
+        s.tick_id = self.net_tick
+        s.task_pose[:3] = controller.frame_rt @ (state.tcp_p - self.task.p)
+        if not controller.rotation_motion:
+            s.task_angles()
         s.tool_done = world.gripper.done
         s.tool_closed = world.gripper.closed
         if world.contact_force > self.peak_force:
@@ -331,7 +334,7 @@ class Runner:
         except ControlFault as fault:
             self._end("failure", f"control: {fault} (in `{prim.model.name}`)")
             return
-        if not np.isfinite(tau).all():
+        if not math.isfinite(float(tau.sum())):
             self._end("failure", f"control: non-finite torques (in `{prim.model.name}`)")
             return
         self.world.robot.command(tau)
@@ -387,6 +390,7 @@ class Runner:
             s.frame_coords[name] = np.array(pose.coordinates())
         self.task = resolver.pose(model.frame, tcp)
         self.angle_ref = resolver.angle_reference(model.frame)
+        s.task_r, s.angle_ref = self.task.r, self.angle_ref
         self.tracking_moving = model.tracking == "moving"
         self.state_label = frame.prefix + model.name
         self.tick = 0
@@ -452,9 +456,10 @@ class Runner:
 
     def _check_limits(self, measured: np.ndarray, twist: np.ndarray, tcp: Pose) -> bool:
         net_time = self.net_tick / CONTROL_RATE_HZ
+        fx, fy, fz = measured[0], measured[1], measured[2]
+        force = math.sqrt(fx * fx + fy * fy + fz * fz)
         for frame in self.stack:
             lim = frame.skill.model.limits
-            force = math.sqrt(measured[0] ** 2 + measured[1] ** 2 + measured[2] ** 2)
             message = None
             if lim.force is not None and force > lim.force:
                 message = f"limit: force {force:.1f} N > {lim.force:g} N"

@@ -122,11 +122,11 @@ class Physics:
         frames = dict(collisionFramePositions=[list(p.p) for _, p in boxes],
                       collisionFrameOrientations=[matrix_to_quat(p.r) for _, p in boxes])
         shape = c.createCollisionShapeArray(**kwargs, **frames)
-        visual = c.createVisualShapeArray(**kwargs, rgbaColors=[list(rgba)] * len(boxes),
-                                          visualFramePositions=frames["collisionFramePositions"],
+        visual = c.createVisualShapeArray(**kwargs, visualFramePositions=frames["collisionFramePositions"],
                                           visualFrameOrientations=frames["collisionFrameOrientations"])
         body = c.createMultiBody(mass, shape, visual, basePosition=list(pose.p), baseOrientation=matrix_to_quat(pose.r))
         c.changeDynamics(body, -1, lateralFriction=friction, collisionMargin=BOX_MARGIN_M)
+        c.changeVisualShape(body, -1, rgbaColor=list(rgba))
         return body
 
     def camera_image(self, target, distance: float = 0.55, yaw: float = 50.0, pitch: float = -25.0,

@@ -40,8 +40,7 @@ class RobotState:
     jacobian: np.ndarray        # 6x7 at the TCP
     mass: Optional[np.ndarray]  # 7x7, when asked for
     bias: Optional[np.ndarray]  # 7: gravity + Coriolis and centrifugal torques, when asked for
-    part_jacobian: np.ndarray   # 3x7 linear Jacobian at the held part's centre of mass
-    part_mass: float            # 0 when nothing is held
+    part_wrench: Optional[np.ndarray]  # world wrench at the TCP that carries the held part's weight
 
 
 class Iiwa:
@@ -70,6 +69,7 @@ class Iiwa:
         self._mass_matrix = c.calculateMassMatrix
         self._inverse_dynamics = c.calculateInverseDynamics
         self._motor = c.setJointMotorControlArray
+        self._quat_matrix = c.getMatrixFromQuaternion
 
     # ---- state ----------------------------------------------------------------
 
@@ -101,16 +101,26 @@ class Iiwa:
         """Everything of one tick in a few batched calls; `part_offset` is the part's centre of
         mass relative to the TCP in the last link's frame; mass matrix and bias torques only
         `with_dynamics`."""
-        q, dq = self.read()
-        link = self.link_pose()
-        tcp = link.compose(self.tcp_local)
-        jac = self.jacobian(q)
-        r = link.r @ part_offset  # lever from the TCP to the part's centre of mass, world axes
-        part_jac = jac[:3] - _skew(r) @ jac[3:]
+        states = self._joint_states(self.body, self.joints)
+        q_list = [s[0] for s in states]
+        dq_list = [s[1] for s in states]
+        link = self._link_state(self.body, LAST_LINK, computeForwardKinematics=True)
+        link_r = np.array(self._quat_matrix(link[5])).reshape(3, 3)
+        tcp_p = link_r @ self.tcp_local.p + link[4]
+        tcp_r = link_r @ self.tcp_local.r
+        lin, ang = self._jacobian(self.body, LAST_LINK, self._tcp_point, q_list, self._zeros, self._zeros)
+        jac = np.array(lin + ang)
+        part_wrench = None
+        if part_mass:
+            # the part's weight carried at the TCP: the force m g up and its moment about the TCP
+            rx, ry, rz = (link_r @ part_offset).tolist()
+            lift = part_mass * 9.81
+            part_wrench = np.array((0.0, 0.0, lift, ry * lift, -rx * lift, 0.0))
+        mass = bias = None
         if with_dynamics:
-            return RobotState(q, dq, tcp.p, tcp.r, jac, self.mass_matrix(q), self.bias_torques(q, dq),
-                              part_jac, part_mass)
-        return RobotState(q, dq, tcp.p, tcp.r, jac, None, None, part_jac, part_mass)
+            mass = np.array(self._mass_matrix(self.body, q_list))
+            bias = np.array(self._inverse_dynamics(self.body, q_list, dq_list, self._zeros))
+        return RobotState(np.array(q_list), np.array(dq_list), tcp_p, tcp_r, jac, mass, bias, part_wrench)
 
     # ---- command ----------------------------------------------------------------
 
@@ -139,6 +149,3 @@ class Iiwa:
         self.set_joints(q)
         return q
 
-
-def _skew(v: np.ndarray) -> np.ndarray:
-    return np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])

@@ -53,14 +53,21 @@ class WristSensor:
     def __init__(self, timestep: float, rng: np.random.Generator):
         self.alpha = timestep / (timestep + 1.0 / (2.0 * math.pi * FILTER_HZ))
         self.sigma = np.array([FORCE_NOISE_N] * 3 + [TORQUE_NOISE_NM] * 3)
-        self.rng = rng
-        self.value = np.zeros(6)
+        self.reset(rng)
+
+    BLOCK = 1024  # noise is drawn this many ticks at a time
 
     def reset(self, rng: np.random.Generator) -> None:
         self.rng = rng
         self.value = np.zeros(6)
+        self._noise = np.empty((0, 6))
+        self._next = 0
 
     def update(self, true_wrench: np.ndarray) -> np.ndarray:
-        noisy = true_wrench + self.sigma * self.rng.standard_normal(6)
+        if self._next == len(self._noise):
+            self._noise = self.sigma * self.rng.standard_normal((self.BLOCK, 6))
+            self._next = 0
+        noisy = true_wrench + self._noise[self._next]
+        self._next += 1
         self.value += self.alpha * (noisy - self.value)
         return self.value

@@ -40,19 +40,20 @@ class HanModular(World):
     def reset(self, *args, **kwargs) -> None:
         super().reset(*args, **kwargs)
         self.snapped = False
+        seat = self.objects["frame"].site("seat", self.objects["frame"].true_pose)
+        self._seat_rt, self._seat_p, self._seat_z = seat.r.T.copy(), seat.p, seat.r[:, 2].copy()
 
     def external_force(self, tcp: np.ndarray):
         """The latch: `snap_force` against insertion over the last millimetre, until passed."""
         if self.snapped or not self.gripper.closed:
             return None
-        seat = self.objects["frame"].site("seat", self.objects["frame"].true_pose)
-        height = float(seat.point_in(tcp)[2])
-        lateral = seat.point_in(tcp)[:2]
-        inside = abs(lateral[0]) < MODULE_X_M / 2 and abs(lateral[1]) < MODULE_Y_M / 2
+        local = self._seat_rt @ (tcp - self._seat_p)
+        height = float(local[2])
+        inside = abs(local[0]) < MODULE_X_M / 2 and abs(local[1]) < MODULE_Y_M / 2
         if not inside or height >= DETENT_M:
             return None
         if height <= CLICK_M:
             self.snapped = True
             return None
         force = self.params["snap_force"] * (DETENT_M - height) / (DETENT_M - CLICK_M)
-        return tcp, seat.r[:, 2] * force
+        return tcp, self._seat_z * force

@@ -1,0 +1,126 @@
+"""Interpreter ticks per second on each world against a bare PyBullet loop over the same physics.
+
+For each world, one skill is run by the interpreter while its joint torques
+are recorded; the world is then reset to the same seed and a bare loop
+replays those torques (a torque command, a joint-state read and a step per
+tick), so both loops step identical contact situations. The ratio of the two
+rates is measured in one run. A cProfile breakdown shows where a tick's time
+goes. Writes `benchmarks/results/runtime_speed.json` and prints Markdown.
+
+    python benchmarks/runtime_speed.py [--episodes 2]
+"""
+
+from __future__ import annotations
+
+import argparse
+import cProfile
+import json
+import pstats
+import time
+from pathlib import Path
+
+import numpy as np
+
+from amp_dsl.pipeline import check_file
+from amp_dsl.runtime.interpreter import Runner
+from amp_dsl.runtime.policy import choose_policies
+from amp_dsl.runtime.session import open_world
+from amp_dsl.sim.physics import pybullet
+
+ROOT = Path(__file__).resolve().parent.parent
+SKILLS = {
+    "surface": ROOT / "skills" / "surface_press.mpnet",
+    "peg_in_hole": ROOT / "skills" / "peg_spiral.mpnet",
+    "han_modular": ROOT / "skills" / "han_modular.mpnet",
+    "gear_shaft": ROOT / "benchmarks" / "skills" / "gear_press.mpnet",
+    "slot_extraction": ROOT / "skills" / "slot_extraction.mpnet",
+}
+RESULTS = Path(__file__).parent / "results"
+COMPONENTS = {
+    "physics step": ("physics.py", "stepSimulation"),
+    "robot state read": ("robot.py", "state"),
+    "wrist sensing": ("world.py", "sense"),
+    "controller": ("control.py", "torques"),
+    "stop conditions and windows": ("expressions.py", None),
+}
+
+
+def measure(world_name: str, path: Path, episodes: int) -> dict:
+    model = check_file(path).model
+    world = open_world(model)
+    runner = Runner(model, world, choose_policies(model, "random"))
+    torques: list[list[list[float]]] = []
+    command = world.robot.command
+
+    def recording(tau):
+        torques[-1].append(tau.tolist())
+        command(tau)
+
+    world.robot.command = recording
+    ticks, elapsed = 0, 0.0
+    for k in range(episodes):
+        torques.append([])
+        start = time.perf_counter()
+        result = runner.run_episode(k)
+        elapsed += time.perf_counter() - start
+        ticks += result.ticks
+    world.robot.command = command
+
+    # the bare loop: the same seeds and recorded torques, a state read and a step per tick
+    c = world.physics.client
+    body, joints = world.robot.body, world.robot.joints
+    bare_ticks, bare_elapsed = 0, 0.0
+    for k in range(episodes):
+        runner.reset(k)
+        start = time.perf_counter()
+        for tau in torques[k]:
+            c.setJointMotorControlArray(body, joints, pybullet.TORQUE_CONTROL, forces=tau)
+            c.getJointStates(body, joints)
+            c.stepSimulation()
+        bare_elapsed += time.perf_counter() - start
+        bare_ticks += len(torques[k])
+    interpreter_rate, bare_rate = ticks / elapsed, bare_ticks / bare_elapsed
+
+    profile = cProfile.Profile()
+    profile.enable()
+    runner.run_episode(0)
+    profile.disable()
+    stats = pstats.Stats(profile)
+    total = sum(v[3] for k, v in stats.stats.items() if k[2] == "_sense_and_transition") + \
+        sum(v[3] for k, v in stats.stats.items() if k[2] == "_command_and_step")
+    shares = {}
+    for label, (file, function) in COMPONENTS.items():
+        if function is None:
+            spent = sum(v[2] for k, v in stats.stats.items() if k[0].endswith(file))
+        else:
+            spent = sum(v[3] for k, v in stats.stats.items() if k[0].endswith(file) and k[2] == function) or \
+                sum(v[3] for k, v in stats.stats.items() if k[2] == function)
+        shares[label] = spent / total if total else 0.0
+    shares["interpreter and the rest"] = max(0.0, 1.0 - sum(shares.values()))
+    world.close()
+    return {"world": world_name, "skill": path.name, "ticks": ticks, "interpreter_ticks_per_s": interpreter_rate,
+            "bare_ticks_per_s": bare_rate, "ratio": interpreter_rate / bare_rate, "profile_shares": shares}
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--episodes", type=int, default=2)
+    args = parser.parse_args()
+    rows = [measure(name, path, args.episodes) for name, path in SKILLS.items()]
+    RESULTS.mkdir(exist_ok=True)
+    (RESULTS / "runtime_speed.json").write_text(json.dumps(rows, indent=2) + "\n")
+    print("| world | skill | interpreter ticks/s | bare stepping ticks/s | ratio |")
+    print("|---|---|---:|---:|---:|")
+    for r in rows:
+        print(f"| {r['world']} | {r['skill']} | {r['interpreter_ticks_per_s']:,.0f} | {r['bare_ticks_per_s']:,.0f} "
+              f"| {r['ratio']:.0%} |")
+    print("\nwhere a tick's time goes (cProfile, share of the tick):\n")
+    labels = list(rows[0]["profile_shares"])
+    print("| world | " + " | ".join(labels) + " |")
+    print("|---|" + "---:|" * len(labels))
+    for r in rows:
+        print(f"| {r['world']} | " + " | ".join(f"{r['profile_shares'][k]:.0%}" for k in labels) + " |")
+
+
+if __name__ == "__main__":
+    main()

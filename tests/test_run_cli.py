@@ -50,8 +50,10 @@ def test_trace_files_have_the_contract_columns(tmp_path: Path, capsys):
     (["run", str(HAN), "--policy", "zero", "--set", "approach_speed=2 N"], "linear velocity"),
     (["run", str(HAN), "--policy", "zero", "--record", "out.avi"], ".gif or .mp4"),
     (["verify", str(HAN), "--policy", "zero"], "no verify block"),
+    (["run", str(SIM / "press.mpnet"), "--gui"], "display"),
 ])
-def test_run_mistakes_exit_2_with_one_line(argv, words, capsys):
+def test_run_mistakes_exit_2_with_one_line(argv, words, capsys, monkeypatch):
+    monkeypatch.delenv("DISPLAY", raising=False)
     assert run(argv) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and err[0].startswith("amp-run: error: ") and words in err[0]

@@ -25,9 +25,13 @@ def open_world(skill: m.Skill, gui: bool = False, seed: int = 0):
     scene = SCENES.get(skill.world.name)
     if scene is None:
         raise WorldError(f"world `{skill.world.name}` cannot be built")
+    from amp_dsl.sim.physics import GuiUnavailable, pybullet
+
     try:
         world = scene(dict(skill.world.params), gui=gui, seed=seed)
-    except Exception as error:  # pybullet raises its own error type for a failed GUI connection
+    except GuiUnavailable as error:
+        raise WorldError(str(error))
+    except pybullet.error as error:
         raise WorldError(f"world `{skill.world.name}` cannot be built: {error}")
     if skill.world.file:
         _, _, sites = load_world_file(Path(skill.file).parent / skill.world.file)

@@ -50,10 +50,17 @@ BOX_MARGIN_M = 1e-4        # a box's default margin rounds its edges by about 1 
 HULL_MARGIN_M = 2e-4       # hulls are shrunk by this much so the rounded shell lands on the nominal faces
 
 
+class GuiUnavailable(RuntimeError):
+    """No display for PyBullet's window."""
+
+
 class Physics:
     """A private PyBullet client (DIRECT unless `gui`) with the project's settings."""
 
     def __init__(self, gui: bool = False):
+        if gui and sys.platform.startswith("linux") and not os.environ.get("DISPLAY"):
+            # PyBullet's GUI would end the process without a word
+            raise GuiUnavailable("--gui needs a display, and DISPLAY is not set (run without --gui, or use --record)")
         mode = pybullet.GUI if gui else pybullet.DIRECT
         with _quiet_stdout():
             self.client = bullet_client.BulletClient(connection_mode=mode)

@@ -99,3 +99,27 @@ def test_same_seed_same_trace():
     assert np.array_equal(traces[0], traces[1])
     other = run_episodes(model, 1, 6, policy="zero", record=True).episodes[0].trace
     assert not np.array_equal(traces[0][:100, 1:3], other.rows[:100, 1:3])  # another seed starts elsewhere
+
+
+def test_an_external_caller_can_drive_the_decisions():
+    """The stepping interface the learning environment uses gives the same episode as a policy."""
+    model = check_file(Path(__file__).parent.parent / "skills" / "han_modular.mpnet").model
+    world = open_world(model)
+    try:
+        runner = Runner(model, world, choose_policies(model, "zero"), record=True)
+        internal = runner.run_episode(2)
+        inserting = int((internal.trace.column("state") == "insert").sum())
+        runner.external = True
+        runner.reset(2)
+        decisions = 0
+        runner.advance()
+        while not runner.done:
+            assert runner.awaiting_action and runner.prim.model.name == "insert"
+            runner.act(np.zeros(2))
+            decisions += 1
+            runner.advance()
+        external = runner.result()
+    finally:
+        world.close()
+    assert (external.outcome, external.ticks, external.path) == (internal.outcome, internal.ticks, internal.path)
+    assert decisions == -(-inserting // 100)  # one decision every 100 ticks (10 Hz) of `insert`

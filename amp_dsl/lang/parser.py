@@ -348,15 +348,16 @@ class _Build(Transformer):
     def defaults(self, span, c):
         return n.Defaults.make(span=span, items=tuple(c))
 
-    def _verify(kind):
+    def _one_value(cls, **fixed):
+        """A rule with one expression child, built as `cls` with `fixed` fields."""
         def build(self, span, c):
-            return n.VerifyItem.make(span=span, kind=kind, value=c[0])
+            return cls.make(span=span, value=c[0], **fixed)
         return build
 
-    verify_runs = _verify("runs")
-    verify_success = _verify("success")
-    verify_duration = _verify("duration")
-    verify_peak_force = _verify("peak_force")
+    verify_runs = _one_value(n.VerifyItem, kind="runs")
+    verify_success = _one_value(n.VerifyItem, kind="success")
+    verify_duration = _one_value(n.VerifyItem, kind="duration")
+    verify_peak_force = _one_value(n.VerifyItem, kind="peak_force")
 
     def verify(self, span, c):
         return n.Verify.make(span=span, items=tuple(c))
@@ -441,14 +442,9 @@ class _Build(Transformer):
     def learn_reward_on(self, span, c):
         return n.LearnReward.make(span=span, event=c[0], value=c[1])
 
-    def _learn_value(key):
-        def build(self, span, c):
-            return n.LearnValue.make(span=span, key=key, value=c[0])
-        return build
-
-    learn_rate = _learn_value("rate")
-    learn_episodes = _learn_value("episodes")
-    learn_success = _learn_value("success")
+    learn_rate = _one_value(n.LearnValue, key="rate")
+    learn_episodes = _one_value(n.LearnValue, key="episodes")
+    learn_success = _one_value(n.LearnValue, key="success")
 
     def learn_horizon(self, span, c):
         return n.LearnHorizon.make(span=span, value=c[0], fixed=len(c) > 1 and c[1] is not None)

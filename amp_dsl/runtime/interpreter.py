@@ -176,7 +176,7 @@ class Runner:
         nominal = {name: obj.nominal for name, obj in self.world.objects.items()}
         true, believed, start = sample(self.model.randomize, nominal, self.rng, self.spreads)
         self.believed = believed
-        start_frame = true if getattr(self.world, "start_from_truth", False) else believed
+        start_frame = true if self.world.start_from_truth else believed
         self.world.reset(true, start_frame, start, self.rng)
         self.stack: list[_Frame] = [_Frame(self.skills[self.model.file], self.model.start)]
         self.net_tick = 0

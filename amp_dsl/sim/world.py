@@ -69,6 +69,7 @@ class World:
     name = ""
     target = ("", "")           # (object, site) the nominal start is aligned with
     start_in_target: Optional[Pose] = None  # TCP pose in the target site frame at the nominal start
+    start_from_truth = False    # start relative to the target's true pose instead of the believed one
 
     def __init__(self, params: dict, gui: bool = False, seed: int = 0):
         self.params = params

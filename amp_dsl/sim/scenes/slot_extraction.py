@@ -23,6 +23,7 @@ class SlotExtraction(World):
     name = "slot_extraction"
     target = ("fixture", "slot")
     start_in_target = Pose([0.0, 0.0, 0.0], FLIP_X)  # seated, not above the site
+    start_from_truth = True
 
     def build(self) -> None:
         p = self.params

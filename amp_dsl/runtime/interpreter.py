@@ -463,10 +463,10 @@ class Runner:
             message = None
             if lim.force is not None and force > lim.force:
                 message = f"limit: force {force:.1f} N > {lim.force:g} N"
-            elif lim.torque is not None and np.linalg.norm(measured[3:]) > lim.torque:
-                message = f"limit: torque {np.linalg.norm(measured[3:]):.2f} Nm > {lim.torque:g} Nm"
-            elif lim.velocity is not None and np.linalg.norm(twist[:3]) > lim.velocity:
-                message = (f"limit: velocity {np.linalg.norm(twist[:3]) * 1e3:.1f} mm/s > "
+            elif lim.torque is not None and math.hypot(*measured[3:].tolist()) > lim.torque:
+                message = f"limit: torque {math.hypot(*measured[3:].tolist()):.2f} Nm > {lim.torque:g} Nm"
+            elif lim.velocity is not None and math.hypot(*twist[:3].tolist()) > lim.velocity:
+                message = (f"limit: velocity {math.hypot(*twist[:3].tolist()) * 1e3:.1f} mm/s > "
                            f"{lim.velocity * 1e3:g} mm/s")
             elif lim.time is not None and net_time > lim.time:
                 message = f"limit: time {lim.time:g} s"

@@ -37,7 +37,7 @@ SKILLS = {
 }
 RESULTS = Path(__file__).parent / "results"
 COMPONENTS = {
-    "physics step": ("physics.py", "stepSimulation"),
+    "physics step (World.step)": ("world.py", "step"),
     "robot state read": ("robot.py", "state"),
     "wrist sensing": ("world.py", "sense"),
     "controller": ("control.py", "torques"),
@@ -93,8 +93,8 @@ def measure(world_name: str, path: Path, episodes: int) -> dict:
         if function is None:
             spent = sum(v[2] for k, v in stats.stats.items() if k[0].endswith(file))
         else:
-            spent = sum(v[3] for k, v in stats.stats.items() if k[0].endswith(file) and k[2] == function) or \
-                sum(v[3] for k, v in stats.stats.items() if k[2] == function)
+            spent = sum(v[3] for k, v in stats.stats.items() if k[0].endswith(file) and
+                        (k[2] == function or function in k[2]))
         shares[label] = spent / total if total else 0.0
     shares["interpreter and the rest"] = max(0.0, 1.0 - sum(shares.values()))
     world.close()

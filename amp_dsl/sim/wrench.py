@@ -24,23 +24,27 @@ FILTER_HZ = 100.0
 def contact_wrench(contacts, tcp: np.ndarray, extra_force=None) -> tuple[np.ndarray, float]:
     """Force and torque (world axes, about the TCP) that contacts exert on body A, and the force norm.
 
-    `contacts` are PyBullet contact points with the held part as body A; an
-    `extra_force` (point, force) is a non-contact force on the part, such as a latch.
+    `contacts` are PyBullet contact points with the held part as body A (plain
+    float arithmetic: this runs every tick for every contact point).
     """
-    rows = [(*cp[5], *cp[7], cp[9], cp[10], *cp[11], cp[12], *cp[13]) for cp in contacts]
+    tx, ty, tz = float(tcp[0]), float(tcp[1]), float(tcp[2])
+    fx = fy = fz = mx = my = mz = 0.0
+    items = [(cp[5], cp[9], cp[7], cp[10], cp[11], cp[12], cp[13]) for cp in contacts]
     if extra_force is not None:
         point, f = extra_force
-        rows.append((*point, *f, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0))
-    if not rows:
-        return np.zeros(6), 0.0
-    a = np.array(rows)
-    f = a[:, 6:7] * a[:, 3:6] - a[:, 7:8] * a[:, 8:11] - a[:, 11:12] * a[:, 12:15]
-    r = a[:, 0:3] - tcp
-    fx, fy, fz = f[:, 0], f[:, 1], f[:, 2]
-    rx, ry, rz = r[:, 0], r[:, 1], r[:, 2]
-    wrench = np.array((fx.sum(), fy.sum(), fz.sum(), (ry * fz - rz * fy).sum(), (rz * fx - rx * fz).sum(),
-                       (rx * fy - ry * fx).sum()))
-    return wrench, math.sqrt(wrench[0] ** 2 + wrench[1] ** 2 + wrench[2] ** 2)
+        items.append((point, 1.0, f, 0.0, (0, 0, 0), 0.0, (0, 0, 0)))
+    for point, normal, n, f1, d1, f2, d2 in items:
+        gx = normal * n[0] - f1 * d1[0] - f2 * d2[0]
+        gy = normal * n[1] - f1 * d1[1] - f2 * d2[1]
+        gz = normal * n[2] - f1 * d1[2] - f2 * d2[2]
+        rx, ry, rz = point[0] - tx, point[1] - ty, point[2] - tz
+        fx += gx
+        fy += gy
+        fz += gz
+        mx += ry * gz - rz * gy
+        my += rz * gx - rx * gz
+        mz += rx * gy - ry * gx
+    return np.array((fx, fy, fz, mx, my, mz)), math.sqrt(fx * fx + fy * fy + fz * fz)
 
 
 class WristSensor:

@@ -45,6 +45,22 @@ def scan_comments(text: str) -> Iterator[tuple[int, int, str]]:
         pos = match.end()
 
 
+_new_str = str.__new__
+
+
+def _token(name: str, value: str, start: int, line: int, column: int) -> Token:
+    """A one-line lark Token, built directly (lark's constructor goes through a deprecation shim)."""
+    tok = _new_str(Token, value)
+    tok.type = name
+    tok.start_pos = start
+    tok.value = value
+    tok.line = tok.end_line = line
+    tok.column = column
+    tok.end_column = column + len(value)
+    tok.end_pos = start + len(value)
+    return tok
+
+
 class ContextualLexer(Lexer):
     __future_interface__ = 1
 
@@ -101,8 +117,7 @@ class ContextualLexer(Lexer):
             name = memo.get((state, value))
             if name is None:
                 name = memo[(state, value)] = self._kind(kind, value, states[state])
-            column = start - line_start + 1
-            yield Token(name, value, start, line, column, line, column + len(value), start + len(value))
+            yield _token(name, value, start, line, start - line_start + 1)
         if pos < len(text):
             raise UnexpectedCharacters(text, pos, line, pos - line_start + 1,
                                        allowed=set(states[parser_state.position]), state=parser_state)
@@ -119,5 +134,4 @@ class ContextualLexer(Lexer):
 
     @staticmethod
     def _token(name: str, value: str, start: int, line: int, line_start: int) -> Token:
-        column = start - line_start + 1
-        return Token(name, value, start, line, column, line, column + len(value), start + len(value))
+        return _token(name, value, start, line, start - line_start + 1)

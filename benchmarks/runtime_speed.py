@@ -19,8 +19,6 @@ import pstats
 import time
 from pathlib import Path
 
-import numpy as np
-
 from amp_dsl.pipeline import check_file
 from amp_dsl.runtime.interpreter import Runner
 from amp_dsl.runtime.policy import choose_policies

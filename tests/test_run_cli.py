@@ -7,11 +7,11 @@ import json
 from pathlib import Path
 
 import pytest
+from conftest import ROOT
 
 from amp_dsl.cli import run
 from amp_dsl.pipeline import check_file
 from amp_dsl.runtime import session
-from conftest import ROOT
 
 SIM = Path(__file__).parent / "sim_skills"
 HAN = ROOT / "skills" / "han_modular.mpnet"

@@ -6,7 +6,14 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from amp_dsl.transforms import Pose, from_abc, matrix_to_quat, quat_to_matrix, rotvec, to_abc
+from amp_dsl.transforms import (
+    Pose,
+    from_abc,
+    matrix_to_quat,
+    quat_to_matrix,
+    rotvec,
+    to_abc,
+)
 
 RNG = np.random.default_rng(7)
 ANGLES = [tuple(RNG.uniform(-3.1, 3.1, 3)) for _ in range(50)] + [(0.0, 0.0, 0.0), (np.pi, 0.0, 0.0)]

@@ -149,9 +149,6 @@ class Physics:
     def move(self, body: int, pose: Pose) -> None:
         self.client.resetBasePositionAndOrientation(body, list(pose.p), matrix_to_quat(pose.r))
 
-    def remove(self, body: int) -> None:
-        self.client.removeBody(body)
-
     def contacts(self, body: int):
         return self._contacts(bodyA=body)
 

@@ -73,10 +73,6 @@ class Iiwa:
 
     # ---- state ----------------------------------------------------------------
 
-    def read(self) -> tuple[np.ndarray, np.ndarray]:
-        states = self._joint_states(self.body, self.joints)
-        return np.array([s[0] for s in states]), np.array([s[1] for s in states])
-
     def link_pose(self) -> Pose:
         state = self._link_state(self.body, LAST_LINK, computeForwardKinematics=True)
         return Pose(state[4], quat_to_matrix(state[5]))
@@ -84,18 +80,10 @@ class Iiwa:
     def tcp_pose(self) -> Pose:
         return self.link_pose().compose(self.tcp_local)
 
-    def jacobian(self, q: np.ndarray, point_local=None) -> np.ndarray:
-        """6x7 geometric Jacobian (linear rows first) of a point on the last link, in world axes."""
-        lin, ang = self._jacobian(self.body, LAST_LINK, point_local if point_local is not None
-                                  else self._tcp_point, q.tolist(), self._zeros, self._zeros)
+    def jacobian(self, q: np.ndarray) -> np.ndarray:
+        """6x7 geometric Jacobian (linear rows first) of the TCP, in world axes."""
+        lin, ang = self._jacobian(self.body, LAST_LINK, self._tcp_point, q.tolist(), self._zeros, self._zeros)
         return np.array(lin + ang)
-
-    def mass_matrix(self, q: np.ndarray) -> np.ndarray:
-        return np.array(self._mass_matrix(self.body, q.tolist()))
-
-    def bias_torques(self, q: np.ndarray, dq: np.ndarray) -> np.ndarray:
-        """Gravity plus Coriolis and centrifugal torques (Nm)."""
-        return np.array(self._inverse_dynamics(self.body, q.tolist(), dq.tolist(), self._zeros))
 
     def state(self, part_offset: np.ndarray, part_mass: float, with_dynamics: bool = True) -> RobotState:
         """Everything of one tick in a few batched calls; `part_offset` is the part's centre of

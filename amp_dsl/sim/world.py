@@ -26,7 +26,6 @@ from amp_dsl.transforms import (
     Pose,
     from_abc,
     matrix_to_quat,
-    quat_to_matrix,
     rot_z,
 )
 
@@ -60,7 +59,6 @@ class HeldPart:
     body: int
     length: float      # along the tool axis, top face to lowest face (m)
     mass: float        # kg
-    com_below_top: float
 
 
 class World:
@@ -107,7 +105,7 @@ class World:
         """A box part held with its long axis along the tool axis."""
         body = self.physics.box(half_extents, Pose([0, 0, 1.0], np.eye(3)), mass=mass, rgba=rgba,
                                 friction=self.params.get("friction", 0.5))
-        self.set_part(HeldPart(body, 2 * half_extents[2], mass, half_extents[2]))
+        self.set_part(HeldPart(body, 2 * half_extents[2], mass))
 
     def set_part(self, part: HeldPart) -> None:
         self.part = part
@@ -170,10 +168,6 @@ class World:
                                                    pybullet.WORLD_FRAME)
         self.physics.step()
         self.gripper.update(self.physics.timestep)
-
-    def part_pose(self) -> Pose:
-        p, q = self.physics.client.getBasePositionAndOrientation(self.part.body)
-        return Pose(p, quat_to_matrix(q))
 
     def close(self) -> None:
         self.physics.close()

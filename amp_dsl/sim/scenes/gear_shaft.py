@@ -66,4 +66,4 @@ class GearShaft(World):
                                Pose([bore - 0.001 + side / 2, sign * (keyway_half + width), 0], np.eye(3))))
         body = self.physics.box_array([(half, local) for _, half, local in pieces], Pose([0, 0, 1.0], np.eye(3)),
                                       mass=0.15, rgba=(0.8, 0.65, 0.2, 1), friction=0.3)
-        self.set_part(HeldPart(body, GEAR_T_M, 0.15, GEAR_T_M / 2))
+        self.set_part(HeldPart(body, GEAR_T_M, 0.15))

@@ -116,7 +116,9 @@ class Runner:
         self._compile(skill)
         self.learned_columns = sorted({axis for _, p in adaptive_primitives(skill) for axis in p.learned_axes},
                                       key="xyzabc".index)
-        self.external = False
+        self.external = False  # True, or (skill file, primitive): who chooses the actions there
+        self.watch: Optional[tuple[str, str]] = None  # `advance` returns when this primitive is left
+        self.ignore_stops: Optional[tuple[str, str]] = None  # its stop conditions are not evaluated
         self.on_tick = None  # called after every tick (recording)
         self.spreads: Optional[dict[str, float]] = None
         self._part_offset = world.tcp_local.r @ world.part_in_tcp.p
@@ -202,15 +204,23 @@ class Runner:
     def done(self) -> bool:
         return self.outcome is not None
 
+    @property
+    def current(self) -> tuple[str, str]:
+        """(skill file, primitive name) of the active primitive."""
+        return self.stack[-1].skill.model.file, self.prim.model.name
+
     def advance(self) -> None:
-        """Run ticks until the episode ends, or, with `external` set, until a decision is due."""
+        """Run ticks until the episode ends; or until a decision is due where `external` is True or
+        names the active primitive (skill file, name); or, with `watch` set, once that primitive has
+        been left (it was active and a stop condition fired)."""
         while self.outcome is None:
             if not self.awaiting_action:
+                watched = self.watch is not None and self.current == self.watch
                 self._sense_and_transition()
-                if self.outcome is not None:
+                if self.outcome is not None or (watched and self.current != self.watch):
                     return
                 if self._decision_due():
-                    if self.external:
+                    if self.external is True or self.external == self.current:
                         self.awaiting_action = True
                         return
                     self._decide(None)
@@ -262,7 +272,7 @@ class Runner:
             return
         for window in prim.windows:
             window.update(s)
-        if self.tick > 0:
+        if self.tick > 0 and (self.ignore_stops is None or self.current != self.ignore_stops):
             for t in prim.transitions:
                 if t.condition(s):
                     self._fire(t)

@@ -296,6 +296,86 @@ def verify(
     return EXIT_OK if all(r[3] for r in rows) else EXIT_SKILL
 
 
+@app.command("train")
+def train_command(
+    file: Path = typer.Argument(..., help="A skill file with an adaptive primitive."),
+    primitive: Optional[str] = typer.Option(None, "--primitive", help="The adaptive primitive to train."),
+    algo: Optional[str] = typer.Option(None, "--algo", help="Override the learn block's algorithm."),
+    episodes: Optional[int] = typer.Option(None, "--episodes", min=1, help="Training budget in episodes."),
+    envs: int = typer.Option(1, "--envs", min=1, help="Parallel environments (one process each)."),
+    seed: int = typer.Option(0, "--seed", help="Seed of the learner and the environments."),
+    out: Optional[Path] = typer.Option(None, "--out", help="Write the policy and training files here."),
+    resume: bool = typer.Option(False, "--resume", help="Continue from the last checkpoint."),
+    json_out: bool = typer.Option(False, "--json", help="Print one JSON document on stdout."),
+    set_: Optional[List[str]] = SetOption,
+) -> int:
+    """Train an adaptive primitive; writes the policy where its learn block says."""
+    import json
+
+    from amp_dsl.lang.algorithms import ALGORITHMS
+    from amp_dsl.reporting import console
+
+    if algo is not None and algo not in ALGORITHMS:
+        raise Fail(f"--algo {algo}: choose one of " + ", ".join(sorted(ALGORITHMS)))
+    model = _runnable(file, _sets(set_))
+    from rich.progress import (
+        BarColumn,
+        MofNCompleteColumn,
+        Progress,
+        TextColumn,
+        TimeElapsedColumn,
+    )
+
+    from amp_dsl.rl.train import choose_primitive, train
+
+    try:
+        choose_primitive(model, primitive)
+    except ValueError as error:
+        raise Fail(f"{file}: {error}")
+    bar = Progress(TextColumn("training"), BarColumn(), MofNCompleteColumn(), TextColumn("{task.fields[stats]}"),
+                   TimeElapsedColumn(), console=console, transient=True, disable=json_out)
+    task = bar.add_task("train", total=episodes or 1, stats="")
+
+    def progress(done: int, total: int, success: float, reward: float) -> None:
+        bar.update(task, completed=done, total=total, stats=f"success(20) {success:.0%}  reward {reward:.1f}")
+
+    with bar:
+        result = train(file, primitive, algo, episodes, envs, seed, out, resume, _sets(set_), progress)
+    if json_out:
+        typer.echo(json.dumps(result.as_json()))
+    else:
+        console.print(f"{result.primitive}: {result.episodes} episodes, {result.env_steps} env steps in "
+                      f"{result.wall_s:.0f} s, success of the last 20: {result.final_success_rate:.0%}; "
+                      f"policy written to {result.policy}" + (" (interrupted: resume with --resume)"
+                                                             if result.interrupted else ""))
+    return 130 if result.interrupted else EXIT_OK
+
+
+@app.command("eval")
+def eval_command(
+    file: Path = typer.Argument(..., help="A skill file."),
+    policy: str = typer.Option("auto", "--policy", help="auto (trained policy files), zero, random, or a policy file."),
+    episodes: int = typer.Option(20, "--episodes", min=1, help="Evaluation episodes."),
+    seed: int = typer.Option(1000, "--seed", help="Seed of the first episode (away from training seeds)."),
+    json_out: bool = typer.Option(False, "--json", help="Print one JSON document on stdout."),
+    set_: Optional[List[str]] = SetOption,
+) -> int:
+    """Success rate, duration and contact-force statistics over fresh episodes."""
+    import json
+
+    from amp_dsl import reporting
+
+    model = _runnable(file, _sets(set_))
+    summary = _episodes(model, episodes, seed, policy, False, False, lambda result: None, json_out)
+    stats = summary.statistics()
+    if json_out:
+        typer.echo(json.dumps(summary.as_json() | stats))
+    else:
+        reporting.run_table(summary)
+        reporting.eval_table(stats)
+    return 130 if summary.interrupted else EXIT_OK
+
+
 def run(argv: Optional[List[str]] = None) -> int:
     """Run `amp-run` with `argv`; every user mistake becomes one line on stderr and exit code 2."""
     os.environ.setdefault("PYDANTIC_DISABLE_PLUGINS", "__all__")  # no plugins used; saves the entry-point scan

@@ -36,3 +36,15 @@ def verify_table(rows: list[tuple[str, str, str, bool]]) -> None:
     for name, required, measured, ok in rows:
         table.add_row(name, required, measured, "[green]yes[/]" if ok else "[red]no[/]")
     console.print(table)
+
+
+def eval_table(stats: dict) -> None:
+    table = Table(title="evaluation", title_justify="left")
+    for column in ("success", "duration (s)", "force x mean / peak (N)", "force y mean / peak (N)",
+                   "force z mean / peak (N)"):
+        table.add_column(column, justify="right")
+    duration = ("-" if stats["duration_mean_s"] is None
+                else f"{stats['duration_mean_s']:.2f} +- {stats['duration_std_s']:.2f}")
+    forces = [f"{stats['force_mean_n'][a]:.2f} / {stats['force_peak_n'][a]:.1f}" for a in "xyz"]
+    table.add_row(f"{stats['success_rate']:.0%}", duration, *forces)
+    console.print(table)

@@ -42,6 +42,9 @@ from amp_dsl.transforms import Pose
 CONTROL_RATE_HZ = 1000.0
 #: a run without a `time` limit ends after this much simulated time (s)
 DEFAULT_TIME_LIMIT_S = 60.0
+#: how far the moving target of a velocity set-point may run ahead of a blocked TCP (m): with the
+#: default stiffness a blocked velocity axis pushes with at most 30 N, and it does not leap when freed
+VELOCITY_LEAD_M = 0.006
 
 
 @dataclass
@@ -84,6 +87,8 @@ class EpisodeResult:
     peak_force_n: float
     ticks: int
     trace: Optional[Trace] = None
+    mean_axis_force_n: tuple[float, float, float] = (0.0, 0.0, 0.0)   # |contact force| per world axis
+    peak_axis_force_n: tuple[float, float, float] = (0.0, 0.0, 0.0)
 
     def as_json(self) -> dict:
         return {"seed": self.seed, "outcome": self.outcome, "reason": self.reason,
@@ -186,6 +191,8 @@ class Runner:
         self.outcome: Optional[str] = None
         self.reason: Optional[str] = None
         self.peak_force = 0.0
+        self.axis_force_sum = np.zeros(3)
+        self.axis_force_peak = np.zeros(3)
         self.trace = Trace(self.learned_columns) if self.record else None
         self.awaiting_action = False
         self.action = None
@@ -197,8 +204,10 @@ class Runner:
         return self.result()
 
     def result(self) -> EpisodeResult:
+        mean = self.axis_force_sum / max(1, self.net_tick)
         return EpisodeResult(self.seed, self.outcome or "failure", self.reason, self.net_tick * self.dt,
-                             self.path, self.peak_force, self.net_tick, self.trace)
+                             self.path, self.peak_force, self.net_tick, self.trace,
+                             tuple(float(v) for v in mean), tuple(float(v) for v in self.axis_force_peak))
 
     @property
     def done(self) -> bool:
@@ -268,6 +277,10 @@ class Runner:
         s.tool_closed = world.gripper.closed
         if world.contact_force > self.peak_force:
             self.peak_force = world.contact_force
+        if world.contact_force:
+            axis_force = np.abs(world.true_wrench[:3])
+            self.axis_force_sum += axis_force
+            np.maximum(self.axis_force_peak, axis_force, out=self.axis_force_peak)
         if self._check_limits(measured, twist, tcp):
             return
         for window in prim.windows:
@@ -330,6 +343,9 @@ class Runner:
             elif mode == "velocity":
                 v_d[i] = value
                 x_d[i] += value * self.dt
+                if i < 3:  # anti-windup: a blocked velocity axis pushes with at most stiffness x lead
+                    here = s.task_pose[i]
+                    x_d[i] = min(max(x_d[i], here - VELOCITY_LEAD_M), here + VELOCITY_LEAD_M)
             else:
                 f_d[i] = value
         state = self.robot_state

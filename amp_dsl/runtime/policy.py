@@ -69,6 +69,11 @@ def choose_policies(skill: m.Skill, choice: str) -> dict[tuple[str, str], Policy
                     f"adaptive primitive `{prim.name}` has no trained policy ({path}); train it with "
                     f"`amp-run train {owner.file} --primitive {prim.name}`, or run with --policy zero "
                     "or --policy random")
-            raise PolicyError(f"{path}: this version of amp_dsl cannot load trained policies; "
-                              "run with --policy zero or --policy random")
+            from amp_dsl.rl.policy_file import PolicyFileError
+            from amp_dsl.rl.train import TrainedPolicy
+
+            try:
+                out[key] = TrainedPolicy(path, owner, prim)
+            except PolicyFileError as error:
+                raise PolicyError(str(error))
     return out

@@ -1,0 +1,250 @@
+"""Training adaptive primitives with stable-baselines3 (the only module that imports SB3).
+
+The budget is counted in episodes of the adaptive primitive. A checkpoint
+(SB3's own format, for resuming only) is written at least every 10% of the
+budget and on Ctrl-C or SIGTERM; the trained policy is written as a
+policy file (weights and a JSON header, see `policy_file`).
+"""
+
+from __future__ import annotations
+
+import csv
+import importlib
+import json
+import math
+import signal
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Callable, Optional
+
+import numpy as np
+
+from amp_dsl.lang import model as m
+from amp_dsl.lang.algorithms import ALGORITHMS, OFF_POLICY
+from amp_dsl.rl import policy_file
+from amp_dsl.rl.env import AdaptivePrimitiveEnv, load_skill
+from amp_dsl.runtime.policy import adaptive_primitives
+
+INTEGER_HYPERPARAMETERS = {"n_steps", "batch_size", "n_epochs", "buffer_size", "learning_starts", "train_freq",
+                           "gradient_steps", "target_update_interval", "policy_delay", "sde_sample_freq",
+                           "stats_window_size", "top_quantiles_to_drop_per_net"}
+
+
+@dataclass
+class TrainResult:
+    primitive: str
+    episodes: int
+    env_steps: int
+    wall_s: float
+    final_success_rate: float
+    policy: str
+    interrupted: bool = False
+    curve: list[dict] = field(default_factory=list)
+
+    def as_json(self) -> dict:
+        return {"primitive": self.primitive, "episodes": self.episodes, "env_steps": self.env_steps,
+                "wall_s": round(self.wall_s, 3), "final_success_rate": self.final_success_rate,
+                "policy": self.policy}
+
+
+def choose_primitive(skill: m.Skill, name: Optional[str]) -> tuple[m.Skill, m.Primitive]:
+    found = [(o, p) for o, p in adaptive_primitives(skill) if name is None or p.name == name]
+    if len(found) != 1:
+        names = ", ".join(p.name for _, p in adaptive_primitives(skill)) or "none"
+        raise ValueError(f"choose one adaptive primitive with --primitive (adaptive primitives: {names})")
+    return found[0]
+
+
+def algorithm_class(name: str):
+    spec = ALGORITHMS[name]
+    return getattr(importlib.import_module(spec.module), spec.class_name)
+
+
+def _arguments(prim: m.Primitive, algorithm: str, n_actions: int) -> dict:
+    learn = prim.learn
+    kwargs = {k: (int(v) if k in INTEGER_HYPERPARAMETERS and isinstance(v, float) else v)
+              for k, v in learn.hyper.items()}
+    policy_kwargs = {"net_arch": list(learn.net)}
+    if ALGORITHMS[algorithm].family == OFF_POLICY and learn.noise is not None:
+        from stable_baselines3.common.noise import (
+            NormalActionNoise,
+            OrnsteinUhlenbeckActionNoise,
+        )
+
+        mean, sigma = np.zeros(n_actions), learn.noise.std * np.ones(n_actions)
+        kwargs["action_noise"] = (NormalActionNoise(mean, sigma) if learn.noise.kind == "gaussian"
+                                  else OrnsteinUhlenbeckActionNoise(mean, sigma, theta=learn.noise.theta))
+    return {"policy_kwargs": policy_kwargs, **kwargs}
+
+
+def _policy_name(algorithm: str) -> str:
+    return "MlpLstmPolicy" if algorithm == "recurrent_ppo" else "MlpPolicy"
+
+
+def train(skill_path: Path, primitive: Optional[str] = None, algorithm: Optional[str] = None,
+          episodes: Optional[int] = None, envs: int = 1, seed: int = 0, out: Optional[Path] = None,
+          resume: bool = False, overrides: Optional[dict[str, str]] = None,
+          progress: Optional[Callable[[int, int, float, float], None]] = None) -> TrainResult:
+    """Train one adaptive primitive; `progress(done, total, success_rate_of_last_20, mean_reward)`."""
+    import torch
+    from stable_baselines3.common.callbacks import BaseCallback
+    from stable_baselines3.common.monitor import Monitor
+    from stable_baselines3.common.vec_env import (
+        DummyVecEnv,
+        SubprocVecEnv,
+        VecNormalize,
+    )
+
+    torch.set_num_threads(1)
+    skill = load_skill(skill_path, overrides)
+    owner, prim = choose_primitive(skill, primitive)
+    learn = prim.learn
+    algorithm = algorithm or learn.algorithm
+    budget = episodes or learn.episodes
+    policy_path = (out / Path(learn.policy).name) if out else Path(owner.file).parent / learn.policy
+    work = (out or policy_path.parent) / f"{skill.name}.{prim.name}.training"
+    work.mkdir(parents=True, exist_ok=True)
+    checkpoint, state_file = work / "checkpoint.zip", work / "state.json"
+
+    def make(rank: int):
+        def build():
+            return Monitor(AdaptivePrimitiveEnv(Path(skill.file), prim.name, overrides=overrides),
+                           info_keywords=("is_success",))
+        return build
+
+    vec = (SubprocVecEnv([make(k) for k in range(envs)], start_method="fork") if envs > 1
+           else DummyVecEnv([make(0)]))
+    vec.seed(seed)
+    state = {"episodes": 0, "curve": []}
+    cls = algorithm_class(algorithm)
+    if resume and checkpoint.exists() and state_file.exists():
+        state = json.loads(state_file.read_text())
+        if learn.normalize and (work / "normalize.npz").exists():
+            vec = VecNormalize(vec)
+            stats = np.load(work / "normalize.npz", allow_pickle=False)
+            vec.obs_rms.mean, vec.obs_rms.var, vec.obs_rms.count = stats["mean"], stats["var"], float(stats["count"])
+        model = cls.load(checkpoint, env=vec, device="cpu")
+    else:
+        if learn.normalize:
+            vec = VecNormalize(vec)
+        model = cls(_policy_name(algorithm), vec, seed=seed, verbose=0, device="cpu",
+                    **_arguments(prim, algorithm, len(prim.learned_axes)))
+    every = max(1, math.ceil(budget / 10))
+
+    def save_checkpoint() -> None:
+        model.save(checkpoint)
+        if isinstance(vec, VecNormalize):
+            np.savez(work / "normalize.npz", mean=vec.obs_rms.mean, var=vec.obs_rms.var, count=vec.obs_rms.count)
+        state_file.write_text(json.dumps(state))
+
+    class Budget(BaseCallback):
+        def _on_step(self) -> bool:
+            for info in self.locals["infos"]:
+                episode = info.get("episode")
+                if episode is None or state["episodes"] >= budget:
+                    continue
+                state["episodes"] += 1
+                state["curve"].append({"episode": state["episodes"], "reward": float(episode["r"]),
+                                       "length": int(episode["l"]), "success": bool(info.get("is_success", False))})
+                if state["episodes"] % every == 0:
+                    save_checkpoint()
+                if progress is not None:
+                    recent = state["curve"][-20:]
+                    progress(state["episodes"], budget, sum(r["success"] for r in recent) / len(recent),
+                             sum(r["reward"] for r in recent) / len(recent))
+            return state["episodes"] < budget
+
+    previous = signal.getsignal(signal.SIGTERM)
+    signal.signal(signal.SIGTERM, _raise_interrupt)
+    start, interrupted = time.perf_counter(), False
+    try:
+        if state["episodes"] < budget:
+            model.learn(total_timesteps=10**9, callback=Budget(), reset_num_timesteps=not resume)
+    except KeyboardInterrupt:
+        interrupted = True
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+        save_checkpoint()
+        vec.close()
+    wall = time.perf_counter() - start
+    tensors = dict(model.policy.state_dict())
+    header = {"fingerprint": policy_file.fingerprint(skill, prim) | {"algorithm": algorithm},
+              "skill": skill.name, "sb3_class": cls.__name__, "policy": _policy_name(algorithm),
+              "episodes": state["episodes"], "seed": seed}
+    if isinstance(vec, VecNormalize):
+        tensors["normalize.mean"] = torch.as_tensor(vec.obs_rms.mean, dtype=torch.float64)
+        tensors["normalize.var"] = torch.as_tensor(vec.obs_rms.var, dtype=torch.float64)
+    policy_file.save(policy_path, tensors, header)
+    _write_curve(work, state["curve"], f"{skill.name}: {prim.name} ({algorithm})")
+    recent = state["curve"][-20:]
+    return TrainResult(prim.name, state["episodes"], int(model.num_timesteps), wall,
+                       sum(r["success"] for r in recent) / len(recent) if recent else 0.0, str(policy_path),
+                       interrupted, state["curve"])
+
+
+def _raise_interrupt(signum, frame):
+    raise KeyboardInterrupt
+
+
+def _write_curve(folder: Path, curve: list[dict], title: str) -> None:
+    with (folder / "learning_curve.csv").open("w", newline="") as handle:
+        writer = csv.DictWriter(handle, fieldnames=["episode", "reward", "length", "success"])
+        writer.writeheader()
+        writer.writerows(curve)
+    if not curve:
+        return
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    episodes = np.array([r["episode"] for r in curve])
+    success = np.array([r["success"] for r in curve], dtype=float)
+    window = min(20, len(success))
+    rate = np.convolve(success, np.ones(window) / window, mode="valid")
+    fig, ax = plt.subplots(figsize=(7, 4), dpi=100)
+    ax.plot(episodes[window - 1:], rate * 100, label=f"success, last {window} episodes")
+    ax.set_xlabel("training episode")
+    ax.set_ylabel("success (%)")
+    ax.set_ylim(-2, 102)
+    ax.set_title(title)
+    ax.grid(alpha=0.3)
+    ax.legend()
+    fig.tight_layout()
+    fig.savefig(folder / "learning_curve.png")
+    plt.close(fig)
+
+
+class TrainedPolicy:
+    """A policy file turned back into an SB3 policy for deterministic actions."""
+
+    def __init__(self, path: Path, skill: m.Skill, prim: m.Primitive):
+        import gymnasium
+        import torch
+
+        torch.set_num_threads(1)
+        expected = policy_file.fingerprint(skill, prim)
+        tensors, header = policy_file.load(path, expected)
+        algorithm = header["fingerprint"]["algorithm"]
+        n_obs, n_act = len(prim.learn.observe), len(prim.learned_axes)
+
+        class Spaces(gymnasium.Env):
+            observation_space = gymnasium.spaces.Box(-np.inf, np.inf, (n_obs,), dtype=np.float32)
+            action_space = gymnasium.spaces.Box(-1.0, 1.0, (n_act,), dtype=np.float32)
+
+        cls = algorithm_class(algorithm)
+        model = cls(header["policy"], Spaces(), device="cpu", policy_kwargs={"net_arch": list(prim.learn.net)},
+                    **({"learning_starts": 0} if ALGORITHMS[algorithm].family == OFF_POLICY else {}))
+        self.mean = tensors.pop("normalize.mean", None)
+        self.var = tensors.pop("normalize.var", None)
+        model.policy.load_state_dict({k: torch.from_numpy(v.copy()) for k, v in tensors.items()})
+        self.model = model
+        self.state = None
+
+    def act(self, observation: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+        obs = observation.astype(np.float32)
+        if self.mean is not None:
+            obs = np.clip((obs - self.mean) / np.sqrt(self.var + 1e-8), -10.0, 10.0).astype(np.float32)
+        action, self.state = self.model.predict(obs, state=self.state, deterministic=True)
+        return np.asarray(action, dtype=float)

@@ -1,0 +1,84 @@
+"""Training adaptive primitives: policy files, fingerprints, safe loading, resume."""
+
+from __future__ import annotations
+
+import json
+import pickle
+from pathlib import Path
+
+import pytest
+from conftest import ROOT
+
+from amp_dsl.cli import run
+from amp_dsl.rl import policy_file
+from amp_dsl.rl.train import train
+
+HAN = ROOT / "skills" / "han_modular.mpnet"
+
+
+@pytest.fixture(scope="module")
+def trained(tmp_path_factory):
+    out = tmp_path_factory.mktemp("policy")
+    result = train(HAN, "insert", episodes=4, out=out, seed=1)
+    return result, Path(result.policy)
+
+
+def test_train_writes_a_policy_with_its_fingerprint(trained):
+    result, path = trained
+    assert result.episodes == 4 and result.env_steps > 0 and not result.interrupted
+    tensors, header = policy_file.load(path)
+    assert header["fingerprint"]["observe"] == ["force.x", "force.y", "force.z", "pose.z", "action.x", "action.y"]
+    assert header["fingerprint"]["learned_axes"][0] == {"axis": "x", "kind": "velocity", "low": -0.01,
+                                                        "high": 0.01, "residual": False}
+    assert header["fingerprint"]["algorithm"] == "ppo" and header["fingerprint"]["net"] == [256, 256]
+    assert any(name.startswith("mlp_extractor.policy_net") for name in tensors)
+    curve = (path.parent / "han_modular_insert.insert.training" / "learning_curve.csv").read_text().splitlines()
+    assert curve[0] == "episode,reward,length,success" and len(curve) == 5
+
+
+def test_run_and_eval_use_the_trained_policy(trained, capsys):
+    _, path = trained
+    assert run(["run", str(HAN), "--policy", str(path), "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["episodes"][0]["path"][:2] == ["approach", "insert"]
+    assert run(["eval", str(HAN), "--policy", str(path), "--episodes", "2", "--json"]) == 0
+    stats = json.loads(capsys.readouterr().out)
+    assert set(stats["force_peak_n"]) == {"x", "y", "z"} and 0.0 <= stats["success_rate"] <= 1.0
+
+
+def test_a_policy_for_another_range_is_refused(trained, tmp_path, capsys):
+    _, path = trained
+    other = tmp_path / "han_wide.mpnet"
+    other.write_text(HAN.read_text().replace("velocity in [-10, 10] mm/s", "velocity in [-20, 20] mm/s")
+                     .replace("velocity 50 mm/s", "velocity 80 mm/s"))
+    assert run(["run", str(other), "--policy", str(path)]) == 2
+    err = capsys.readouterr().err
+    assert "trained for a different `insert` (learned_axes" in err and "retrain" in err
+
+
+def test_a_policy_file_cannot_execute_code_when_loaded(tmp_path, capsys):
+    marker = tmp_path / "pwned"
+
+    class Payload:
+        def __reduce__(self):
+            return (Path.touch, (marker,))
+
+    evil = tmp_path / "evil.safetensors"
+    evil.write_bytes(pickle.dumps(Payload()))
+    assert run(["run", str(HAN), "--policy", str(evil)]) == 2
+    assert "not a policy file" in capsys.readouterr().err
+    assert not marker.exists()
+
+
+def test_interrupted_training_resumes_to_the_same_budget(tmp_path):
+    calls = []
+
+    def interrupt_after_two(done, total, success, reward):
+        calls.append(done)
+        if done == 2 and len(calls) == 2:
+            raise KeyboardInterrupt
+
+    first = train(HAN, "insert", episodes=5, out=tmp_path, seed=2, progress=interrupt_after_two)
+    assert first.interrupted and first.episodes == 2
+    second = train(HAN, "insert", episodes=5, out=tmp_path, seed=2, resume=True)
+    assert not second.interrupted and second.episodes == 5
+    assert [row["episode"] for row in second.curve] == [1, 2, 3, 4, 5]

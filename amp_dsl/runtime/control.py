@@ -4,8 +4,8 @@ Per task-frame axis the controller either tracks motion (position, or a
 velocity integrated into a moving target) with the skill's stiffness, or
 regulates the measured force/torque:
 
-    F_i = K_i (x_d - x)_i  +  [L (d * (v_d - v))]_i,  d_i = 2 z sqrt(K_i / L_ii)    motion axes
-    F_i = -(f_d + k_I * integral(f_d - f_meas))_i - L_ii * d_f * v_i                force axes
+    F   = K (x_d - x) + L (d * (v_d - v))          motion axes: d_i = 2 z sqrt(K_i / L_ii)
+        - (f_d + k_I * integral(f_d - f_meas))      force axes: v_d = 0, d_i = d_f
     tau = J^T (R F + W_p) + g(q) + c(q, dq) + N M (k_n (q_rest - q) - d_n dq)
 
 (task frame; L: task-space inertia; N: dynamically consistent null-space
@@ -33,7 +33,7 @@ from amp_dsl.transforms import from_abc, rotvec, to_abc
 DEFAULT_STIFFNESS = np.array([5000.0, 5000.0, 5000.0, 300.0, 300.0, 300.0])
 DAMPING_RATIO = 1.0
 #: force axes: damping as a rate (1/s) times the task-space inertia, and the integral gain of the force loop
-FORCE_DAMPING_PER_S = 40.0
+FORCE_DAMPING_PER_S = 100.0
 FORCE_INTEGRAL_PER_S = 4.0
 FORCE_INTEGRAL_LIMIT = np.array([10.0, 10.0, 10.0, 0.5, 0.5, 0.5])  # N s, Nm s
 #: motion errors are saturated so that a far target is approached, not jumped at
@@ -104,9 +104,9 @@ class HybridController:
         lam_world = np.linalg.inv(inv_lambda)
         lam = self.r6t @ lam_world @ self.r6
         lam_diag = np.diag(lam).copy()
-        self._kn = self.stiffness / lam_diag
-        self._dn = 2.0 * DAMPING_RATIO * np.sqrt(self._kn)
-        self._force_damping = lam_diag * FORCE_DAMPING_PER_S
+        # damping rates (1/s), applied through the task-space inertia: critical for motion axes,
+        # FORCE_DAMPING_PER_S for force axes
+        self._dn = np.where(self.motion, 2.0 * DAMPING_RATIO * np.sqrt(self.stiffness / lam_diag), FORCE_DAMPING_PER_S)
         self._wrench_of_accel = self.r6 @ lam      # task accelerations -> world wrench (damping)
         jbar = m_inv @ jac.T @ lam_world
         null = (np.eye(len(s.q)) - jac.T @ jbar.T) @ s.mass
@@ -143,14 +143,14 @@ class HybridController:
             r_des = self.frame_r @ from_abc(targets[0], targets[1], targets[2]) @ self.angle_ref
         error[3:] = self.frame_rt @ rotvec(r_des @ s.tcp_r.T)
         np.minimum(np.maximum(error, -MAX_ERROR, out=error), MAX_ERROR, out=error)
-        damping = self._dn * (v_d - twist)
         wrench_task = self.stiffness * error
         if self.any_force:
-            damping *= self.motion_mask
+            damping = self._dn * (v_d * self.motion_mask - twist)
             integral = self.integral + (f_d - f_meas) * (dt * self.force_mask)
             self.integral = np.minimum(np.maximum(integral, -FORCE_INTEGRAL_LIMIT), FORCE_INTEGRAL_LIMIT)
-            wrench_task = (self.motion_mask * wrench_task
-                           - self.force_mask * (f_d + FORCE_INTEGRAL_PER_S * self.integral + self._force_damping * twist))
+            wrench_task = self.motion_mask * wrench_task - self.force_mask * (f_d + FORCE_INTEGRAL_PER_S * self.integral)
+        else:
+            damping = self._dn * (v_d - twist)
         if extra_force is not None:
             wrench_task = wrench_task - extra_force
         wrench = self._wrench_of_accel @ damping + self.r6 @ wrench_task

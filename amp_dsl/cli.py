@@ -15,7 +15,7 @@ app = typer.Typer(
     no_args_is_help=True,
     pretty_exceptions_enable=False,
     rich_markup_mode=None,
-    help="Manipulation Primitive Nets: check, format, graph and run .mpnet skills.",
+    help="Manipulation Primitive Nets: check, format, graph, run, train and evaluate .mpnet skills.",
 )
 
 EXIT_OK, EXIT_SKILL, EXIT_USAGE = 0, 1, 2

@@ -49,9 +49,12 @@ class TrainResult:
 
 
 def choose_primitive(skill: m.Skill, name: Optional[str]) -> tuple[m.Skill, m.Primitive]:
-    found = [(o, p) for o, p in adaptive_primitives(skill) if name is None or p.name == name]
+    every = list(adaptive_primitives(skill))
+    if not every:
+        raise ValueError("the skill has no adaptive primitive to train")
+    found = [(o, p) for o, p in every if name is None or p.name == name]
     if len(found) != 1:
-        names = ", ".join(p.name for _, p in adaptive_primitives(skill)) or "none"
+        names = ", ".join(p.name for _, p in every)
         raise ValueError(f"choose one adaptive primitive with --primitive (adaptive primitives: {names})")
     return found[0]
 

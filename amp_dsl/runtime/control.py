@@ -32,7 +32,8 @@ from amp_dsl.transforms import from_abc, rotvec, to_abc
 #: closely and a velocity set-point pushes with 5 N per millimetre it lags behind
 DEFAULT_STIFFNESS = np.array([5000.0, 5000.0, 5000.0, 300.0, 300.0, 300.0])
 DAMPING_RATIO = 1.0
-#: force axes: damping as a rate (1/s) times the task-space inertia, and the integral gain of the force loop
+#: force axes: the damping rate (1/s, applied through the task-space inertia; 2 N then move the tool
+#: at about 6 mm/s in free space) and the integral gain of the force loop
 FORCE_DAMPING_PER_S = 100.0
 FORCE_INTEGRAL_PER_S = 4.0
 FORCE_INTEGRAL_LIMIT = np.array([10.0, 10.0, 10.0, 0.5, 0.5, 0.5])  # N s, Nm s
@@ -106,7 +107,8 @@ class HybridController:
         lam_diag = np.diag(lam).copy()
         # damping rates (1/s), applied through the task-space inertia: critical for motion axes,
         # FORCE_DAMPING_PER_S for force axes
-        self._dn = np.where(self.motion, 2.0 * DAMPING_RATIO * np.sqrt(self.stiffness / lam_diag), FORCE_DAMPING_PER_S)
+        self._dn = np.where(self.motion, 2.0 * DAMPING_RATIO * np.sqrt(self.stiffness / lam_diag),
+                            FORCE_DAMPING_PER_S)
         self._wrench_of_accel = self.r6 @ lam      # task accelerations -> world wrench (damping)
         jbar = m_inv @ jac.T @ lam_world
         null = (np.eye(len(s.q)) - jac.T @ jbar.T) @ s.mass

@@ -1,0 +1,131 @@
+"""The Han-Modular benchmark: learning curves and final success of the rows of the project's issue 4.
+
+Rows (world `han_modular` at its defaults, sigma = 1 mm in x and y):
+
+  paper      skills/han_modular.mpnet, its adaptive `insert` trained with PPO
+  plus       skills/han_modular_plus.mpnet, its adaptive `search` trained
+  zero       the paper's net with the zero policy (no learning)
+  force      benchmarks/skills/han_force_following.mpnet (no learning)
+  scripted   the plus net's spiral with the zero policy (no learning)
+  free       benchmarks/skills/han_unconstrained.mpnet: six learned TCP velocities, no structure
+
+Each learned row is trained for `--episodes` per seed, evaluated every
+`--every` training episodes on `--probe` fresh episodes and finally on
+`--final` fresh episodes (evaluation seeds start at 100000, away from
+training). Writes `benchmarks/results/han_modular.json`, a learning-curve PNG
+and a Markdown table. A full run takes hours on two cores:
+
+    python benchmarks/han_modular.py --seeds 0 1 2 --episodes 500
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import statistics
+import time
+from pathlib import Path
+
+from amp_dsl.pipeline import check_file
+from amp_dsl.rl.train import train
+from amp_dsl.runtime.session import run_episodes
+
+ROOT = Path(__file__).resolve().parent.parent
+RESULTS = Path(__file__).parent / "results"
+LEARNED = {
+    "paper": (ROOT / "skills" / "han_modular.mpnet", "insert"),
+    "plus": (ROOT / "skills" / "han_modular_plus.mpnet", "search"),
+    "free": (ROOT / "benchmarks" / "skills" / "han_unconstrained.mpnet", "move"),
+}
+FIXED = {
+    "zero": ROOT / "skills" / "han_modular.mpnet",
+    "force": ROOT / "benchmarks" / "skills" / "han_force_following.mpnet",
+    "scripted": ROOT / "skills" / "han_modular_plus.mpnet",
+}
+EVAL_SEED = 100_000
+
+
+def success_rate(path: Path, episodes: int, policy: str) -> tuple[float, float]:
+    summary = run_episodes(check_file(path).model, episodes, EVAL_SEED, policy=policy)
+    return summary.success_rate, summary.ticks_per_s
+
+
+def learned_row(name: str, seeds: list[int], episodes: int, every: int, probe: int, final: int, envs: int,
+                work: Path) -> dict:
+    path, primitive = LEARNED[name]
+    runs = []
+    for seed in seeds:
+        out = work / f"{name}_seed{seed}"
+        curve, wall, steps = [(0, success_rate(path, probe, "zero")[0])], 0.0, 0
+        for budget in range(every, episodes + 1, every):
+            result = train(path, primitive, episodes=budget, envs=envs, seed=seed, out=out, resume=budget > every)
+            wall, steps = wall + result.wall_s, result.env_steps
+            curve.append((budget, success_rate(path, probe, result.policy)[0]))
+        rate, _ = success_rate(path, final, result.policy)
+        runs.append({"seed": seed, "curve": curve, "final": rate, "train_wall_s": wall, "env_steps": steps})
+    finals = [r["final"] for r in runs]
+    return {"row": name, "runs": runs, "median": statistics.median(finals), "worst": min(finals)}
+
+
+def fixed_row(name: str, final: int) -> dict:
+    rate, ticks = success_rate(FIXED[name], final, "zero")
+    return {"row": name, "final": rate, "ticks_per_s": ticks}
+
+
+def plot(rows: list[dict], path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(7, 4), dpi=110)
+    for row in rows:
+        for run in row.get("runs", []):
+            xs, ys = zip(*run["curve"])
+            ax.plot(xs, [100 * y for y in ys], marker="o", label=f"{row['row']} seed {run['seed']}")
+    ax.set_xlabel("training episodes")
+    ax.set_ylabel("success on fresh episodes (%)")
+    ax.set_ylim(-2, 102)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--rows", nargs="+", default=["paper", "plus", "zero", "force", "scripted", "free"])
+    parser.add_argument("--seeds", nargs="+", type=int, default=[0, 1, 2])
+    parser.add_argument("--episodes", type=int, default=500)
+    parser.add_argument("--every", type=int, default=100)
+    parser.add_argument("--probe", type=int, default=20)
+    parser.add_argument("--final", type=int, default=100)
+    parser.add_argument("--envs", type=int, default=2)
+    parser.add_argument("--out", type=Path, default=RESULTS / "han_modular")
+    args = parser.parse_args()
+    start = time.perf_counter()
+    rows = []
+    for name in args.rows:
+        if name in LEARNED:
+            rows.append(learned_row(name, args.seeds, args.episodes, args.every, args.probe, args.final, args.envs,
+                                    args.out))
+        else:
+            rows.append(fixed_row(name, args.final))
+    args.out.mkdir(parents=True, exist_ok=True)
+    result = {"arguments": {k: str(v) for k, v in vars(args).items()}, "rows": rows,
+              "wall_s": time.perf_counter() - start}
+    (args.out / "han_modular.json").write_text(json.dumps(result, indent=2) + "\n")
+    plot(rows, args.out / "learning_curves.png")
+    print("| row | final success (median / worst of seeds) | training wall time per seed |")
+    print("|---|---:|---:|")
+    for row in rows:
+        if "runs" in row:
+            walls = ", ".join(f"{r['train_wall_s']:.0f} s" for r in row["runs"])
+            print(f"| {row['row']} | {row['median']:.0%} / {row['worst']:.0%} | {walls} |")
+        else:
+            print(f"| {row['row']} | {row['final']:.0%} (no learning) | - |")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,4 +1,4 @@
-"""The Han-Modular benchmark: learning curves and final success of the rows of the project's issue 4.
+"""The Han-Modular benchmark: learning curves and final success of learned, scripted and unstructured nets.
 
 Rows (world `han_modular` at its defaults, sigma = 1 mm in x and y):
 

@@ -75,3 +75,10 @@ def test_empty_file_is_a_syntax_error(tmp_path: Path):
 def test_non_utf8_names_the_position():
     (diagnostic,) = check_file(FIXTURES / "E002_not_utf8.mpnet").diagnostics
     assert diagnostic.code == "E002" and (diagnostic.span.line, diagnostic.span.column) == (3, 23)
+
+
+def test_a_unit_like_word_pair_is_not_a_unit(tmp_path: Path):
+    path = tmp_path / "units.mpnet"
+    path.write_text("skill a {\n    world surface\n    param speed = 20 mm/mm/s\n}\n")
+    codes = {(d.span.line, d.code) for d in check_file(path).diagnostics}
+    assert (3, "E011") in codes  # `mm` after the `/` is read as a name, which is unknown

@@ -104,10 +104,10 @@ class ContextualLexer(Lexer):
                     line_start = start + value.rindex("\n") + 1
                 continue
             if kind == "slashunit":
-                if "UNIT" in states[parser_state.position]:
+                if "UNIT" in states[parser_state.position] and self._unit_re.fullmatch(value):
                     yield self._token("UNIT", value, start, line, line_start)
                     continue
-                head, tail = value.split("/")  # not a unit here: `m / s` of two names
+                head, tail = value.split("/")  # not a unit here (`m / s` of two names, or `mm/mm`)
                 for piece_kind, piece, at in (("word", head, start), ("punct", "/", start + len(head)),
                                               ("word", tail, start + len(head) + 1)):
                     yield self._token(self._kind(piece_kind, piece, states[parser_state.position]),

@@ -10,6 +10,7 @@ from amp_dsl.lang import nodes as n
 from amp_dsl.lang.checker.expressions import (
     BOOL,
     BUILTIN_FRAMES,
+    ERR,
     ERROR,
     NUM,
     Context,
@@ -158,10 +159,12 @@ def check_params(ck: "SkillChecker") -> None:
         override = ck.overrides.get(item.name.name)
         info = ck.expr.check(item.value, Context())
         if info.type == ERROR:
+            ck.scope.params[item.name.name] = ERR  # known, so that its uses do not report again
             continue
         if info.type == BOOL or info.const is None or isinstance(info.const, bool):
             ck.r.report("E031", item.value.span, f"param `{item.name.name}` must be a constant quantity "
                         "(numbers with units and other params)")
+            ck.scope.params[item.name.name] = ERR
             continue
         value, dim = float(info.const), info.dim
         if override is not None:

@@ -321,6 +321,8 @@ class ExpressionChecker:
         if name in self.scope.params:
             self.scope.used.add(name)
             p = self.scope.params[name]
+            if p.type == ERROR:
+                return ERR  # its definition already reported
             return Info(p.type, p.node, p.dim, const=p.const)
         if name in self.scope.signal_names and self.scope.signal_resolver:
             self.scope.used.add(name)

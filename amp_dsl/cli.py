@@ -326,7 +326,8 @@ def train_command(
         TimeElapsedColumn,
     )
 
-    from amp_dsl.rl.train import choose_primitive, train
+    from amp_dsl.rl.train import train
+    from amp_dsl.runtime.policy import choose_primitive
 
     try:
         choose_primitive(model, primitive)

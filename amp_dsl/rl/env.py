@@ -21,7 +21,12 @@ import numpy as np
 from amp_dsl.lang import model as m
 from amp_dsl.runtime.expressions import Compiler
 from amp_dsl.runtime.interpreter import CONTROL_RATE_HZ, Runner
-from amp_dsl.runtime.policy import ZeroPolicy, adaptive_primitives, choose_policies
+from amp_dsl.runtime.policy import (
+    ZeroPolicy,
+    adaptive_primitives,
+    choose_policies,
+    choose_primitive,
+)
 from amp_dsl.runtime.session import open_world
 
 MAX_RESETS = 50  # episodes that fail before reaching the primitive are drawn again, this many times
@@ -45,17 +50,12 @@ class AdaptivePrimitiveEnv(gymnasium.Env):
     def __init__(self, skill: Union[str, Path, m.Skill], primitive: Optional[str] = None, others: str = "zero",
                  training: bool = True, overrides: Optional[dict[str, str]] = None):
         self.model = load_skill(skill, overrides)
-        candidates = [(owner, p) for owner, p in adaptive_primitives(self.model)]
-        chosen = [(o, p) for o, p in candidates if primitive is None or p.name == primitive]
-        if len(chosen) != 1:
-            names = ", ".join(p.name for _, p in candidates) or "none"
-            raise ValueError(f"choose one adaptive primitive of {self.model.name} (adaptive primitives: {names})")
-        owner, self.primitive = chosen[0]
+        owner, self.primitive = choose_primitive(self.model, primitive)
         self.key = (owner.file, self.primitive.name)
         learn = self.primitive.learn
         self.horizon = learn.horizon
         policies = choose_policies(self.model, others) if others != "zero" else {}
-        for o, p in candidates:
+        for o, p in adaptive_primitives(self.model):
             policies.setdefault((o.file, p.name), ZeroPolicy(len(p.learned_axes)))
         self.world = open_world(self.model)
         self.runner = Runner(self.model, self.world, policies)

@@ -24,7 +24,7 @@ from amp_dsl.lang import model as m
 from amp_dsl.lang.algorithms import ALGORITHMS, OFF_POLICY
 from amp_dsl.rl import policy_file
 from amp_dsl.rl.env import AdaptivePrimitiveEnv, load_skill
-from amp_dsl.runtime.policy import adaptive_primitives
+from amp_dsl.runtime.policy import choose_primitive
 
 INTEGER_HYPERPARAMETERS = {"n_steps", "batch_size", "n_epochs", "buffer_size", "learning_starts", "train_freq",
                            "gradient_steps", "target_update_interval", "policy_delay", "sde_sample_freq",
@@ -46,17 +46,6 @@ class TrainResult:
         return {"primitive": self.primitive, "episodes": self.episodes, "env_steps": self.env_steps,
                 "wall_s": round(self.wall_s, 3), "final_success_rate": self.final_success_rate,
                 "policy": self.policy}
-
-
-def choose_primitive(skill: m.Skill, name: Optional[str]) -> tuple[m.Skill, m.Primitive]:
-    every = list(adaptive_primitives(skill))
-    if not every:
-        raise ValueError("the skill has no adaptive primitive to train")
-    found = [(o, p) for o, p in every if name is None or p.name == name]
-    if len(found) != 1:
-        names = ", ".join(p.name for _, p in every)
-        raise ValueError(f"choose one adaptive primitive with --primitive (adaptive primitives: {names})")
-    return found[0]
 
 
 def algorithm_class(name: str):

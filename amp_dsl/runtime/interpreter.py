@@ -251,8 +251,7 @@ class Runner:
         controller = self.controller
         if self.tracking_moving:
             controller._age = controller.DYNAMICS_PERIOD  # the frame moves: refresh every tick
-        state = world.robot.state(self._part_offset, world.part.mass if world.gripper.closed else 0.0,
-                                  with_dynamics=controller.needs_dynamics)
+        state = self._read_robot(controller.needs_dynamics)
         self.robot_state = state
         measured = world.sense(state.tcp_p)
         twist = state.jacobian @ state.dq
@@ -290,6 +289,11 @@ class Runner:
                 if t.condition(s):
                     self._fire(t)
                     return
+
+    def _read_robot(self, with_dynamics: bool):
+        world = self.world
+        return world.robot.state(self._part_offset, world.part.mass if world.gripper.closed else 0.0,
+                                 with_dynamics=with_dynamics)
 
     def _decision_due(self) -> bool:
         prim = self.prim
@@ -350,8 +354,7 @@ class Runner:
                 f_d[i] = value
         state = self.robot_state
         if state.mass is None and self.controller.needs_dynamics:  # a primitive began within this tick
-            world = self.world
-            state = world.robot.state(self._part_offset, world.part.mass if world.gripper.closed else 0.0)
+            state = self._read_robot(True)
         try:
             if state.mass is not None:
                 self.controller.check_limits(state.q)
@@ -404,17 +407,12 @@ class Runner:
         s = frame.skill.signals
         tcp = self.world.robot.tcp_pose()
         resolver = frame.skill.frames
-        for name in frame.skill.model.frames:
+        for name in (*frame.skill.model.frames, "world", "base", "tcp"):
             pose = resolver.pose(name, tcp)
             s.frames[name] = pose
             s.frame_refs[name] = resolver.angle_reference(name)
             s.frame_coords[name] = np.array(pose.coordinates())
-        for name in ("world", "base", "tcp"):
-            pose = resolver.pose(name, tcp)
-            s.frames[name] = pose
-            s.frame_refs[name] = resolver.angle_reference(name)
-            s.frame_coords[name] = np.array(pose.coordinates())
-        self.task = resolver.pose(model.frame, tcp)
+        self.task = s.frames[model.frame]
         self.angle_ref = resolver.angle_reference(model.frame)
         s.task_r, s.angle_ref = self.task.r, self.angle_ref
         self.tracking_moving = model.tracking == "moving"

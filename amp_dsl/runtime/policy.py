@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Protocol
+from typing import Optional, Protocol
 
 import numpy as np
 
@@ -46,6 +46,18 @@ def adaptive_primitives(skill: m.Skill):
             yield skill, state
     for used in skill.uses.values():
         yield from adaptive_primitives(used)
+
+
+def choose_primitive(skill: m.Skill, name: Optional[str]) -> tuple[m.Skill, m.Primitive]:
+    """(owning skill, primitive) of the adaptive primitive `name`, or of the only one when `name` is None."""
+    every = list(adaptive_primitives(skill))
+    if not every:
+        raise ValueError("the skill has no adaptive primitive to train")
+    found = [(o, p) for o, p in every if name is None or p.name == name]
+    if len(found) != 1:
+        names = ", ".join(p.name for _, p in every)
+        raise ValueError(f"choose one adaptive primitive with --primitive (adaptive primitives: {names})")
+    return found[0]
 
 
 def choose_policies(skill: m.Skill, choice: str) -> dict[tuple[str, str], Policy]:

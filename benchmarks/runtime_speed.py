@@ -51,17 +51,19 @@ def measure(world_name: str, path: Path, episodes: int) -> dict:
     command = world.robot.command
 
     def recording(tau):
-        torques[-1].append(tau.tolist())
+        torques[-1].append(list(tau))
         command(tau)
 
+    runner.run_episode(episodes)  # warm-up: compiled kernels load from their cache on first use
     world.robot.command = recording
     ticks, elapsed = 0, 0.0
     for k in range(episodes):
         torques.append([])
+        runner.reset(k)  # not timed, as in the bare loop: the rate is the control loop's
         start = time.perf_counter()
-        result = runner.run_episode(k)
+        runner.advance()
         elapsed += time.perf_counter() - start
-        ticks += result.ticks
+        ticks += runner.result().ticks
     world.robot.command = command
 
     # the bare loop: the same seeds and recorded torques, a state read and a step per tick

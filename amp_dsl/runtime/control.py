@@ -24,8 +24,9 @@ import math
 
 import numpy as np
 
+from amp_dsl.runtime import kernels
 from amp_dsl.sim.robot import RobotState
-from amp_dsl.transforms import from_abc, rotvec, to_abc
+from amp_dsl.transforms import from_abc, to_abc
 
 #: default stiffness per axis where the skill gives none: x y z (N/m), a b c (Nm/rad); the upper
 #: end of the iiwa's Cartesian impedance range, so that position and velocity set-points are followed
@@ -40,7 +41,11 @@ FORCE_INTEGRAL_LIMIT = np.array([10.0, 10.0, 10.0, 0.5, 0.5, 0.5])  # N s, Nm s
 #: motion errors are saturated so that a far target is approached, not jumped at
 MAX_ERROR = np.array([0.02, 0.02, 0.02, 0.2, 0.2, 0.2])
 NULL_STIFFNESS, NULL_DAMPING = 16.0, 8.0     # 1/s^2 and 1/s (scaled by the joint-space inertia)
-MOTION, FORCE = 0, 1
+#: how far the moving target of a velocity set-point may run ahead of a blocked TCP (m): with the
+#: default stiffness a blocked velocity axis pushes with at most 30 N, and it does not leap when freed
+VELOCITY_LEAD_M = 0.006
+#: axis modes: position, force, velocity (a position target moving at the set-point)
+MOTION, FORCE, VELOCITY = 0, 1, 2
 
 
 class ControlFault(Exception):
@@ -51,13 +56,16 @@ class HybridController:
     """Stateful per primitive: the task frame and gains (`begin`), the force integrators, and the
     slowly varying dynamics terms.
 
-    The task-space inertia, the null-space projector and the gravity and
-    Coriolis torques are refreshed every `DYNAMICS_PERIOD` ticks (and when a
-    primitive begins); at assembly speeds (tens of mm/s) they change by far
-    less than a percent in that time, and computing them is most of a tick's cost.
+    The Jacobian, the task-space inertia, the null-space projector and the
+    gravity, Coriolis and held-part torques are refreshed every
+    `DYNAMICS_PERIOD` ticks (and when a primitive begins); at assembly speeds
+    (tens of mm/s) the arm's configuration changes by well under a millimetre
+    in that time, so they change by far less than a percent, while computing
+    them is most of a tick's cost. Errors, velocities and forces are read
+    every tick.
     """
 
-    DYNAMICS_PERIOD = 10
+    DYNAMICS_PERIOD = 20
     SINGULARITY_CHECK_PERIOD = 5  # in refreshes: the condition number needs an SVD
 
     def __init__(self, rest_posture: np.ndarray, lower: np.ndarray, upper: np.ndarray):
@@ -69,6 +77,8 @@ class HybridController:
         self._age = self.DYNAMICS_PERIOD
         self._refreshes = 0
         self._r_des_key = None
+        self._no_extra = np.zeros(6)
+        self._tau = np.zeros(7)  # overwritten every tick
 
     def begin(self, frame_r: np.ndarray, frame_p: np.ndarray, angle_ref: np.ndarray, modes: np.ndarray,
               stiffness: np.ndarray) -> None:
@@ -78,13 +88,16 @@ class HybridController:
         self.r6[:3, :3] = frame_r
         self.r6[3:, 3:] = frame_r
         self.r6t = self.r6.T.copy()
-        self.modes = modes
-        self.motion = modes == MOTION
-        self.motion_mask = self.motion.astype(float)
-        self.force_mask = 1.0 - self.motion_mask
-        self.any_force = bool((modes == FORCE).any())
+        self.motion = modes != FORCE
         self.rotation_motion = bool(self.motion[3:].all())
         self.stiffness = stiffness
+        self.gains = np.zeros((kernels.GAIN_ROWS, 6))
+        self.gains[kernels.STIFFNESS] = stiffness
+        self.gains[kernels.MOTION_MASK] = self.motion
+        self.gains[kernels.VELOCITY_MASK] = modes == VELOCITY
+        self.gains[kernels.LEAD, :3] = VELOCITY_LEAD_M  # rotations: unbounded (0)
+        self.gains[kernels.MAX_ERROR] = MAX_ERROR
+        self.gains[kernels.INTEGRAL_LIMIT] = FORCE_INTEGRAL_LIMIT
         self.integral[:] = 0.0
         self._age = self.DYNAMICS_PERIOD
         self._refreshes = 0
@@ -96,24 +109,14 @@ class HybridController:
         return self._age >= self.DYNAMICS_PERIOD
 
     def _refresh(self, s: RobotState) -> None:
-        jac = s.jacobian
-        m_inv = np.linalg.inv(s.mass)
-        inv_lambda = jac @ m_inv @ jac.T
+        part = s.part_wrench if s.part_wrench is not None else self._no_extra
+        inv_lambda, rates, self._jt, self._bias = kernels.dynamics_terms(
+            s.jacobian, s.mass, s.bias, s.q, s.dq, self.rest, self.r6, self.stiffness, self.motion, part,
+            DAMPING_RATIO, FORCE_DAMPING_PER_S, NULL_STIFFNESS, NULL_DAMPING)
+        self.gains[kernels.DAMPING_RATE] = rates
         self._refreshes += 1
         if self._refreshes % self.SINGULARITY_CHECK_PERIOD == 1 and np.linalg.cond(inv_lambda) > 1e8:
             raise ControlFault("singularity: the arm cannot move the tool in every direction here")
-        lam_world = np.linalg.inv(inv_lambda)
-        lam = self.r6t @ lam_world @ self.r6
-        lam_diag = np.diag(lam).copy()
-        # damping rates (1/s), applied through the task-space inertia: critical for motion axes,
-        # FORCE_DAMPING_PER_S for force axes
-        self._dn = np.where(self.motion, 2.0 * DAMPING_RATIO * np.sqrt(self.stiffness / lam_diag),
-                            FORCE_DAMPING_PER_S)
-        self._wrench_of_accel = self.r6 @ lam      # task accelerations -> world wrench (damping)
-        jbar = m_inv @ jac.T @ lam_world
-        null = (np.eye(len(s.q)) - jac.T @ jbar.T) @ s.mass
-        # posture control in the null space is slow (4 rad/s): refreshed with the dynamics
-        self._bias = s.bias + null @ (NULL_STIFFNESS * (self.rest - s.q) - NULL_DAMPING * s.dq)
         self._age = 0
 
     def torques(self, s: RobotState, x: np.ndarray, twist: np.ndarray, x_d: np.ndarray, v_d: np.ndarray,
@@ -133,7 +136,6 @@ class HybridController:
         elif self._age >= self.DYNAMICS_PERIOD:
             raise ValueError("the dynamics are due: pass a state read with_dynamics")
         self._age += 1
-        error = x_d - x
         if self.rotation_motion:
             key = (x_d[3], x_d[4], x_d[5])
             if key != self._r_des_key:
@@ -143,22 +145,10 @@ class HybridController:
         else:
             targets = np.where(self.motion[3:], x_d[3:], x[3:])
             r_des = self.frame_r @ from_abc(targets[0], targets[1], targets[2]) @ self.angle_ref
-        error[3:] = self.frame_rt @ rotvec(r_des @ s.tcp_r.T)
-        np.minimum(np.maximum(error, -MAX_ERROR, out=error), MAX_ERROR, out=error)
-        wrench_task = self.stiffness * error
-        if self.any_force:
-            damping = self._dn * (v_d * self.motion_mask - twist)
-            integral = self.integral + (f_d - f_meas) * (dt * self.force_mask)
-            self.integral = np.minimum(np.maximum(integral, -FORCE_INTEGRAL_LIMIT), FORCE_INTEGRAL_LIMIT)
-            wrench_task = self.motion_mask * wrench_task - self.force_mask * (f_d + FORCE_INTEGRAL_PER_S * self.integral)
-        else:
-            damping = self._dn * (v_d - twist)
-        if extra_force is not None:
-            wrench_task = wrench_task - extra_force
-        wrench = self._wrench_of_accel @ damping + self.r6 @ wrench_task
-        if s.part_wrench is not None:
-            wrench += s.part_wrench
-        return s.jacobian.T @ wrench + self._bias
+        kernels.torques(x, twist, x_d, v_d, f_d, f_meas, self._no_extra if extra_force is None else extra_force,
+                        s.tcp_r, r_des, self.frame_rt, self.gains, self.integral, self._jt, self._bias, dt,
+                        FORCE_INTEGRAL_PER_S, self._tau)
+        return self._tau
 
     def check_limits(self, q: np.ndarray, margin: float = 0.01) -> None:
         low = q < self.lower + margin

@@ -11,6 +11,8 @@ held for the whole duration.
 from __future__ import annotations
 
 import math
+import operator
+from collections import deque
 from typing import Callable
 
 import numpy as np
@@ -36,9 +38,11 @@ class Signals:
         self.world_force = np.zeros(6)     # measured wrench, world axes
         self.world_twist = np.zeros(6)
         self.tcp = None                    # Pose of the TCP (world)
+        self.tcp_xyz = (0.0, 0.0, 0.0)     # its position as floats
         self.frames: dict[str, object] = {}        # name -> Pose (world), captured at primitive start
         self.frame_refs: dict[str, np.ndarray] = {}  # name -> angle reference C
         self.frame_coords: dict[str, np.ndarray] = {}  # name -> x y z a b c of the frame in world
+        self.frame_axes: dict[str, tuple] = {}  # name -> (axes as rows, origin), floats for fast reads
         self.action = {axis: 0.0 for axis in learned_axes}
         self.tool_done = True
         self.tool_closed = True
@@ -46,7 +50,7 @@ class Signals:
         self.task_r = np.eye(3)               # task frame axes and angle reference, set per primitive
         self.angle_ref = np.eye(3)
         self._angles_tick = -1
-        self.tick_id = 0
+        self.tick_id = 0                   # advanced every tick and primitive start: keys per-tick caches
 
     def task_angles(self) -> np.ndarray:
         """a b c of the TCP in the task frame, computed on first use in a tick (most ticks need none)."""
@@ -57,47 +61,61 @@ class Signals:
 
 
 class Window:
-    """A windowed function's state: the last `n` samples of its argument (n = window / tick)."""
+    """A windowed function's state over the last `n` samples of its argument (n = window / tick).
+
+    Every update is O(1) amortised: `mean` keeps a running sum, `max_over` and
+    `min_over` a monotonic queue of (tick, value), `change` a ring buffer
+    holding the value n ticks ago.
+    """
 
     def __init__(self, name: str, arg: Compiled, param: float, dt: float):
         self.name = name
         self.arg = arg
         self.n = max(1, int(round(param / dt)))
         self.alpha = dt / (dt + 1.0 / (2.0 * math.pi * param)) if name == "lowpass" else 0.0
-        self.buffer = np.zeros(self.n + 1)  # one more than the window: `change` needs the value n ticks ago
+        self.sign = -1.0 if name == "min_over" else 1.0  # min_over is max_over of the negated samples
         self.reset()
 
     def reset(self) -> None:
         self.count = 0
-        self.index = 0
         self.value = False if self.name == "holds_for" else 0.0
         self.run = 0
+        self.sum = 0.0
+        self.ring = [0.0] * (self.n + 1)  # one more than the window: `change` needs the value n ticks ago
+        self.queue: deque[tuple[int, float]] = deque()
 
     def update(self, s: "Signals") -> None:
         x = self.arg(s)
-        if self.name == "holds_for":
+        name = self.name
+        if name == "holds_for":
             self.run = self.run + 1 if x else 0
             self.value = self.run >= self.n
             return
-        if self.name == "lowpass":
+        if name == "lowpass":
             self.value = x if self.count == 0 else self.value + self.alpha * (x - self.value)
             self.count = 1
             return
-        size = self.n + 1
-        self.buffer[self.index] = x
-        self.index = (self.index + 1) % size
-        self.count = min(self.count + 1, size)
-        if self.name == "change":
-            oldest = self.buffer[self.index] if self.count == size else self.buffer[0]
-            self.value = x - oldest
+        tick = self.count
+        self.count += 1
+        if name == "max_over" or name == "min_over":
+            y = self.sign * x
+            queue = self.queue
+            while queue and queue[-1][1] <= y:
+                queue.pop()
+            queue.append((tick, y))
+            if queue[0][0] <= tick - self.n:
+                queue.popleft()
+            self.value = self.sign * queue[0][1]
             return
-        recent = self.buffer[(self.index - 1 - np.arange(min(self.count, self.n))) % size]
-        if self.name == "mean":
-            self.value = float(recent.mean())
-        elif self.name == "max_over":
-            self.value = float(recent.max())
-        else:
-            self.value = float(recent.min())
+        ring, size = self.ring, self.n + 1
+        oldest = ring[(tick + 1) % size]  # the sample n ticks ago (0.0 while the window fills)
+        ring[tick % size] = x
+        if name == "change":
+            self.value = x - (oldest if tick >= self.n else ring[0])
+            return
+        # mean: a running sum over the last n samples
+        self.sum += x - (oldest if tick >= self.n else 0.0)
+        self.value = self.sum / min(self.count, self.n)
 
 
 class Compiler:
@@ -126,7 +144,12 @@ class Compiler:
             return lambda s: array[i]
         frame = e.frame
         if e.quantity == "pose" and i < 3:
-            return lambda s: float(s.frames[frame].r[:, i] @ (s.tcp.p - s.frames[frame].p))
+            def position(s):
+                rows, (ox, oy, oz) = s.frame_axes[frame]
+                x, y, z = s.tcp_xyz
+                r = rows[i]
+                return r[0] * (x - ox) + r[1] * (y - oy) + r[2] * (z - oz)
+            return position
         if e.quantity == "pose":
             return lambda s: _pose_in(s, frame)[i]
         if e.quantity == "velocity":
@@ -158,7 +181,16 @@ class Compiler:
         return lambda s: s.trajectories[key][index]
 
     def _signal(self, e: m.SignalRef):
-        return self.compile(e.expr)
+        """A named signal is computed once per tick, however often conditions read it."""
+        f = self.compile(e.expr)
+        memo = [-1, 0.0]
+
+        def signal(s):
+            if memo[0] != s.tick_id:
+                memo[1] = f(s)
+                memo[0] = s.tick_id
+            return memo[1]
+        return signal
 
     def _unary(self, e: m.Unary):
         f = self.compile(e.operand)
@@ -182,6 +214,9 @@ class Compiler:
         ops = [_COMPARE[op] for op in e.ops]
         if len(ops) == 1:
             a, b, op = fs[0], fs[1], ops[0]
+            if e.operands[1].kind == "const":  # the common `signal < 3 N`: one call fewer
+                bound = e.operands[1].value
+                return lambda s: op(a(s), bound)
             return lambda s: op(a(s), b(s))
 
         def chain(s):
@@ -212,7 +247,13 @@ class Compiler:
             return lambda s: min(f(s) for f in fs)
         if name == "max":
             return lambda s: max(f(s) for f in fs)
-        return lambda s: math.sqrt(sum(f(s) ** 2 for f in fs))
+        if len(fs) == 2:
+            f0, f1 = fs
+            return lambda s: math.hypot(f0(s), f1(s))
+        if len(fs) == 3:
+            f0, f1, f2 = fs
+            return lambda s: math.hypot(f0(s), f1(s), f2(s))
+        return lambda s: math.hypot(*[f(s) for f in fs])
 
     def _window(self, e: m.Window):
         window = Window(e.name, self.compile(e.arg), e.param, self.dt)
@@ -245,7 +286,5 @@ def _safe(fn):
     return call
 
 
-_COMPARE = {
-    "<": lambda a, b: a < b, "<=": lambda a, b: a <= b, ">": lambda a, b: a > b,
-    ">=": lambda a, b: a >= b, "==": lambda a, b: a == b, "!=": lambda a, b: a != b,
-}
+_COMPARE = {"<": operator.lt, "<=": operator.le, ">": operator.gt, ">=": operator.ge, "==": operator.eq,
+            "!=": operator.ne}

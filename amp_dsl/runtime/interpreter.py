@@ -23,10 +23,12 @@ from typing import Optional
 import numpy as np
 
 from amp_dsl.lang import model as m
+from amp_dsl.runtime import kernels
 from amp_dsl.runtime.control import (
     DEFAULT_STIFFNESS,
     FORCE,
     MOTION,
+    VELOCITY,
     ControlFault,
     HybridController,
 )
@@ -42,9 +44,6 @@ from amp_dsl.transforms import Pose
 CONTROL_RATE_HZ = 1000.0
 #: a run without a `time` limit ends after this much simulated time (s)
 DEFAULT_TIME_LIMIT_S = 60.0
-#: how far the moving target of a velocity set-point may run ahead of a blocked TCP (m): with the
-#: default stiffness a blocked velocity axis pushes with at most 30 N, and it does not leap when freed
-VELOCITY_LEAD_M = 0.006
 
 
 @dataclass
@@ -157,7 +156,7 @@ class Runner:
             i = AXIS_INDEX[axis]
             if cmd.mode == "follow":
                 raise NotImplementedError(f"primitive `{prim.name}`: following a trajectory is not supported yet")
-            modes[i] = FORCE if cmd.mode == "force" else MOTION
+            modes[i] = {"force": FORCE, "velocity": VELOCITY}.get(cmd.mode, MOTION)
             if cmd.value is not None:
                 values[i] = compiler.compile(cmd.value.expr)
             if cmd.learned:
@@ -191,8 +190,8 @@ class Runner:
         self.outcome: Optional[str] = None
         self.reason: Optional[str] = None
         self.peak_force = 0.0
-        self.axis_force_sum = np.zeros(3)
-        self.axis_force_peak = np.zeros(3)
+        self.axis_force_sum = [0.0, 0.0, 0.0]
+        self.axis_force_peak = [0.0, 0.0, 0.0]
         self.trace = Trace(self.learned_columns) if self.record else None
         self.awaiting_action = False
         self.action = None
@@ -204,7 +203,7 @@ class Runner:
         return self.result()
 
     def result(self) -> EpisodeResult:
-        mean = self.axis_force_sum / max(1, self.net_tick)
+        mean = [total / max(1, self.net_tick) for total in self.axis_force_sum]
         return EpisodeResult(self.seed, self.outcome or "failure", self.reason, self.net_tick * self.dt,
                              self.path, self.peak_force, self.net_tick, self.trace,
                              tuple(float(v) for v in mean), tuple(float(v) for v in self.axis_force_peak))
@@ -228,7 +227,8 @@ class Runner:
                 self._sense_and_transition()
                 if self.outcome is not None or (watched and self.current != self.watch):
                     return
-                if self._decision_due():
+                prim = self._prim
+                if prim.learned and self.tick % prim.ticks_per_decision == 0:  # a decision is due
                     if self.external is True or self.external == self.current:
                         self.awaiting_action = True
                         return
@@ -245,7 +245,7 @@ class Runner:
 
     def _sense_and_transition(self) -> None:
         frame = self.stack[-1]
-        prim = self.prim
+        prim = self._prim
         s = frame.skill.signals
         world = self.world
         controller = self.controller
@@ -254,22 +254,19 @@ class Runner:
         state = self._read_robot(controller.needs_dynamics)
         self.robot_state = state
         measured = world.sense(state.tcp_p)
-        twist = state.jacobian @ state.dq
+        twist = state.twist
         tcp = Pose(state.tcp_p, state.tcp_r)
         if self.tracking_moving:
             self.task = frame.skill.frames.pose(prim.model.frame, tcp)
             s.task_r = self.task.r
             controller.begin(self.task.r, self.task.p, self.angle_ref, prim.modes, prim.stiffness)
-        r6t = controller.r6t
         s.tcp = tcp
+        s.tcp_xyz = state.tcp_p.tolist()
         s.time = self.tick / CONTROL_RATE_HZ
         s.net_time = self.net_tick / CONTROL_RATE_HZ
-        s.world_force[:] = measured
-        s.world_twist[:] = twist
-        s.task_force[:] = r6t @ measured
-        s.task_velocity[:] = r6t @ twist
-        s.tick_id = self.net_tick
-        s.task_pose[:3] = controller.frame_rt @ (state.tcp_p - self.task.p)
+        kernels.task_signals(controller.r6t, state.tcp_p, self.task.p, measured, twist, s.world_force, s.world_twist,
+                             s.task_force, s.task_velocity, s.task_pose)
+        s.tick_id += 1  # values cached for one tick are stale from here
         if not controller.rotation_motion:
             s.task_angles()
         s.tool_done = world.gripper.done
@@ -277,9 +274,12 @@ class Runner:
         if world.contact_force > self.peak_force:
             self.peak_force = world.contact_force
         if world.contact_force:
-            axis_force = np.abs(world.true_wrench[:3])
-            self.axis_force_sum += axis_force
-            np.maximum(self.axis_force_peak, axis_force, out=self.axis_force_peak)
+            total, peak = self.axis_force_sum, self.axis_force_peak
+            for i in range(3):
+                f = abs(world.true_wrench[i])
+                total[i] += f
+                if f > peak[i]:
+                    peak[i] = f
         if self._check_limits(measured, twist, tcp):
             return
         for window in prim.windows:
@@ -294,10 +294,6 @@ class Runner:
         world = self.world
         return world.robot.state(self._part_offset, world.part.mass if world.gripper.closed else 0.0,
                                  with_dynamics=with_dynamics)
-
-    def _decision_due(self) -> bool:
-        prim = self.prim
-        return bool(prim.learned) and self.tick % prim.ticks_per_decision == 0
 
     def _decide(self, action: Optional[np.ndarray]) -> None:
         frame = self.stack[-1]
@@ -318,13 +314,13 @@ class Runner:
                 self.x_target[i] += value
 
     def _command_and_step(self) -> None:
-        prim = self.prim
+        prim = self._prim
         s = self.stack[-1].skill.signals
         x_d, v_d, f_d, extra = self.x_target, self.v_target, self.f_target, self.extra_force
-        for i in range(6):
+        for target, i, value in self.expression_axes:
+            target[i] = value(s)
+        for i in self.learned_axes:
             mode = self.axis_modes[i]
-            if mode == "step":
-                continue  # moved at decisions only
             learned = self.learned_value[i]
             base = prim.axis_values[i]
             if learned is not None and not self.residual[i]:
@@ -343,13 +339,8 @@ class Runner:
                         self.residual_offset[i] = learned
             if mode == "position":
                 x_d[i] = value + self.residual_offset[i]
-                v_d[i] = 0.0
             elif mode == "velocity":
-                v_d[i] = value
-                x_d[i] += value * self.dt
-                if i < 3:  # anti-windup: a blocked velocity axis pushes with at most stiffness x lead
-                    here = s.task_pose[i]
-                    x_d[i] = min(max(x_d[i], here - VELOCITY_LEAD_M), here + VELOCITY_LEAD_M)
+                v_d[i] = value  # the controller moves the target x_d
             else:
                 f_d[i] = value
         state = self.robot_state
@@ -363,10 +354,11 @@ class Runner:
         except ControlFault as fault:
             self._end("failure", f"control: {fault} (in `{prim.model.name}`)")
             return
-        if not math.isfinite(float(tau.sum())):
+        torques = tau.tolist()
+        if not math.isfinite(sum(torques)):
             self._end("failure", f"control: non-finite torques (in `{prim.model.name}`)")
             return
-        self.world.robot.command(tau)
+        self.world.robot.command(torques)
         if self.trace is not None:
             self.trace.add(s.net_time, self.state_label, state.tcp_p, state.tcp_r, s.task_force,
                            self.world.contact_force, self._action_columns())
@@ -412,11 +404,13 @@ class Runner:
             s.frames[name] = pose
             s.frame_refs[name] = resolver.angle_reference(name)
             s.frame_coords[name] = np.array(pose.coordinates())
+            s.frame_axes[name] = (pose.r.T.tolist(), pose.p.tolist())
         self.task = s.frames[model.frame]
         self.angle_ref = resolver.angle_reference(model.frame)
         s.task_r, s.angle_ref = self.task.r, self.angle_ref
         self.tracking_moving = model.tracking == "moving"
         self.state_label = frame.prefix + model.name
+        s.tick_id += 1  # new frames: cached signal values are stale
         self.tick = 0
         s.steps = 0
         for axis in s.action:
@@ -431,6 +425,7 @@ class Runner:
         self.learned_value: list[Optional[float]] = [None] * 6
         self.learned_modes: list[Optional[str]] = [model.axes[a].learned_mode for a in "xyzabc"]
         self.residual = [model.axes[a].residual for a in "xyzabc"]
+        self._plan_setpoints(prim, s)
         self.action = None
         for window in prim.windows:
             window.reset()
@@ -439,6 +434,31 @@ class Runner:
                              for cmd in model.axes.values())
         if model.tool is not None:
             self.world.gripper.command(model.tool == "close")
+
+    def _plan_setpoints(self, prim: CompiledPrimitive, s) -> None:
+        """Write the set-points that stay constant during the primitive (constant, not learned) once;
+        sort the others into `expression_axes` (target array, axis, compiled value), evaluated
+        every tick, and `learned_axes` (combined with the policy's action). Axes moved at
+        decisions only (`step`) are in neither."""
+        self.expression_axes, self.learned_axes = [], []
+        targets = {"position": self.x_target, "velocity": self.v_target, "force": self.f_target}
+        for i, axis in enumerate("xyzabc"):
+            cmd = prim.model.axes[axis]
+            mode = self.axis_modes[i]
+            if mode == "step":
+                continue
+            if cmd.learned:
+                self.learned_axes.append(i)
+                continue
+            value = prim.axis_values[i]
+            if value is None:
+                targets[mode][i] = 0.0
+            elif cmd.value.expr.kind == "const":
+                targets[mode][i] = value(s)
+            else:
+                self.expression_axes.append((targets[mode], i, value))
+            if mode == "position":
+                self.v_target[i] = 0.0
 
     def _fire(self, t: Transition) -> None:
         if t.target == "failure":
@@ -480,15 +500,15 @@ class Runner:
 
     def _check_limits(self, measured: np.ndarray, twist: np.ndarray, tcp: Pose) -> bool:
         net_time = self.net_tick / CONTROL_RATE_HZ
-        fx, fy, fz = measured[0], measured[1], measured[2]
+        fx, fy, fz, tx, ty, tz = measured.tolist()
         force = math.sqrt(fx * fx + fy * fy + fz * fz)
         for frame in self.stack:
             lim = frame.skill.model.limits
             message = None
             if lim.force is not None and force > lim.force:
                 message = f"limit: force {force:.1f} N > {lim.force:g} N"
-            elif lim.torque is not None and math.hypot(*measured[3:].tolist()) > lim.torque:
-                message = f"limit: torque {math.hypot(*measured[3:].tolist()):.2f} Nm > {lim.torque:g} Nm"
+            elif lim.torque is not None and math.hypot(tx, ty, tz) > lim.torque:
+                message = f"limit: torque {math.hypot(tx, ty, tz):.2f} Nm > {lim.torque:g} Nm"
             elif lim.velocity is not None and math.hypot(*twist[:3].tolist()) > lim.velocity:
                 message = (f"limit: velocity {math.hypot(*twist[:3].tolist()) * 1e3:.1f} mm/s > "
                            f"{lim.velocity * 1e3:g} mm/s")

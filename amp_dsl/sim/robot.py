@@ -13,6 +13,7 @@ from dataclasses import dataclass
 from typing import Optional
 
 import numpy as np
+from numba import njit
 
 from amp_dsl.sim.physics import (
     Physics,
@@ -29,18 +30,48 @@ EFFORT_LIMIT_NM = 300.0
 REST_POSTURE = np.array([0.0, 0.55, 0.0, -1.45, 0.0, 1.15, 0.0])
 
 
-@dataclass
+@dataclass(slots=True)
 class RobotState:
-    """The robot in one control tick (world axes), as the controller needs it."""
+    """The robot in one control tick (world axes), as the controller needs it; the TCP arrays are
+    overwritten by the next read, so a state is valid for the tick it was read in.
 
-    q: np.ndarray
-    dq: np.ndarray
+    The TCP pose and twist are read every tick; the joint state, Jacobian and
+    dynamics only when asked for (`with_dynamics`): the controller refreshes
+    its slowly varying terms from them every few ticks.
+    """
+
     tcp_p: np.ndarray
     tcp_r: np.ndarray
-    jacobian: np.ndarray        # 6x7 at the TCP
-    mass: Optional[np.ndarray]  # 7x7, when asked for
-    bias: Optional[np.ndarray]  # 7: gravity + Coriolis and centrifugal torques, when asked for
-    part_wrench: Optional[np.ndarray]  # world wrench at the TCP that carries the held part's weight
+    twist: np.ndarray                  # 6: TCP linear and angular velocity
+    q: Optional[np.ndarray] = None
+    dq: Optional[np.ndarray] = None
+    jacobian: Optional[np.ndarray] = None   # 6x7 at the TCP
+    mass: Optional[np.ndarray] = None       # 7x7
+    bias: Optional[np.ndarray] = None       # 7: gravity + Coriolis and centrifugal torques
+    part_wrench: Optional[np.ndarray] = None  # world wrench at the TCP that carries the held part's weight
+
+
+@njit(cache=True)
+def tcp_motion(link, tcp_local_p, tcp_local_r, p, r, twist) -> None:
+    """TCP position `p`, rotation `r` and `twist` (world axes), written in place, from a link state
+    packed as position (3), quaternion x y z w (4), centre of mass (3), its linear (3) and angular
+    (3) velocity (a flat tuple: passing it costs less than building an array)."""
+    x, y, z, w = link[3], link[4], link[5], link[6]
+    lr = np.empty((3, 3))
+    lr[0, 0], lr[0, 1], lr[0, 2] = 1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)
+    lr[1, 0], lr[1, 1], lr[1, 2] = 2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)
+    lr[2, 0], lr[2, 1], lr[2, 2] = 2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)
+    for i in range(3):
+        p[i] = link[i] + lr[i, 0] * tcp_local_p[0] + lr[i, 1] * tcp_local_p[1] + lr[i, 2] * tcp_local_p[2]
+        for j in range(3):
+            r[i, j] = lr[i, 0] * tcp_local_r[0, j] + lr[i, 1] * tcp_local_r[1, j] + lr[i, 2] * tcp_local_r[2, j]
+    wx, wy, wz = link[13], link[14], link[15]
+    rx, ry, rz = p[0] - link[7], p[1] - link[8], p[2] - link[9]
+    # the TCP moves with the link's centre of mass plus w x (tcp - com)
+    twist[0] = link[10] + wy * rz - wz * ry
+    twist[1] = link[11] + wz * rx - wx * rz
+    twist[2] = link[12] + wx * ry - wy * rx
+    twist[3], twist[4], twist[5] = wx, wy, wz
 
 
 class Iiwa:
@@ -62,6 +93,8 @@ class Iiwa:
         self.tcp_local = tcp_local
         self._tcp_point = list(tcp_local.p)
         self._zeros = [0.0] * JOINTS
+        # the TCP's pose and twist, overwritten by every read (a state is valid for its tick)
+        self._tcp_p, self._tcp_r, self._twist = np.zeros(3), np.zeros((3, 3)), np.zeros(6)
         # bound once: BulletClient wraps every attribute access in a new partial
         self._joint_states = c.getJointStates
         self._link_state = c.getLinkState
@@ -69,7 +102,6 @@ class Iiwa:
         self._mass_matrix = c.calculateMassMatrix
         self._inverse_dynamics = c.calculateInverseDynamics
         self._motor = c.setJointMotorControlArray
-        self._quat_matrix = c.getMatrixFromQuaternion
 
     # ---- state ----------------------------------------------------------------
 
@@ -86,35 +118,35 @@ class Iiwa:
         return np.array(lin + ang)
 
     def state(self, part_offset: np.ndarray, part_mass: float, with_dynamics: bool = True) -> RobotState:
-        """Everything of one tick in a few batched calls; `part_offset` is the part's centre of
-        mass relative to the TCP in the last link's frame; mass matrix and bias torques only
-        `with_dynamics`."""
+        """The TCP's pose and twist from one link-state query; `with_dynamics` also the joint state,
+        Jacobian, mass matrix, bias torques and, for `part_offset` (the part's centre of mass
+        relative to the TCP in the last link's frame), the wrench that carries the part."""
+        link = self._link_state(self.body, LAST_LINK, computeLinkVelocity=1, computeForwardKinematics=True)
+        tcp_p, tcp_r, twist = self._tcp_p, self._tcp_r, self._twist
+        tcp_motion(link[4] + link[5] + link[0] + link[6] + link[7], self.tcp_local.p, self.tcp_local.r,
+                   tcp_p, tcp_r, twist)
+        if not with_dynamics:
+            return RobotState(tcp_p, tcp_r, twist)
         states = self._joint_states(self.body, self.joints)
         q_list = [s[0] for s in states]
         dq_list = [s[1] for s in states]
-        link = self._link_state(self.body, LAST_LINK, computeForwardKinematics=True)
-        link_r = np.array(self._quat_matrix(link[5])).reshape(3, 3)
-        tcp_p = link_r @ self.tcp_local.p + link[4]
-        tcp_r = link_r @ self.tcp_local.r
         lin, ang = self._jacobian(self.body, LAST_LINK, self._tcp_point, q_list, self._zeros, self._zeros)
-        jac = np.array(lin + ang)
         part_wrench = None
         if part_mass:
             # the part's weight carried at the TCP: the force m g up and its moment about the TCP
-            rx, ry, rz = (link_r @ part_offset).tolist()
+            px, py, _ = (tcp_r @ self.tcp_local.r.T @ part_offset).tolist()
             lift = part_mass * 9.81
-            part_wrench = np.array((0.0, 0.0, lift, ry * lift, -rx * lift, 0.0))
-        mass = bias = None
-        if with_dynamics:
-            mass = np.array(self._mass_matrix(self.body, q_list))
-            bias = np.array(self._inverse_dynamics(self.body, q_list, dq_list, self._zeros))
-        return RobotState(np.array(q_list), np.array(dq_list), tcp_p, tcp_r, jac, mass, bias, part_wrench)
+            part_wrench = np.array((0.0, 0.0, lift, py * lift, -px * lift, 0.0))
+        return RobotState(tcp_p, tcp_r, twist, np.array(q_list), np.array(dq_list), np.array(lin + ang),
+                          np.array(self._mass_matrix(self.body, q_list)),
+                          np.array(self._inverse_dynamics(self.body, q_list, dq_list, self._zeros)), part_wrench)
 
     # ---- command ----------------------------------------------------------------
 
-    def command(self, torques: np.ndarray) -> None:
+    def command(self, torques: list[float]) -> None:
+        """Joint torques (Nm), saturated at the effort limit."""
         limit = EFFORT_LIMIT_NM
-        tau = [limit if t > limit else -limit if t < -limit else t for t in torques.tolist()]
+        tau = [limit if t > limit else -limit if t < -limit else t for t in torques]
         self._motor(self.body, self.joints, pybullet.TORQUE_CONTROL, forces=tau)
 
     def set_joints(self, q: np.ndarray) -> None:

@@ -87,7 +87,7 @@ class World:
         self.part_in_tcp = part_in_tcp
         self.gripper = Gripper(self.physics, self.robot, self.part.body, self.tcp_local.compose(part_in_tcp))
         self.sensor = WristSensor(self.physics.timestep, np.random.default_rng(seed))
-        self.true_wrench = np.zeros(6)
+        self.true_wrench = (0.0,) * 6
         self.contact_force = 0.0
         self._extra = None
         for obj in self.objects.values():
@@ -143,7 +143,7 @@ class World:
         self.gripper.grasp_now()
         self.physics.client.performCollisionDetection()  # contacts of the new poses, not the last episode's
         self.sensor.reset(rng)
-        self.true_wrench = np.zeros(6)
+        self.true_wrench = (0.0,) * 6
         self.contact_force = 0.0
         self._extra = None
 

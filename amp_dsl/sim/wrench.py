@@ -21,30 +21,39 @@ TORQUE_NOISE_NM = 0.002
 FILTER_HZ = 100.0
 
 
-def contact_wrench(contacts, tcp: np.ndarray, extra_force=None) -> tuple[np.ndarray, float]:
+def contact_wrench(contacts, tcp: np.ndarray, extra_force=None) -> tuple[tuple[float, ...], float]:
     """Force and torque (world axes, about the TCP) that contacts exert on body A, and the force norm.
 
     `contacts` are PyBullet contact points with the held part as body A (plain
     float arithmetic: this runs every tick for every contact point).
     """
-    tx, ty, tz = float(tcp[0]), float(tcp[1]), float(tcp[2])
     fx = fy = fz = mx = my = mz = 0.0
-    items = [(cp[5], cp[9], cp[7], cp[10], cp[11], cp[12], cp[13]) for cp in contacts]
-    if extra_force is not None:
-        point, f = extra_force
-        items.append((point, 1.0, f, 0.0, (0, 0, 0), 0.0, (0, 0, 0)))
-    for point, normal, n, f1, d1, f2, d2 in items:
-        gx = normal * n[0] - f1 * d1[0] - f2 * d2[0]
-        gy = normal * n[1] - f1 * d1[1] - f2 * d2[1]
-        gz = normal * n[2] - f1 * d1[2] - f2 * d2[2]
-        rx, ry, rz = point[0] - tx, point[1] - ty, point[2] - tz
+    # moments are summed about the world origin (p x g) and shifted to the TCP once at the end
+    for cp in contacts:
+        (px, py, pz), (nx, ny, nz), normal = cp[5], cp[7], cp[9]
+        f1, (ax, ay, az), f2, (bx, by, bz) = cp[10], cp[11], cp[12], cp[13]
+        gx = normal * nx - f1 * ax - f2 * bx
+        gy = normal * ny - f1 * ay - f2 * by
+        gz = normal * nz - f1 * az - f2 * bz
         fx += gx
         fy += gy
         fz += gz
-        mx += ry * gz - rz * gy
-        my += rz * gx - rx * gz
-        mz += rx * gy - ry * gx
-    return np.array((fx, fy, fz, mx, my, mz)), math.sqrt(fx * fx + fy * fy + fz * fz)
+        mx += py * gz - pz * gy
+        my += pz * gx - px * gz
+        mz += px * gy - py * gx
+    if extra_force is not None:
+        (px, py, pz), (gx, gy, gz) = extra_force
+        fx += gx
+        fy += gy
+        fz += gz
+        mx += py * gz - pz * gy
+        my += pz * gx - px * gz
+        mz += px * gy - py * gx
+    tx, ty, tz = float(tcp[0]), float(tcp[1]), float(tcp[2])
+    mx -= ty * fz - tz * fy
+    my -= tz * fx - tx * fz
+    mz -= tx * fy - ty * fx
+    return (fx, fy, fz, mx, my, mz), math.sqrt(fx * fx + fy * fy + fz * fz)
 
 
 class WristSensor:
@@ -60,14 +69,19 @@ class WristSensor:
     def reset(self, rng: np.random.Generator) -> None:
         self.rng = rng
         self.value = np.zeros(6)
-        self._noise = np.empty((0, 6))
+        self._value = [0.0] * 6
+        self._noise: list[list[float]] = []
         self._next = 0
 
-    def update(self, true_wrench: np.ndarray) -> np.ndarray:
+    def update(self, true_wrench) -> np.ndarray:
+        """One tick: the true wrench (6 floats) plus noise, through the filter (float arithmetic:
+        NumPy's per-call cost exceeds the work on six numbers)."""
         if self._next == len(self._noise):
-            self._noise = self.sigma * self.rng.standard_normal((self.BLOCK, 6))
+            self._noise = (self.sigma * self.rng.standard_normal((self.BLOCK, 6))).tolist()
             self._next = 0
-        noisy = true_wrench + self._noise[self._next]
+        noise = self._noise[self._next]
         self._next += 1
-        self.value += self.alpha * (noisy - self.value)
+        a = self.alpha
+        self._value = [v + a * (t + e - v) for v, t, e in zip(self._value, true_wrench, noise)]
+        self.value = np.array(self._value)
         return self.value

@@ -41,19 +41,25 @@ class HanModular(World):
         super().reset(*args, **kwargs)
         self.snapped = False
         seat = self.objects["frame"].site("seat", self.objects["frame"].true_pose)
-        self._seat_rt, self._seat_p, self._seat_z = seat.r.T.copy(), seat.p, seat.r[:, 2].copy()
+        self._seat_rows, self._seat_p, self._seat_z = seat.r.T.tolist(), seat.p.tolist(), seat.r[:, 2].tolist()
 
     def external_force(self, tcp: np.ndarray):
         """The latch: `snap_force` against insertion over the last millimetre, until passed."""
         if self.snapped or not self.gripper.closed:
             return None
-        local = self._seat_rt @ (tcp - self._seat_p)
-        height = float(local[2])
-        inside = abs(local[0]) < MODULE_X_M / 2 and abs(local[1]) < MODULE_Y_M / 2
-        if not inside or height >= DETENT_M:
+        (rx, ry, rz), (sx, sy, sz) = self._seat_rows, self._seat_p
+        x, y, z = tcp.tolist()
+        px, py, pz = x - sx, y - sy, z - sz
+        height = rz[0] * px + rz[1] * py + rz[2] * pz
+        if height >= DETENT_M:
+            return None
+        inside = (abs(rx[0] * px + rx[1] * py + rx[2] * pz) < MODULE_X_M / 2
+                  and abs(ry[0] * px + ry[1] * py + ry[2] * pz) < MODULE_Y_M / 2)
+        if not inside:
             return None
         if height <= CLICK_M:
             self.snapped = True
             return None
         force = self.params["snap_force"] * (DETENT_M - height) / (DETENT_M - CLICK_M)
-        return tcp, self._seat_z * force
+        zx, zy, zz = self._seat_z
+        return (x, y, z), (zx * force, zy * force, zz * force)

@@ -123,3 +123,21 @@ def test_an_external_caller_can_drive_the_decisions():
         world.close()
     assert (external.outcome, external.ticks, external.path) == (internal.outcome, internal.ticks, internal.path)
     assert decisions == -(-inserting // 100)  # one decision every 100 ticks (10 Hz) of `insert`
+
+
+def test_the_tcp_twist_read_from_the_link_state_equals_the_jacobian_times_joint_velocities():
+    """The control loop reads the TCP twist from one link-state query; it must be J(q) dq."""
+    model = check_file(SKILLS / "free_space.mpnet").model
+    world = open_world(model)
+    try:
+        runner = Runner(model, world, choose_policies(model, "zero"))
+        runner.reset(0)
+        runner.on_tick = lambda r: r.net_tick == 2200 and setattr(r, "outcome", "paused")  # mid-slide
+        runner.advance()
+        assert runner.outcome == "paused" and runner.prim.model.name == "slide"
+        state = world.robot.state(np.zeros(3), 0.0, with_dynamics=True)
+    finally:
+        world.close()
+    expected = state.jacobian @ state.dq
+    assert abs(np.linalg.norm(expected[:3]) - 0.010) < 0.001  # moving at the set-point
+    assert np.abs(state.twist - expected).max() < 1e-6

@@ -78,6 +78,10 @@ class AdaptivePrimitiveEnv(gymnasium.Env):
         self.observation_space = gymnasium.spaces.Box(-np.inf, np.inf, (n_observations,), dtype=np.float32)
         self.decisions = 0
 
+    def set_spread(self, target: str, spread: float) -> None:
+        """Training only: the spread of one randomize entry from the next episode on (curriculum)."""
+        self.runner.spreads = {**(self.runner.spreads or {}), target: spread}
+
     def _observation(self) -> np.ndarray:
         return np.array([f(self._signals) for f in self._observe], dtype=np.float32)
 

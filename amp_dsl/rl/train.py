@@ -23,6 +23,7 @@ import numpy as np
 from amp_dsl.lang import model as m
 from amp_dsl.lang.algorithms import ALGORITHMS, OFF_POLICY
 from amp_dsl.rl import policy_file
+from amp_dsl.rl.curriculum import Curriculum
 from amp_dsl.rl.env import AdaptivePrimitiveEnv, load_skill
 from amp_dsl.runtime.policy import choose_primitive
 
@@ -108,7 +109,7 @@ def train(skill_path: Path, primitive: Optional[str] = None, algorithm: Optional
     vec = (SubprocVecEnv([make(k) for k in range(envs)], start_method="fork") if envs > 1
            else DummyVecEnv([make(0)]))
     vec.seed(seed)
-    state = {"episodes": 0, "curve": []}
+    state = {"episodes": 0, "curve": [], "spread": None}
     cls = algorithm_class(algorithm)
     if resume and checkpoint.exists() and state_file.exists():
         state = json.loads(state_file.read_text())
@@ -122,6 +123,9 @@ def train(skill_path: Path, primitive: Optional[str] = None, algorithm: Optional
             vec = VecNormalize(vec)
         model = cls(_policy_name(algorithm), vec, seed=seed, verbose=0, device="cpu",
                     **_arguments(prim, algorithm, len(prim.learned_axes)))
+    curriculum = Curriculum(learn.curriculum, state.get("spread")) if learn.curriculum is not None else None
+    if curriculum is not None:
+        vec.env_method("set_spread", curriculum.target, curriculum.spread)
     every = max(1, math.ceil(budget / 10))
 
     def save_checkpoint() -> None:
@@ -137,8 +141,16 @@ def train(skill_path: Path, primitive: Optional[str] = None, algorithm: Optional
                 if episode is None or state["episodes"] >= budget:
                     continue
                 state["episodes"] += 1
-                state["curve"].append({"episode": state["episodes"], "reward": float(episode["r"]),
-                                       "length": int(episode["l"]), "success": bool(info.get("is_success", False))})
+                success = bool(info.get("is_success", False))
+                row = {"episode": state["episodes"], "reward": float(episode["r"]), "length": int(episode["l"]),
+                       "success": success}
+                if curriculum is not None:
+                    row["spread"] = curriculum.spread
+                    moved = curriculum.record(success)
+                    if moved is not None:
+                        state["spread"] = moved
+                        self.training_env.env_method("set_spread", curriculum.target, moved)
+                state["curve"].append(row)
                 if state["episodes"] % every == 0:
                     save_checkpoint()
                 if progress is not None:
@@ -181,7 +193,8 @@ def _raise_interrupt(signum, frame):
 
 def _write_curve(folder: Path, curve: list[dict], title: str) -> None:
     with (folder / "learning_curve.csv").open("w", newline="") as handle:
-        writer = csv.DictWriter(handle, fieldnames=["episode", "reward", "length", "success"])
+        spread = ["spread"] if curve and "spread" in curve[0] else []  # a curriculum's spread (SI)
+        writer = csv.DictWriter(handle, fieldnames=["episode", "reward", "length", "success", *spread])
         writer.writeheader()
         writer.writerows(curve)
     if not curve:
@@ -202,7 +215,12 @@ def _write_curve(folder: Path, curve: list[dict], title: str) -> None:
     ax.set_ylim(-2, 102)
     ax.set_title(title)
     ax.grid(alpha=0.3)
-    ax.legend()
+    ax.legend(loc="upper left")
+    if "spread" in curve[0]:
+        twin = ax.twinx()
+        twin.step(episodes, [r["spread"] for r in curve], where="post", color="tab:orange", label="curriculum spread")
+        twin.set_ylabel("curriculum spread (SI)")
+        twin.legend(loc="lower right")
     fig.tight_layout()
     fig.savefig(folder / "learning_curve.png")
     plt.close(fig)

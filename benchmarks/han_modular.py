@@ -72,6 +72,34 @@ def fixed_row(name: str, final: int) -> dict:
     return {"row": name, "final": rate, "ticks_per_s": ticks}
 
 
+def throughput(name: str, episodes: int = 20) -> dict:
+    """Environment steps and control ticks per second with random actions, resets included, against
+    the interpreter running the same net with a random policy: the learning overhead."""
+    import numpy as np
+
+    from amp_dsl.rl.env import AdaptivePrimitiveEnv
+
+    path, primitive = LEARNED[name]
+    env = AdaptivePrimitiveEnv(path, primitive)
+    rng = np.random.default_rng(0)
+    steps = ticks = 0
+    start = time.perf_counter()
+    for k in range(episodes):
+        env.reset(seed=k)
+        done = False
+        while not done:
+            _, _, terminated, truncated, _ = env.step(rng.uniform(-1, 1, env.action_space.shape))
+            steps += 1
+            done = terminated or truncated
+        ticks += env.runner.net_tick
+    env_wall = time.perf_counter() - start
+    env.close()
+    summary = run_episodes(check_file(path).model, episodes, 0, policy="random")
+    env_ticks_per_s = ticks / env_wall
+    return {"row": name, "env_steps_per_s": steps / env_wall, "env_ticks_per_s": env_ticks_per_s,
+            "interpreter_ticks_per_s": summary.ticks_per_s, "overhead": 1.0 - env_ticks_per_s / summary.ticks_per_s}
+
+
 def plot(rows: list[dict], path: Path) -> None:
     import matplotlib
 
@@ -112,8 +140,9 @@ def main() -> None:
                                     args.out))
         else:
             rows.append(fixed_row(name, args.final))
+    speed = [throughput(name) for name in args.rows if name in LEARNED]
     args.out.mkdir(parents=True, exist_ok=True)
-    result = {"arguments": {k: str(v) for k, v in vars(args).items()}, "rows": rows,
+    result = {"arguments": {k: str(v) for k, v in vars(args).items()}, "rows": rows, "throughput": speed,
               "wall_s": time.perf_counter() - start}
     (args.out / "han_modular.json").write_text(json.dumps(result, indent=2) + "\n")
     plot(rows, args.out / "learning_curves.png")
@@ -125,6 +154,11 @@ def main() -> None:
             print(f"| {row['row']} | {row['median']:.0%} / {row['worst']:.0%} | {walls} |")
         else:
             print(f"| {row['row']} | {row['final']:.0%} (no learning) | - |")
+    print("\n| row | env steps/s | env ticks/s | interpreter ticks/s | learning overhead |")
+    print("|---|---:|---:|---:|---:|")
+    for r in speed:
+        print(f"| {r['row']} | {r['env_steps_per_s']:.1f} | {r['env_ticks_per_s']:,.0f} | "
+              f"{r['interpreter_ticks_per_s']:,.0f} | {r['overhead']:.0%} |")
 
 
 if __name__ == "__main__":

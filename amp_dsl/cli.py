@@ -178,11 +178,15 @@ def _runnable(file: Path, sets: dict[str, str]):
 
 
 def _episodes(model, episodes: int, seed: int, policy: str, record: bool, gui: bool, on_episode, quiet: bool):
-    from amp_dsl.runtime.policy import PolicyError
+    from amp_dsl.runtime.policy import PolicyError, choose_policies
     from amp_dsl.runtime.session import WorldError, run_episodes
 
     if policy not in ("auto", "zero", "random") and not Path(policy).exists():
         raise Fail(f"--policy {policy}: no such policy file (or use auto, zero or random)")
+    try:
+        policies = choose_policies(model, policy)  # before the progress bar: a refusal is one line
+    except PolicyError as error:
+        raise Fail(str(error))
     progress = None
     if not quiet:
         from rich.progress import (
@@ -206,7 +210,7 @@ def _episodes(model, episodes: int, seed: int, policy: str, record: bool, gui: b
             progress.advance(task)
 
     try:
-        return run_episodes(model, episodes, seed, policy=policy, record=record, gui=gui, on_episode=finished)
+        return run_episodes(model, episodes, seed, policy=policies, record=record, gui=gui, on_episode=finished)
     except (PolicyError, WorldError, NotImplementedError) as error:
         raise Fail(str(error))
     finally:

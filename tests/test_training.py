@@ -55,6 +55,20 @@ def test_a_policy_for_another_range_is_refused(trained, tmp_path, capsys):
     assert "trained for a different `insert` (learned_axes" in err and "retrain" in err
 
 
+@pytest.mark.parametrize("change, changed", [
+    (("observe force.x, force.y, force.z, pose.z, action.x, action.y", "observe force.x, force.y, force.z, pose.z"),
+     "observe"),
+    (("algorithm ppo", "algorithm recurrent_ppo"), "algorithm"),
+])
+def test_a_policy_for_other_observations_or_another_algorithm_is_refused(trained, tmp_path, capsys, change, changed):
+    _, path = trained
+    other = tmp_path / "han_changed.mpnet"
+    other.write_text(HAN.read_text().replace(*change))
+    assert run(["eval", str(other), "--policy", str(path), "--episodes", "1"]) == 2
+    err = capsys.readouterr().err
+    assert f"trained for a different `insert` ({changed}" in err and "retrain" in err and len(err.splitlines()) == 1
+
+
 def test_a_policy_file_cannot_execute_code_when_loaded(tmp_path, capsys):
     marker = tmp_path / "pwned"
 

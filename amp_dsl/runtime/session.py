@@ -5,7 +5,7 @@ from __future__ import annotations
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Callable, Optional
+from typing import Callable, Optional, Union
 
 from amp_dsl.lang import model as m
 from amp_dsl.lang.worlds import load_world_file
@@ -92,10 +92,11 @@ class RunSummary:
                 "ticks_per_s": round(self.ticks_per_s, 1)}
 
 
-def run_episodes(skill: m.Skill, episodes: int, seed: int, policy: str = "auto", record: bool = False,
+def run_episodes(skill: m.Skill, episodes: int, seed: int, policy: Union[str, dict] = "auto", record: bool = False,
                  gui: bool = False, on_episode: Optional[Callable[[EpisodeResult], None]] = None) -> RunSummary:
-    """Run `episodes` episodes with seeds seed, seed+1, ...; Ctrl-C keeps the finished ones."""
-    policies = choose_policies(skill, policy)
+    """Run `episodes` episodes with seeds seed, seed+1, ...; Ctrl-C keeps the finished ones. `policy`
+    is a choice for `choose_policies` or the policies it chose."""
+    policies = choose_policies(skill, policy) if isinstance(policy, str) else policy
     world = open_world(skill, gui=gui, seed=seed)
     summary = RunSummary(skill.name, skill.world.name)
     try:

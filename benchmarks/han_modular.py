@@ -12,10 +12,14 @@ Rows (world `han_modular` at its defaults, sigma = 1 mm in x and y):
 Each learned row is trained for `--episodes` per seed, evaluated every
 `--every` training episodes on `--probe` fresh episodes and finally on
 `--final` fresh episodes (evaluation seeds start at 100000, away from
-training). Writes `benchmarks/results/han_modular.json`, a learning-curve PNG
-and a Markdown table. A full run takes hours on two cores:
+training). Writes `han_modular.json`, a learning-curve PNG and a Markdown
+table into `--out` (default `benchmarks/results/han_modular/`). The whole
+benchmark is about two hours of one core; partial runs (a row, a seed) can
+run in parallel processes and be merged:
 
     python benchmarks/han_modular.py --seeds 0 1 2 --episodes 500
+    python benchmarks/han_modular.py --rows plus --seeds 1 --out /tmp/plus1
+    python benchmarks/han_modular.py --combine /tmp/*/han_modular.json
 """
 
 from __future__ import annotations
@@ -121,6 +125,41 @@ def plot(rows: list[dict], path: Path) -> None:
     plt.close(fig)
 
 
+def combine(parts: list[dict]) -> tuple[list[dict], list[dict]]:
+    """Rows and throughput of several partial runs (for example one process per seed) as one result."""
+    rows: dict[str, dict] = {}
+    speed: dict[str, dict] = {}
+    for part in parts:
+        for row in part["rows"]:
+            if "runs" not in row:
+                rows[row["row"]] = row
+                continue
+            merged = rows.setdefault(row["row"], {"row": row["row"], "runs": []})
+            merged["runs"] = sorted(merged["runs"] + row["runs"], key=lambda r: r["seed"])
+            finals = [r["final"] for r in merged["runs"]]
+            merged["median"], merged["worst"] = statistics.median(finals), min(finals)
+        speed.update({r["row"]: r for r in part.get("throughput", [])})
+    return list(rows.values()), list(speed.values())
+
+
+def report(rows: list[dict], speed: list[dict]) -> None:
+    print("| row | final success on 100 fresh episodes: per seed (median / worst) | training time per seed |")
+    print("|---|---:|---:|")
+    for row in rows:
+        if "runs" in row:
+            finals = ", ".join(f"{r['final']:.0%}" for r in row["runs"])
+            walls = ", ".join(f"{r['train_wall_s']:.0f} s" for r in row["runs"])
+            print(f"| {row['row']} | {finals} ({row['median']:.0%} / {row['worst']:.0%}) | {walls} |")
+        else:
+            print(f"| {row['row']} | {row['final']:.0%} (no learning) | - |")
+    if speed:
+        print("\n| row | env steps/s | env ticks/s | interpreter ticks/s | learning overhead |")
+        print("|---|---:|---:|---:|---:|")
+        for r in speed:
+            print(f"| {r['row']} | {r['env_steps_per_s']:.1f} | {r['env_ticks_per_s']:,.0f} | "
+                  f"{r['interpreter_ticks_per_s']:,.0f} | {r['overhead']:.0%} |")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--rows", nargs="+", default=["paper", "plus", "zero", "force", "scripted", "free"])
@@ -130,35 +169,29 @@ def main() -> None:
     parser.add_argument("--probe", type=int, default=20)
     parser.add_argument("--final", type=int, default=100)
     parser.add_argument("--envs", type=int, default=2)
+    parser.add_argument("--no-throughput", action="store_true", help="skip the environment-speed measurement")
+    parser.add_argument("--combine", nargs="+", type=Path, metavar="JSON",
+                        help="merge the han_modular.json of partial runs into --out instead of running")
     parser.add_argument("--out", type=Path, default=RESULTS / "han_modular")
     args = parser.parse_args()
     start = time.perf_counter()
-    rows = []
-    for name in args.rows:
-        if name in LEARNED:
-            rows.append(learned_row(name, args.seeds, args.episodes, args.every, args.probe, args.final, args.envs,
-                                    args.out))
-        else:
-            rows.append(fixed_row(name, args.final))
-    speed = [throughput(name) for name in args.rows if name in LEARNED]
+    if args.combine:
+        rows, speed = combine([json.loads(p.read_text()) for p in args.combine])
+    else:
+        rows = []
+        for name in args.rows:
+            if name in LEARNED:
+                rows.append(learned_row(name, args.seeds, args.episodes, args.every, args.probe, args.final,
+                                        args.envs, args.out))
+            else:
+                rows.append(fixed_row(name, args.final))
+        speed = [] if args.no_throughput else [throughput(name) for name in args.rows if name in LEARNED]
     args.out.mkdir(parents=True, exist_ok=True)
     result = {"arguments": {k: str(v) for k, v in vars(args).items()}, "rows": rows, "throughput": speed,
               "wall_s": time.perf_counter() - start}
     (args.out / "han_modular.json").write_text(json.dumps(result, indent=2) + "\n")
     plot(rows, args.out / "learning_curves.png")
-    print("| row | final success (median / worst of seeds) | training wall time per seed |")
-    print("|---|---:|---:|")
-    for row in rows:
-        if "runs" in row:
-            walls = ", ".join(f"{r['train_wall_s']:.0f} s" for r in row["runs"])
-            print(f"| {row['row']} | {row['median']:.0%} / {row['worst']:.0%} | {walls} |")
-        else:
-            print(f"| {row['row']} | {row['final']:.0%} (no learning) | - |")
-    print("\n| row | env steps/s | env ticks/s | interpreter ticks/s | learning overhead |")
-    print("|---|---:|---:|---:|---:|")
-    for r in speed:
-        print(f"| {r['row']} | {r['env_steps_per_s']:.1f} | {r['env_ticks_per_s']:,.0f} | "
-              f"{r['interpreter_ticks_per_s']:,.0f} | {r['overhead']:.0%} |")
+    report(rows, speed)
 
 
 if __name__ == "__main__":

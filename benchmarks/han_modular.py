@@ -78,13 +78,16 @@ def fixed_row(name: str, final: int) -> dict:
 
 def throughput(name: str, episodes: int = 20) -> dict:
     """Environment steps and control ticks per second with random actions, resets included, against
-    the interpreter running the same net with a random policy: the learning overhead."""
+    the interpreter alone running the same net up to the end of the adaptive primitive with a random
+    policy: the learning overhead."""
     import numpy as np
 
     from amp_dsl.rl.env import AdaptivePrimitiveEnv
+    from amp_dsl.runtime.interpreter import Runner
+    from amp_dsl.runtime.policy import choose_policies
 
     path, primitive = LEARNED[name]
-    env = AdaptivePrimitiveEnv(path, primitive)
+    env = AdaptivePrimitiveEnv(path, primitive, training=False)
     rng = np.random.default_rng(0)
     steps = ticks = 0
     start = time.perf_counter()
@@ -96,12 +99,19 @@ def throughput(name: str, episodes: int = 20) -> dict:
             steps += 1
             done = terminated or truncated
         ticks += env.runner.net_tick
-    env_wall = time.perf_counter() - start
+    env_rate, steps_rate = ticks / (time.perf_counter() - start), steps / (time.perf_counter() - start)
+    runner = Runner(env.model, env.world, choose_policies(env.model, "random"))
+    runner.watch = env.key  # the same stretch of the net: until the adaptive primitive is left
+    plain_ticks = 0
+    start = time.perf_counter()
+    for k in range(episodes):
+        runner.reset(k)
+        runner.advance()
+        plain_ticks += runner.net_tick
+    plain_rate = plain_ticks / (time.perf_counter() - start)
     env.close()
-    summary = run_episodes(check_file(path).model, episodes, 0, policy="random")
-    env_ticks_per_s = ticks / env_wall
-    return {"row": name, "env_steps_per_s": steps / env_wall, "env_ticks_per_s": env_ticks_per_s,
-            "interpreter_ticks_per_s": summary.ticks_per_s, "overhead": 1.0 - env_ticks_per_s / summary.ticks_per_s}
+    return {"row": name, "env_steps_per_s": steps_rate, "env_ticks_per_s": env_rate,
+            "interpreter_ticks_per_s": plain_rate, "overhead": 1.0 - env_rate / plain_rate}
 
 
 def plot(rows: list[dict], path: Path) -> None:

@@ -141,3 +141,21 @@ def test_the_tcp_twist_read_from_the_link_state_equals_the_jacobian_times_joint_
     expected = state.jacobian @ state.dq
     assert abs(np.linalg.norm(expected[:3]) - 0.010) < 0.001  # moving at the set-point
     assert np.abs(state.twist - expected).max() < 1e-6
+
+
+@pytest.mark.parametrize("action, shift_mm", [(1.0, 2.0), (-0.5, -1.0)])
+def test_a_position_residual_on_a_velocity_axis_offsets_its_moving_target(action, shift_mm):
+    model = check_file(SKILLS / "offset.mpnet").model
+    world = open_world(model)
+    try:
+        runner = Runner(model, world, choose_policies(model, "zero"), record=True)
+        runner.external = True
+        runner.reset(0)
+        runner.advance()
+        while not runner.done:
+            runner.act(np.array([action]))  # the same offset at every decision: it does not accumulate
+            runner.advance()
+        x = runner.result().trace.column("tcp_x")
+    finally:
+        world.close()
+    assert abs((x[-1] - x[0]) * 1e3 - shift_mm) < 0.05

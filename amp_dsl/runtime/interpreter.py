@@ -156,6 +156,9 @@ class Runner:
             i = AXIS_INDEX[axis]
             if cmd.mode == "follow":
                 raise NotImplementedError(f"primitive `{prim.name}`: following a trajectory is not supported yet")
+            if cmd.residual and cmd.mode == "force" and cmd.learned_mode != "force":
+                raise NotImplementedError(f"primitive `{prim.name}`: a {cmd.learned_mode} residual on force axis "
+                                          f"`{axis}` has nothing to move; use a force residual")
             modes[i] = {"force": FORCE, "velocity": VELOCITY}.get(cmd.mode, MOTION)
             if cmd.value is not None:
                 values[i] = compiler.compile(cmd.value.expr)
@@ -327,7 +330,10 @@ class Runner:
                 value = learned
             else:
                 value = base(s) if base is not None else 0.0
-                if learned is not None:  # a residual: same kind adds, force on a motion axis feeds forward
+                if learned is not None:
+                    # a residual of the base's kind adds to it; a force on a motion axis feeds forward; a
+                    # velocity on a position base moves an offset; a position on a velocity base is an
+                    # offset of the moving target (bounded by its range, unlike an integrated velocity)
                     kind = self.learned_modes[i]
                     if kind == mode:
                         value += learned
@@ -336,6 +342,7 @@ class Runner:
                     elif kind == "velocity":
                         self.residual_offset[i] += learned * self.dt
                     else:
+                        x_d[i] += learned - self.residual_offset[i]
                         self.residual_offset[i] = learned
             if mode == "position":
                 x_d[i] = value + self.residual_offset[i]

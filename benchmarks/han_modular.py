@@ -129,7 +129,8 @@ def plot(rows: list[dict], path: Path) -> None:
     ax.set_ylabel("success on fresh episodes (%)")
     ax.set_ylim(-2, 102)
     ax.grid(alpha=0.3)
-    ax.legend(fontsize=7)
+    if ax.lines:
+        ax.legend(fontsize=7)
     fig.tight_layout()
     fig.savefig(path)
     plt.close(fig)

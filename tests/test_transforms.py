@@ -43,3 +43,14 @@ def test_pose_compose_and_inverse():
     np.testing.assert_allclose(identity.p, 0, atol=1e-12)
     np.testing.assert_allclose(identity.r, np.eye(3), atol=1e-12)
     np.testing.assert_allclose(a.point_in(a.compose(b).p), b.p, atol=1e-12)
+
+
+@pytest.mark.parametrize("abc", ANGLES + [(np.pi - 1e-7, 0.0, 0.0), (1e-10, 0.0, 0.0)])
+def test_the_compiled_rotation_vector_equals_the_python_one(abc):
+    from amp_dsl.runtime.kernels import rotvec as compiled_rotvec
+
+    r = from_abc(*abc)
+    out = np.empty(3)
+    compiled_rotvec(r, out)
+    np.testing.assert_allclose(out, rotvec(r), atol=1e-9)
+    np.testing.assert_allclose(out, Rotation.from_matrix(r).as_rotvec(), atol=1e-6)

@@ -21,7 +21,8 @@ GAIN_ROWS = 7
 
 @njit(cache=True)
 def rotvec(r: np.ndarray, out: np.ndarray) -> None:
-    """The rotation vector (axis times angle, rad) of the rotation matrix `r`, written to `out`."""
+    """The rotation vector (axis times angle, rad) of the rotation matrix `r`, written to `out`: the
+    compiled twin of `transforms.rotvec` (a test holds them equal)."""
     cos = min(1.0, max(-1.0, (r[0, 0] + r[1, 1] + r[2, 2] - 1.0) * 0.5))
     angle = math.acos(cos)
     if math.pi - angle >= 1e-6:

@@ -78,39 +78,47 @@ def fixed_row(name: str, final: int) -> dict:
 
 def throughput(name: str, episodes: int = 20) -> dict:
     """Environment steps and control ticks per second with random actions, resets included, against
-    the interpreter alone running the same net up to the end of the adaptive primitive with a random
-    policy: the learning overhead."""
+    the interpreter alone running the same episodes (same seeds, the same actions handed to it
+    directly, without observations, rewards or Gymnasium): the learning overhead. The two
+    alternate episode by episode, so that a busy machine slows both alike."""
     import numpy as np
 
     from amp_dsl.rl.env import AdaptivePrimitiveEnv
     from amp_dsl.runtime.interpreter import Runner
-    from amp_dsl.runtime.policy import choose_policies
 
     path, primitive = LEARNED[name]
     env = AdaptivePrimitiveEnv(path, primitive, training=False)
+    runner = Runner(env.model, env.world, {})
+    runner.external = runner.watch = env.key
     rng = np.random.default_rng(0)
-    steps = ticks = 0
-    start = time.perf_counter()
+    steps = env_ticks = plain_ticks = 0
+    env_s = plain_s = 0.0
+    env.reset(seed=episodes)  # warm-up: compiled kernels load on first use
     for k in range(episodes):
+        actions = []
+        start = time.perf_counter()
         env.reset(seed=k)
         done = False
         while not done:
-            _, _, terminated, truncated, _ = env.step(rng.uniform(-1, 1, env.action_space.shape))
-            steps += 1
+            actions.append(rng.uniform(-1, 1, env.action_space.shape))
+            _, _, terminated, truncated, _ = env.step(actions[-1])
             done = terminated or truncated
-        ticks += env.runner.net_tick
-    env_rate, steps_rate = ticks / (time.perf_counter() - start), steps / (time.perf_counter() - start)
-    runner = Runner(env.model, env.world, choose_policies(env.model, "random"))
-    runner.watch = env.key  # the same stretch of the net: until the adaptive primitive is left
-    plain_ticks = 0
-    start = time.perf_counter()
-    for k in range(episodes):
-        runner.reset(k)
+        env_s += time.perf_counter() - start
+        steps += len(actions)
+        env_ticks += env.runner.net_tick
+        start = time.perf_counter()
+        runner.reset(env.runner.seed)
         runner.advance()
+        for action in actions:
+            if runner.done or runner.current != env.key:
+                break
+            runner.act(action)
+            runner.advance()
+        plain_s += time.perf_counter() - start
         plain_ticks += runner.net_tick
-    plain_rate = plain_ticks / (time.perf_counter() - start)
     env.close()
-    return {"row": name, "env_steps_per_s": steps_rate, "env_ticks_per_s": env_rate,
+    env_rate, plain_rate = env_ticks / env_s, plain_ticks / plain_s
+    return {"row": name, "env_steps_per_s": steps / env_s, "env_ticks_per_s": env_rate,
             "interpreter_ticks_per_s": plain_rate, "overhead": 1.0 - env_rate / plain_rate}
 
 
@@ -125,11 +133,15 @@ def plot(rows: list[dict], path: Path) -> None:
         for run in row.get("runs", []):
             xs, ys = zip(*run["curve"])
             ax.plot(xs, [100 * y for y in ys], marker="o", label=f"{row['row']} seed {run['seed']}")
+        if "runs" not in row:  # no learning: its final rate as a reference line
+            ax.axhline(100 * row["final"], linestyle="--", linewidth=1, color="grey")
+            ax.annotate(f"{row['row']} (no learning)", (0, 100 * row["final"]), fontsize=7, color="grey",
+                        xytext=(2, 2), textcoords="offset points")
     ax.set_xlabel("training episodes")
     ax.set_ylabel("success on fresh episodes (%)")
     ax.set_ylim(-2, 102)
     ax.grid(alpha=0.3)
-    if ax.lines:
+    if any(line.get_label()[:1] != "_" for line in ax.lines):
         ax.legend(fontsize=7)
     fig.tight_layout()
     fig.savefig(path)

@@ -210,7 +210,8 @@ def main() -> None:
                 rows.append(fixed_row(name, args.final))
         speed = [] if args.no_throughput else [throughput(name) for name in args.rows if name in LEARNED]
     args.out.mkdir(parents=True, exist_ok=True)
-    result = {"arguments": {k: str(v) for k, v in vars(args).items()}, "rows": rows, "throughput": speed,
+    settings = {k: v for k, v in vars(args).items() if k not in ("combine", "out")}  # no paths of this machine
+    result = {"arguments": settings | {"merged_runs": len(args.combine or [])}, "rows": rows, "throughput": speed,
               "wall_s": time.perf_counter() - start}
     (args.out / "han_modular.json").write_text(json.dumps(result, indent=2) + "\n")
     plot(rows, args.out / "learning_curves.png")

@@ -27,6 +27,10 @@ def contact_wrench(contacts, tcp: np.ndarray, extra_force=None) -> tuple[tuple[f
     `contacts` are PyBullet contact points with the held part as body A (plain
     float arithmetic: this runs every tick for every contact point).
     """
+    if extra_force is not None:
+        # a force at a point, in the layout of a contact point: the force as its normal, magnitude 1
+        point, force = extra_force
+        contacts = (*contacts, (0, 0, 0, 0, 0, point, point, force, 0.0, 1.0, 0.0, (0.0,) * 3, 0.0, (0.0,) * 3))
     fx = fy = fz = mx = my = mz = 0.0
     # moments are summed about the world origin (p x g) and shifted to the TCP once at the end
     for cp in contacts:
@@ -35,14 +39,6 @@ def contact_wrench(contacts, tcp: np.ndarray, extra_force=None) -> tuple[tuple[f
         gx = normal * nx - f1 * ax - f2 * bx
         gy = normal * ny - f1 * ay - f2 * by
         gz = normal * nz - f1 * az - f2 * bz
-        fx += gx
-        fy += gy
-        fz += gz
-        mx += py * gz - pz * gy
-        my += pz * gx - px * gz
-        mz += px * gy - py * gx
-    if extra_force is not None:
-        (px, py, pz), (gx, gy, gz) = extra_force
         fx += gx
         fy += gy
         fz += gz

@@ -80,10 +80,10 @@ class HybridController:
         self._no_extra = np.zeros(6)
         self._tau = np.zeros(7)  # overwritten every tick
 
-    def begin(self, frame_r: np.ndarray, frame_p: np.ndarray, angle_ref: np.ndarray, modes: np.ndarray,
+    def begin(self, frame_r: np.ndarray, angle_ref: np.ndarray, modes: np.ndarray,
               stiffness: np.ndarray) -> None:
         """A new task frame and axis modes; the next tick refreshes the dynamics."""
-        self.frame_r, self.frame_p, self.angle_ref = frame_r, frame_p, angle_ref
+        self.frame_r, self.angle_ref = frame_r, angle_ref
         self.frame_rt = frame_r.T.copy()
         self.r6[:3, :3] = frame_r
         self.r6[3:, 3:] = frame_r

@@ -262,7 +262,7 @@ class Runner:
         if self.tracking_moving:
             self.task = frame.skill.frames.pose(prim.model.frame, tcp)
             s.task_r = self.task.r
-            controller.begin(self.task.r, self.task.p, self.angle_ref, prim.modes, prim.stiffness)
+            controller.begin(self.task.r, self.angle_ref, prim.modes, prim.stiffness)
         s.tcp = tcp
         s.tcp_xyz = state.tcp_p.tolist()
         s.time = self.tick / CONTROL_RATE_HZ
@@ -436,7 +436,7 @@ class Runner:
         self.action = None
         for window in prim.windows:
             window.reset()
-        self.controller.begin(self.task.r, self.task.p, self.angle_ref, prim.modes, prim.stiffness)
+        self.controller.begin(self.task.r, self.angle_ref, prim.modes, prim.stiffness)
         self.has_extra = any(cmd.residual and cmd.learned_mode == "force" and cmd.mode != "force"
                              for cmd in model.axes.values())
         if model.tool is not None:

@@ -159,3 +159,35 @@ def test_a_position_residual_on_a_velocity_axis_offsets_its_moving_target(action
     finally:
         world.close()
     assert abs((x[-1] - x[0]) * 1e3 - shift_mm) < 0.05
+
+
+def test_a_moving_frame_on_a_still_object_presses_like_a_fixed_one(tmp_path):
+    """Following a `moving` frame re-aims the axes every tick without disturbing the press."""
+    forces = {}
+    for mode in ("fixed", "moving"):
+        path = tmp_path / f"press_{mode}.mpnet"
+        path.write_text((SKILLS / "press.mpnet").read_text().replace("frame top fixed", f"frame top {mode}"))
+        summary = run_episodes(check_file(path).model, 1, 0, policy="zero", record=True)
+        result = summary.episodes[0]
+        assert result.outcome == "success", result.reason
+        forces[mode] = result.trace.column("force_z")[segment(result, "press")]
+    assert len(forces["fixed"]) == len(forces["moving"])
+    settled = slice(500, None)  # the first contact transient differs: the moving frame refreshes every tick
+    assert np.abs(forces["moving"][settled] - forces["fixed"][settled]).max() < 0.05
+    assert abs(forces["moving"][-500:].mean() - 5.0) < 0.3
+
+
+def test_moving_the_task_frame_keeps_the_force_integral_and_a_new_primitive_clears_it():
+    from amp_dsl.runtime.control import FORCE, MOTION, HybridController
+    from amp_dsl.transforms import from_abc
+
+    controller = HybridController(np.zeros(7), -np.full(7, 3.0), np.full(7, 3.0))
+    modes = np.array([MOTION, MOTION, FORCE, MOTION, MOTION, MOTION])
+    controller.begin(np.eye(3), np.eye(3), modes, np.full(6, 1000.0))
+    controller.integral[2] = 1.5
+    turned = from_abc(0.0, 0.0, 0.3)
+    controller.move_frame(turned)
+    assert controller.integral[2] == 1.5 and controller.needs_dynamics
+    assert np.allclose(controller.r6[3:, 3:], turned) and np.allclose(controller.frame_rt, turned.T)
+    controller.begin(np.eye(3), np.eye(3), modes, np.full(6, 1000.0))
+    assert controller.integral[2] == 0.0

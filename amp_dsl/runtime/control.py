@@ -82,12 +82,9 @@ class HybridController:
 
     def begin(self, frame_r: np.ndarray, angle_ref: np.ndarray, modes: np.ndarray,
               stiffness: np.ndarray) -> None:
-        """A new task frame and axis modes; the next tick refreshes the dynamics."""
-        self.frame_r, self.angle_ref = frame_r, angle_ref
-        self.frame_rt = frame_r.T.copy()
-        self.r6[:3, :3] = frame_r
-        self.r6[3:, 3:] = frame_r
-        self.r6t = self.r6.T.copy()
+        """A new task frame and axis modes, force integrators at zero; the next tick refreshes the dynamics."""
+        self.angle_ref = angle_ref
+        self.move_frame(frame_r)
         self.motion = modes != FORCE
         self.rotation_motion = bool(self.motion[3:].all())
         self.stiffness = stiffness
@@ -99,8 +96,17 @@ class HybridController:
         self.gains[kernels.MAX_ERROR] = MAX_ERROR
         self.gains[kernels.INTEGRAL_LIMIT] = FORCE_INTEGRAL_LIMIT
         self.integral[:] = 0.0
-        self._age = self.DYNAMICS_PERIOD
         self._refreshes = 0
+
+    def move_frame(self, frame_r: np.ndarray) -> None:
+        """The task frame turned (a `moving` frame): new axes, the same gains and force integrators;
+        the next tick refreshes the dynamics."""
+        self.frame_r = frame_r
+        self.frame_rt = frame_r.T.copy()
+        self.r6[:3, :3] = frame_r
+        self.r6[3:, 3:] = frame_r
+        self.r6t = self.r6.T.copy()
+        self._age = self.DYNAMICS_PERIOD
         self._r_des_key = None
 
     @property

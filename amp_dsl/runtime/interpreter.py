@@ -253,7 +253,7 @@ class Runner:
         world = self.world
         controller = self.controller
         if self.tracking_moving:
-            controller._age = controller.DYNAMICS_PERIOD  # the frame moves: refresh every tick
+            controller.move_frame(controller.frame_r)  # the frame moves: the dynamics are refreshed every tick
         state = self._read_robot(controller.needs_dynamics)
         self.robot_state = state
         measured = world.sense(state.tcp_p)
@@ -262,7 +262,7 @@ class Runner:
         if self.tracking_moving:
             self.task = frame.skill.frames.pose(prim.model.frame, tcp)
             s.task_r = self.task.r
-            controller.begin(self.task.r, self.angle_ref, prim.modes, prim.stiffness)
+            controller.move_frame(self.task.r)
         s.tcp = tcp
         s.tcp_xyz = state.tcp_p.tolist()
         s.time = self.tick / CONTROL_RATE_HZ

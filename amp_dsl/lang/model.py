@@ -262,7 +262,7 @@ class Learn(Model):
     curriculum: Optional[Curriculum] = None
     hyper: dict[str, Union[bool, float, str, tuple[float, ...]]] = {}
     net: tuple[int, ...] = (64, 64)
-    normalize: bool = False
+    normalize: bool = True
     policy: str
     span: Span
 

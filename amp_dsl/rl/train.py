@@ -21,12 +21,16 @@ from typing import Callable, Optional
 import numpy as np
 
 from amp_dsl.lang import model as m
-from amp_dsl.lang.algorithms import ALGORITHMS, OFF_POLICY
+from amp_dsl.lang.algorithms import ALGORITHMS, OFF_POLICY, ON_POLICY
 from amp_dsl.rl import policy_file
 from amp_dsl.rl.curriculum import Curriculum
 from amp_dsl.rl.env import AdaptivePrimitiveEnv, load_skill
 from amp_dsl.runtime.policy import choose_primitive
 
+#: initial log standard deviation of the Gaussian policies of the on-policy learners: about 0.14 of
+#: a learned axis's half-range (SB3's default, 0, explores across the whole range at every decision,
+#: a random shake of the tool; rl-baselines3-zoo uses -2 for its PyBullet robot tasks)
+INITIAL_LOG_STD = -2.0
 INTEGER_HYPERPARAMETERS = {"n_steps", "batch_size", "n_epochs", "buffer_size", "learning_starts", "train_freq",
                            "gradient_steps", "target_update_interval", "policy_delay", "sde_sample_freq",
                            "stats_window_size", "top_quantiles_to_drop_per_net"}
@@ -58,7 +62,9 @@ def _arguments(prim: m.Primitive, algorithm: str, n_actions: int) -> dict:
     learn = prim.learn
     kwargs = {k: (int(v) if k in INTEGER_HYPERPARAMETERS and isinstance(v, float) else v)
               for k, v in learn.hyper.items()}
-    policy_kwargs = {"net_arch": list(learn.net)}
+    policy_kwargs: dict = {"net_arch": list(learn.net)}
+    if ALGORITHMS[algorithm].family == ON_POLICY:
+        policy_kwargs["log_std_init"] = INITIAL_LOG_STD
     if ALGORITHMS[algorithm].family == OFF_POLICY and learn.noise is not None:
         from stable_baselines3.common.noise import (
             NormalActionNoise,
@@ -114,13 +120,14 @@ def train(skill_path: Path, primitive: Optional[str] = None, algorithm: Optional
     if resume and checkpoint.exists() and state_file.exists():
         state = json.loads(state_file.read_text())
         if learn.normalize and (work / "normalize.npz").exists():
-            vec = VecNormalize(vec)
+            vec = VecNormalize(vec, gamma=float(learn.hyper.get("gamma", 0.99)))
             stats = np.load(work / "normalize.npz", allow_pickle=False)
-            vec.obs_rms.mean, vec.obs_rms.var, vec.obs_rms.count = stats["mean"], stats["var"], float(stats["count"])
+            for name, rms in (("obs", vec.obs_rms), ("ret", vec.ret_rms)):
+                rms.mean, rms.var, rms.count = stats[f"{name}_mean"], stats[f"{name}_var"], float(stats[f"{name}_count"])
         model = cls.load(checkpoint, env=vec, device="cpu")
     else:
         if learn.normalize:
-            vec = VecNormalize(vec)
+            vec = VecNormalize(vec, gamma=float(learn.hyper.get("gamma", 0.99)))
         model = cls(_policy_name(algorithm), vec, seed=seed, verbose=0, device="cpu",
                     **_arguments(prim, algorithm, len(prim.learned_axes)))
     curriculum = Curriculum(learn.curriculum, state.get("spread")) if learn.curriculum is not None else None
@@ -131,7 +138,9 @@ def train(skill_path: Path, primitive: Optional[str] = None, algorithm: Optional
     def save_checkpoint() -> None:
         model.save(checkpoint)
         if isinstance(vec, VecNormalize):
-            np.savez(work / "normalize.npz", mean=vec.obs_rms.mean, var=vec.obs_rms.var, count=vec.obs_rms.count)
+            np.savez(work / "normalize.npz", **{f"{name}_{key}": getattr(rms, key) for name, rms in
+                                                (("obs", vec.obs_rms), ("ret", vec.ret_rms))
+                                                for key in ("mean", "var", "count")})
         state_file.write_text(json.dumps(state))
 
     class Budget(BaseCallback):

@@ -211,7 +211,7 @@ def _curriculum(ck, item: n.LearnCurriculum) -> Optional[m.Curriculum]:
 def _hyper(ck, item: Optional[n.LearnHyper], algorithm: str):
     hyper: dict = {}
     net: tuple[int, ...] = (64, 64)
-    normalize = False
+    normalize = True  # observations and rewards in the skill's units are rarely well scaled for a network
     if item is None:
         return hyper, net, normalize
     spec = ALGORITHMS.get(algorithm)

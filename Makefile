@@ -20,7 +20,8 @@ demo: $(STAMP)
 	$(BIN)/amp-run check skills/ examples/
 	mkdir -p out
 	$(BIN)/amp-run graph skills/han_modular.mpnet --format png -o out/han_modular.png
-	$(BIN)/amp-run run skills/han_modular.mpnet --policy zero --episodes 5 --trace out/han_modular
+	$(BIN)/amp-run run skills/han_modular.mpnet --policy zero --episodes 5 --trace out/han_modular_zero
+	$(BIN)/amp-run run skills/han_modular.mpnet --episodes 5 --trace out/han_modular
 	$(BIN)/amp-run run skills/han_modular_plus.mpnet --episodes 5 --trace out/han_modular_plus
 
 test: $(STAMP)

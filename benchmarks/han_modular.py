@@ -128,7 +128,7 @@ def plot(rows: list[dict], path: Path) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, ax = plt.subplots(figsize=(7, 4), dpi=110)
+    fig, ax = plt.subplots(figsize=(8.5, 4), dpi=110)
     for row in rows:
         for run in row.get("runs", []):
             xs, ys = zip(*run["curve"])
@@ -142,7 +142,7 @@ def plot(rows: list[dict], path: Path) -> None:
     ax.set_ylim(-2, 102)
     ax.grid(alpha=0.3)
     if any(line.get_label()[:1] != "_" for line in ax.lines):
-        ax.legend(fontsize=7)
+        ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0))  # beside the curves
     fig.tight_layout()
     fig.savefig(path)
     plt.close(fig)

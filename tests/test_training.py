@@ -6,6 +6,7 @@ import json
 import pickle
 from pathlib import Path
 
+import numpy as np
 import pytest
 from conftest import ROOT
 
@@ -32,6 +33,10 @@ def test_train_writes_a_policy_with_its_fingerprint(trained):
                                                         "high": 0.01, "residual": False}
     assert header["fingerprint"]["algorithm"] == "ppo" and header["fingerprint"]["net"] == [256, 256]
     assert any(name.startswith("mlp_extractor.policy_net") for name in tensors)
+    # the project's defaults: normalised observations (statistics in the file), exploration at 0.14 of
+    # the range (4 episodes are fewer than one 150-step rollout, so no update has moved it yet)
+    assert header["fingerprint"]["normalize"] is True and tensors["normalize.mean"].shape == (6,)
+    assert np.allclose(tensors["log_std"], -2.0)
     curve = (path.parent / "han_modular_insert.insert.training" / "learning_curve.csv").read_text().splitlines()
     assert curve[0] == "episode,reward,length,success" and len(curve) == 5
 

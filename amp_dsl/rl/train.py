@@ -117,17 +117,18 @@ def train(skill_path: Path, primitive: Optional[str] = None, algorithm: Optional
     vec.seed(seed)
     state = {"episodes": 0, "curve": [], "spread": None}
     cls = algorithm_class(algorithm)
+    returns_gamma = float(learn.hyper.get("gamma", 0.99))  # reward normalisation scales by the discounted return
     if resume and checkpoint.exists() and state_file.exists():
         state = json.loads(state_file.read_text())
         if learn.normalize and (work / "normalize.npz").exists():
-            vec = VecNormalize(vec, gamma=float(learn.hyper.get("gamma", 0.99)))
+            vec = VecNormalize(vec, gamma=returns_gamma)
             stats = np.load(work / "normalize.npz", allow_pickle=False)
             for name, rms in (("obs", vec.obs_rms), ("ret", vec.ret_rms)):
                 rms.mean, rms.var, rms.count = stats[f"{name}_mean"], stats[f"{name}_var"], float(stats[f"{name}_count"])
         model = cls.load(checkpoint, env=vec, device="cpu")
     else:
         if learn.normalize:
-            vec = VecNormalize(vec, gamma=float(learn.hyper.get("gamma", 0.99)))
+            vec = VecNormalize(vec, gamma=returns_gamma)
         model = cls(_policy_name(algorithm), vec, seed=seed, verbose=0, device="cpu",
                     **_arguments(prim, algorithm, len(prim.learned_axes)))
     curriculum = Curriculum(learn.curriculum, state.get("spread")) if learn.curriculum is not None else None

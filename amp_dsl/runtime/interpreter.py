@@ -252,9 +252,8 @@ class Runner:
         s = frame.skill.signals
         world = self.world
         controller = self.controller
-        if self.tracking_moving:
-            controller.move_frame(controller.frame_r)  # the frame moves: the dynamics are refreshed every tick
-        state = self._read_robot(controller.needs_dynamics)
+        # under a moving frame the dynamics terms are refreshed every tick (they depend on its axes)
+        state = self._read_robot(self.tracking_moving or controller.needs_dynamics)
         self.robot_state = state
         measured = world.sense(state.tcp_p)
         twist = state.twist

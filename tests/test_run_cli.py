@@ -105,8 +105,16 @@ def test_peg_spiral_verify_block_passes(capsys):
     assert "all bounds hold" in capsys.readouterr().err
 
 
-def test_han_modular_with_the_zero_policy_succeeds_only_for_small_errors():
-    model = check_file(HAN).model
-    summary = session.run_episodes(model, 20, 0, policy="zero")
-    rate = summary.success_rate
-    assert 0.0 < rate < 0.5
+@pytest.fixture(scope="module")
+def han_zero_policy():
+    return session.run_episodes(check_file(HAN).model, 20, 0, policy="zero")
+
+
+def test_han_modular_with_the_zero_policy_succeeds_only_for_small_errors(han_zero_policy):
+    assert 0.0 < han_zero_policy.success_rate < 0.5
+
+
+def test_han_modular_with_its_trained_policy_inserts_clearly_more_often(han_zero_policy):
+    """The committed policy file, on the same 20 episodes."""
+    trained = session.run_episodes(check_file(HAN).model, 20, 0, policy="auto")
+    assert trained.success_rate >= han_zero_policy.success_rate + 0.2

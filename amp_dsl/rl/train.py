@@ -117,18 +117,17 @@ def train(skill_path: Path, primitive: Optional[str] = None, algorithm: Optional
     vec.seed(seed)
     state = {"episodes": 0, "curve": [], "spread": None}
     cls = algorithm_class(algorithm)
-    returns_gamma = float(learn.hyper.get("gamma", 0.99))  # reward normalisation scales by the discounted return
+    statistics_file = work / "normalize.npz"
+    if learn.normalize:  # reward normalisation scales by the discounted return
+        vec = VecNormalize(vec, gamma=float(learn.hyper.get("gamma", 0.99)))
     if resume and checkpoint.exists() and state_file.exists():
         state = json.loads(state_file.read_text())
-        if learn.normalize and (work / "normalize.npz").exists():
-            vec = VecNormalize(vec, gamma=returns_gamma)
-            stats = np.load(work / "normalize.npz", allow_pickle=False)
-            for name, rms in (("obs", vec.obs_rms), ("ret", vec.ret_rms)):
+        if isinstance(vec, VecNormalize) and statistics_file.exists():
+            stats = np.load(statistics_file, allow_pickle=False)
+            for name, rms in _running_statistics(vec):
                 rms.mean, rms.var, rms.count = stats[f"{name}_mean"], stats[f"{name}_var"], float(stats[f"{name}_count"])
         model = cls.load(checkpoint, env=vec, device="cpu")
     else:
-        if learn.normalize:
-            vec = VecNormalize(vec, gamma=returns_gamma)
         model = cls(_policy_name(algorithm), vec, seed=seed, verbose=0, device="cpu",
                     **_arguments(prim, algorithm, len(prim.learned_axes)))
     curriculum = Curriculum(learn.curriculum, state.get("spread")) if learn.curriculum is not None else None
@@ -139,9 +138,8 @@ def train(skill_path: Path, primitive: Optional[str] = None, algorithm: Optional
     def save_checkpoint() -> None:
         model.save(checkpoint)
         if isinstance(vec, VecNormalize):
-            np.savez(work / "normalize.npz", **{f"{name}_{key}": getattr(rms, key) for name, rms in
-                                                (("obs", vec.obs_rms), ("ret", vec.ret_rms))
-                                                for key in ("mean", "var", "count")})
+            np.savez(statistics_file, **{f"{name}_{key}": getattr(rms, key) for name, rms in _running_statistics(vec)
+                                         for key in ("mean", "var", "count")})
         state_file.write_text(json.dumps(state))
 
     class Budget(BaseCallback):
@@ -195,6 +193,11 @@ def train(skill_path: Path, primitive: Optional[str] = None, algorithm: Optional
     return TrainResult(prim.name, state["episodes"], int(model.num_timesteps), wall,
                        sum(r["success"] for r in recent) / len(recent) if recent else 0.0, str(policy_path),
                        interrupted, state["curve"])
+
+
+def _running_statistics(vec):
+    """(name, running mean/variance) of a VecNormalize: observations and discounted returns."""
+    return (("obs", vec.obs_rms), ("ret", vec.ret_rms))
 
 
 def _raise_interrupt(signum, frame):

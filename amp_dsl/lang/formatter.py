@@ -121,9 +121,12 @@ def _learn_item(item, indent: str) -> Unit:
     if isinstance(item, n.LearnHorizon):
         return _leaf(item, f"horizon {ex(item.value)}" + (" fixed" if item.fixed else ""))
     if isinstance(item, n.LearnNoise):
-        if item.kind == "gaussian":
-            return _leaf(item, f"noise gaussian({ex(item.args[0].value)})")
-        return _leaf(item, f"noise ornstein_uhlenbeck({_kwargs(item.args)})")
+        head = (f"noise gaussian({ex(item.args[0].value)})" if item.kind == "gaussian"
+                else f"noise ornstein_uhlenbeck({_kwargs(item.args)})")
+        scale = f" scale {ex(item.scale.value)}" if item.scale is not None else ""
+        decay = (f" decay to {ex(item.decay.final)} over {ex(item.decay.steps)} steps"
+                 if item.decay is not None else "")
+        return _leaf(item, head + scale + decay)
     if isinstance(item, n.LearnCurriculum):
         head = (f"curriculum {item.target.dotted} from {ex(item.start)} to {ex(item.stop)} "
                 f"step {ex(item.step)}")

@@ -255,9 +255,21 @@ class Transition(Model):
 
 
 class Noise(Model):
+    """Off-policy exploration: `std` times `scale` times a factor that falls linearly from 1 to `final`
+    over the first `decay_steps` environment steps (none when 0)."""
+
     kind: Literal["gaussian", "ornstein_uhlenbeck"]
     std: float = 0.1
     theta: float = 0.15
+    scale: float = 1.0
+    final: float = 1.0
+    decay_steps: int = 0
+
+    def factor(self, steps: int) -> float:
+        """The schedule's factor after `steps` environment steps (the scale included)."""
+        if self.decay_steps <= 0 or steps >= self.decay_steps:
+            return self.scale * (self.final if self.decay_steps > 0 else 1.0)
+        return self.scale * (1.0 + (self.final - 1.0) * steps / self.decay_steps)
 
 
 class Curriculum(Model):

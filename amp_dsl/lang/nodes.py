@@ -352,10 +352,23 @@ class LearnHorizon(Node):
     fixed: bool = False
 
 
+class NoiseScale(Node):
+    rule: Literal["noise_scale"] = "noise_scale"
+    value: Expr
+
+
+class NoiseDecay(Node):
+    rule: Literal["noise_decay"] = "noise_decay"
+    final: Expr
+    steps: Expr
+
+
 class LearnNoise(Node):
     rule: Literal["learn_noise"] = "learn_noise"
     kind: Literal["gaussian", "ornstein_uhlenbeck"]
     args: tuple[Kwarg, ...]
+    scale: Optional[NoiseScale] = None
+    decay: Optional[NoiseDecay] = None
 
 
 class LearnCurriculum(Node):

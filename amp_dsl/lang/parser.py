@@ -471,12 +471,25 @@ class _Build(Transformer):
     def learn_horizon(self, span, c):
         return n.LearnHorizon.make(span=span, value=c[0], fixed=len(c) > 1 and c[1] is not None)
 
+    def noise_scale(self, span, c):
+        return n.NoiseScale.make(span=span, value=c[0])
+
+    def noise_decay(self, span, c):
+        return n.NoiseDecay.make(span=span, final=c[0], steps=c[1])
+
+    @staticmethod
+    def _noise(span, kind: str, c) -> n.LearnNoise:
+        args = tuple(x for x in c if isinstance(x, n.Kwarg))
+        scale = next((x for x in c if isinstance(x, n.NoiseScale)), None)
+        decay = next((x for x in c if isinstance(x, n.NoiseDecay)), None)
+        return n.LearnNoise.make(span=span, kind=kind, args=args, scale=scale, decay=decay)
+
     def learn_noise_gaussian(self, span, c):
         std = n.Kwarg.make(span=c[0].span, name=n.Ident.make(span=c[0].span, name="std"), value=c[0])
-        return n.LearnNoise.make(span=span, kind="gaussian", args=(std,))
+        return self._noise(span, "gaussian", (std, *c[1:]))
 
     def learn_noise_ou(self, span, c):
-        return n.LearnNoise.make(span=span, kind="ornstein_uhlenbeck", args=tuple(c))
+        return self._noise(span, "ornstein_uhlenbeck", c)
 
     def learn_curriculum(self, span, c):
         return n.LearnCurriculum.make(span=span, target=c[0], start=c[1], stop=c[2],

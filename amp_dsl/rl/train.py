@@ -82,9 +82,12 @@ def _arguments(prim: m.Primitive, algorithm: str, n_actions: int) -> dict:
             OrnsteinUhlenbeckActionNoise,
         )
 
+        from amp_dsl.rl.noise import ScheduledNoise
+
         mean, sigma = np.zeros(n_actions), learn.noise.std * np.ones(n_actions)
-        kwargs["action_noise"] = (NormalActionNoise(mean, sigma) if learn.noise.kind == "gaussian"
-                                  else OrnsteinUhlenbeckActionNoise(mean, sigma, theta=learn.noise.theta))
+        noise = (NormalActionNoise(mean, sigma) if learn.noise.kind == "gaussian"
+                 else OrnsteinUhlenbeckActionNoise(mean, sigma, theta=learn.noise.theta))
+        kwargs["action_noise"] = ScheduledNoise(noise, learn.noise)
     return {"policy_kwargs": policy_kwargs, **kwargs}
 
 
@@ -100,6 +103,8 @@ def train(skill_path: Path, primitive: Optional[str] = None, algorithm: Optional
     import torch
     from stable_baselines3.common.callbacks import BaseCallback
     from stable_baselines3.common.vec_env import VecNormalize
+
+    from amp_dsl.rl.noise import advance as advance_noise
 
     torch.set_num_threads(1)
     skill = load_skill(skill_path, overrides)
@@ -153,6 +158,8 @@ def train(skill_path: Path, primitive: Optional[str] = None, algorithm: Optional
 
         class Budget(BaseCallback):
             def _on_step(self) -> bool:
+                if learn.noise is not None and model.action_noise is not None:
+                    advance_noise(model.action_noise, self.num_timesteps)
                 for info in self.locals["infos"]:
                     episode = info.get("episode")
                     if episode is None or state["episodes"] >= budget:
@@ -322,6 +329,10 @@ def _check_hyperparameters(learn: m.Learn, algorithm: str) -> None:
         raise TrainingError(f"--algo {algorithm}: {algorithm} takes no {', '.join(foreign)} (the learn block's "
                             f"hyperparameters for {learn.algorithm}); remove them or train with --algo "
                             f"{learn.algorithm}")
+    if learn.noise is not None and ALGORITHMS[algorithm].family == ON_POLICY:
+        raise TrainingError(f"--algo {algorithm}: the learn block's `noise` is action noise for off-policy "
+                            f"algorithms, and {algorithm} explores with its own policy's spread; remove "
+                            f"`noise` or train with --algo {learn.algorithm}")
 
 
 def _resumed_state(work: Path, algorithm: Optional[str]) -> dict:

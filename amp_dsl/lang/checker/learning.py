@@ -8,7 +8,7 @@ from typing import TYPE_CHECKING, Optional
 
 from amp_dsl.lang import model as m
 from amp_dsl.lang import nodes as n
-from amp_dsl.lang.algorithms import ALGORITHMS
+from amp_dsl.lang.algorithms import ALGORITHMS, OFF_POLICY, ON_POLICY
 from amp_dsl.lang.checker.declarations import randomize_target
 from amp_dsl.lang.checker.expressions import BOOL, ERROR, NUM, Context
 from amp_dsl.lang.diagnostics import did_you_mean, one_of
@@ -25,6 +25,9 @@ DEFAULT_RATE_HZ = 10.0
 DEFAULT_EPISODES = 500
 DEFAULT_HORIZON = 100
 POLICY_EXTENSION = "safetensors"
+
+
+OFF_POLICY_NAMES = tuple(name for name, spec in ALGORITHMS.items() if spec.family == OFF_POLICY)
 
 
 def _count(ck, node: n.Expr, what: str) -> Optional[int]:
@@ -116,6 +119,10 @@ def check_learn(ck: "SkillChecker", prim: n.Primitive, learn: n.Learn, ctx: Cont
             ok = ok and values["policy"] is not None
     algorithm = values.get("algorithm", DEFAULT_ALGORITHM)
     hyper, net, normalize = _hyper(ck, seen.get("hyper"), algorithm)
+    if "noise" in seen and algorithm in ALGORITHMS and ALGORITHMS[algorithm].family == ON_POLICY:
+        ck.r.report("E041", seen["noise"].span, f"`noise` is action noise for the off-policy algorithms "
+                    f"({one_of(OFF_POLICY_NAMES)}); `{algorithm}` explores with its own policy's spread")
+        ok = False
     if not observe and "observe" not in seen:
         ck.r.report("E043", learn.span, "the learn block has no `observe` line; list what the policy sees, "
                     "e.g. `observe force.x, force.y, pose.z`")
@@ -205,9 +212,36 @@ def _noise(ck, item: n.LearnNoise) -> Optional[m.Noise]:
     if missing:
         ck.r.report("E032", item.span, f"`{item.kind}` needs {one_of(missing)}")
         return None
+    schedule = _noise_schedule(ck, item)
+    if schedule is None:
+        return None
     if item.kind == "gaussian":
-        return m.Noise.make(kind="gaussian", std=got["std"])
-    return m.Noise.make(kind="ornstein_uhlenbeck", std=got["sigma"], theta=got["theta"])
+        return m.Noise.make(kind="gaussian", std=got["std"], **schedule)
+    return m.Noise.make(kind="ornstein_uhlenbeck", std=got["sigma"], theta=got["theta"], **schedule)
+
+
+def _noise_schedule(ck, item: n.LearnNoise) -> Optional[dict]:
+    """`scale K` (above 0) and `decay to F over N steps` (F at least 0, N a whole number)."""
+    schedule: dict = {}
+    if item.scale is not None:
+        scale = ck.expr.quantity(item.scale.value, DIMENSIONLESS, "the noise's `scale`")
+        if scale is None:
+            return None
+        if scale <= 0:
+            ck.r.report("E023", item.scale.value.span, "the noise's `scale` must be above 0; "
+                        "leave `noise` out for no exploration noise")
+            return None
+        schedule["scale"] = scale
+    if item.decay is not None:
+        final = ck.expr.quantity(item.decay.final, DIMENSIONLESS, "the noise's final factor (`decay to`)")
+        steps = _count(ck, item.decay.steps, "the noise's decay (`over N steps`)")
+        if final is None or steps is None:
+            return None
+        if final < 0:
+            ck.r.report("E023", item.decay.final.span, "the noise's final factor (`decay to`) cannot be negative")
+            return None
+        schedule |= {"final": final, "decay_steps": steps}
+    return schedule
 
 
 def _curriculum(ck, item: n.LearnCurriculum) -> Optional[m.Curriculum]:

@@ -202,3 +202,9 @@ def test_signals_while_a_checkpoint_is_written_wait_for_it_then_stop_training(tm
     PPO.load(work / "checkpoint.zip", device="cpu")
     assert policy_file.load(Path(result.policy))[1]["episodes"] == 1
     assert (signal.getsignal(signal.SIGINT), signal.getsignal(signal.SIGTERM)) == handlers  # the caller's again
+
+
+def test_a_step_budget_ends_training_before_the_episode_budget(tmp_path):
+    result = train(HAN, "insert", episodes=1000, steps=45, out=tmp_path, seed=2)
+    assert 45 <= result.env_steps < 45 + 30 and not result.interrupted   # within the episode under way
+    assert result.episodes < 1000

@@ -227,3 +227,34 @@ def test_the_slot_walls_hold_the_object_sideways(speed):
     assert (np.abs(t.column("force_y")[-50:]) > 12.0).all()
     # 0.075 mm of play on either side, and the contact's give under 12 N
     assert np.abs(t.column("tcp_y") - t.column("tcp_y")[0]).max() < 0.13 * MM
+
+
+@pytest.mark.parametrize("turn_deg", [0, 89, 91, 178, -135])
+def test_the_seated_object_is_grasped_with_the_wrist_mid_range(turn_deg):
+    """A box is the same object turned by 180 deg about the vertical; the gripper takes it the way
+    that keeps the start's yaw within 90 deg of the world's x (at 175 deg the last joint started at
+    its limit)."""
+    world = build("slot_extraction")
+    try:
+        fixture = world.objects["fixture"]
+        turned = Pose(fixture.nominal.p, fixture.nominal.r @ np.array(
+            [[math.cos(math.radians(turn_deg)), -math.sin(math.radians(turn_deg)), 0],
+             [math.sin(math.radians(turn_deg)), math.cos(math.radians(turn_deg)), 0], [0, 0, 1]]))
+        start = world.nominal_start({"fixture": turned})
+        yaw = math.degrees(math.atan2(start.r[1, 0], start.r[0, 0]))
+        slot = fixture.site("slot", turned)
+        assert abs(yaw) <= 90.0 + 1e-6
+        assert min(abs((yaw - turn_deg + 180) % 360 - 180), abs((yaw - turn_deg) % 360 - 180)) < 1e-6
+        assert np.allclose(start.p, slot.p) and np.allclose(start.r[:, 2], [0, 0, -1])   # seated, tool down
+    finally:
+        world.close()
+
+
+def test_the_object_slides_out_of_a_slot_turned_by_180_deg():
+    skill = Path(__file__).parents[1] / "skills" / "slot_extraction_guided.mpnet"
+    text = skill.read_text().replace("fixture.c ~ uniform(0 deg, 180 deg)", "fixture.c ~ uniform(180 deg, 180 deg)")
+    from amp_dsl.pipeline import check_text
+
+    episode = run_episodes(check_text(text, str(skill)).model, 1, 0, policy="zero").episodes[0]
+    assert episode.outcome == "success", episode.reason
+    assert episode.peak_force_n < 5.0

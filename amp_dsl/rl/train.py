@@ -1,6 +1,6 @@
-"""Training adaptive primitives with stable-baselines3 (the only module that imports SB3).
+"""Training adaptive primitives with stable-baselines3 (with `noise`, the only modules that import SB3).
 
-The budget is counted in episodes of the adaptive primitive. A checkpoint
+The budget is counted in episodes of the adaptive primitive (a caller may bound environment steps too). A checkpoint
 (SB3's own format, for resuming only) is written at least every 10% of the
 budget and on Ctrl-C or SIGTERM; the trained policy is written as a
 policy file (weights and a JSON header, see `policy_file`). Every file is
@@ -94,8 +94,12 @@ def _arguments(prim: m.Primitive, algorithm: str, n_actions: int) -> dict:
 def train(skill_path: Path, primitive: Optional[str] = None, algorithm: Optional[str] = None,
           episodes: Optional[int] = None, envs: int = 1, seed: int = 0, out: Optional[Path] = None,
           resume: bool = False, overrides: Optional[dict[str, str]] = None,
-          progress: Optional[Callable[[int, int, float, float], None]] = None) -> TrainResult:
+          progress: Optional[Callable[[int, int, float, float], None]] = None,
+          steps: Optional[int] = None) -> TrainResult:
     """Train one adaptive primitive; `progress(done, total, success_rate_of_last_20, mean_reward)`.
+
+    `steps` bounds the run by environment steps as well as by episodes (a paper's protocol that
+    counts steps: pass a large `episodes`).
 
     Without `episodes` and `algorithm`, a resumed run continues to the budget and with the algorithm
     of the run it resumes. Raises TrainingError (or WriteError) before any training for what would
@@ -181,11 +185,14 @@ def train(skill_path: Path, primitive: Optional[str] = None, algorithm: Optional
                         recent = state["curve"][-20:]
                         progress(state["episodes"], budget, sum(r["success"] for r in recent) / len(recent),
                                  sum(r["reward"] for r in recent) / len(recent))
-                return state["episodes"] < budget and not stop.received
+                return state["episodes"] < budget and not stop.received and not out_of_steps()
+
+        def out_of_steps() -> bool:
+            return steps is not None and model.num_timesteps >= steps
 
         start = time.perf_counter()
         try:
-            if state["episodes"] < budget:
+            if state["episodes"] < budget and not out_of_steps():
                 model.learn(total_timesteps=10**9, callback=Budget(), reset_num_timesteps=not resume)
         except KeyboardInterrupt:
             pass
@@ -193,7 +200,7 @@ def train(skill_path: Path, primitive: Optional[str] = None, algorithm: Optional
             vec.close()
             raise
         wall = time.perf_counter() - start
-        interrupted = state["episodes"] < budget
+        interrupted = state["episodes"] < budget and not out_of_steps()
         with stop.holding():  # a Ctrl-C or SIGTERM now waits until the checkpoint and the policy are whole
             try:
                 save_checkpoint()

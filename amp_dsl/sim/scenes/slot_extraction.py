@@ -10,6 +10,8 @@ fixture turns by `rotation` about z.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from amp_dsl.sim.world import TABLE_TOP_M, WORKPIECE_XY, World
@@ -26,6 +28,16 @@ class SlotExtraction(World):
     target = ("fixture", "slot")
     start_in_target = Pose([0.0, 0.0, 0.0], FLIP_X)  # seated, not above the site
     start_from_truth = True
+
+    def nominal_start(self, believed: dict[str, Pose]) -> Pose:
+        """The grasp of the seated object, of the two a parallel gripper can take on a box (turned by
+        180 deg about the vertical) the one whose yaw is within 90 deg of the world's x: beyond it the
+        last joint starts within a few degrees of its limit (at 175 deg the wrist reached its end
+        within 0.6 s of a pull)."""
+        start = super().nominal_start(believed)
+        if abs(math.atan2(start.r[1, 0], start.r[0, 0])) > math.pi / 2 + 1e-9:
+            start = Pose(start.p, rot_z(math.pi) @ start.r)
+        return start
 
     def build(self) -> None:
         p = self.params

@@ -1,0 +1,269 @@
+"""Serrano-Munoz et al.'s object extraction: DDPG against TD3, their generalisation sweeps, and our row.
+
+Rows:
+
+  ddpg     skills/slot_extraction_ddpg.mpnet, trained (`--sessions` seeds, `--steps` each)
+  td3      skills/slot_extraction_td3.mpnet, the same but for the algorithm and its noise
+  guided   skills/slot_extraction_guided.mpnet: force-guided, no learning
+
+The paper trains 10 sessions of 375k steps with exploration decaying over the
+first 150k. That does not fit this machine: the skills scale the decay by
+1/25 (6k steps) and `--steps` defaults to 375k/25 = 15k, the same factor.
+Modes (`--mode`), each writing `<mode>.json` into `--out`, merged with `--combine`:
+
+  train     the training curves: reward and episode length per episode over the steps (Fig. 4, 5)
+  rotation  per slot rotation (every `--angle-step` deg over [0, 180]): mean reward, mean length,
+            successes of `--episodes`, and the actions taken (Fig. 6, 7)
+  position  per fixture position (every `--position-step` mm over 100 x 250 mm) at 50 and 130 deg:
+            successes of `--episodes` (Fig. 8)
+
+The sweeps act with the policy of session `--session` (its mean action), on
+evaluation seeds from 100000. A case is solved when more than half of its
+episodes extract the object.
+
+    python benchmarks/extraction.py --mode train --rows ddpg --sessions 0 1 2 --out /tmp/ddpg
+    python benchmarks/extraction.py --mode rotation --rows ddpg td3 guided --policies /tmp/ddpg /tmp/td3
+    python benchmarks/extraction.py --combine /tmp/*/rotation.json --out benchmarks/results/extraction
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import re
+import statistics
+import time
+from pathlib import Path
+from typing import Optional
+
+import numpy as np
+
+from amp_dsl.pipeline import check_text
+from amp_dsl.rl.env import AdaptivePrimitiveEnv
+from amp_dsl.runtime.policy import choose_policies
+from amp_dsl.runtime.session import run_episodes
+
+ROOT = Path(__file__).resolve().parent.parent
+RESULTS = Path(__file__).parent / "results" / "extraction"
+SKILLS = {name: ROOT / "skills" / f"slot_extraction_{name}.mpnet" for name in ("ddpg", "td3", "guided")}
+LEARNED = ("ddpg", "td3")
+SCALE = 25                      # the paper's budget divided by this
+PAPER_STEPS = 375_000
+EVAL_SEED = 100_000
+ROTATION = re.compile(r"fixture\.c ~ uniform\([^)]*\)")
+
+
+def placed(name: str, angle_deg: float, dx_mm: float = 0.0, dy_mm: float = 0.0):
+    """The row's skill with the slot turned to `angle_deg` and the fixture moved by (dx, dy) mm."""
+    path = SKILLS[name]
+    text, count = ROTATION.subn(f"fixture.c ~ uniform({angle_deg:g} deg, {angle_deg:g} deg)\n"
+                                f"        fixture.x ~ uniform({dx_mm:g} mm, {dx_mm:g} mm)\n"
+                                f"        fixture.y ~ uniform({dy_mm:g} mm, {dy_mm:g} mm)", path.read_text())
+    assert count == 1, f"{path.name}: the randomize block has no `fixture.c ~ uniform(...)` line"
+    checked = check_text(text, str(path))
+    assert checked.ok, checked.diagnostics
+    return checked.model
+
+
+def train_row(name: str, sessions: list[int], steps: int, work: Path) -> dict:
+    from amp_dsl.rl.train import train
+
+    runs = []
+    for session in sessions:
+        result = train(SKILLS[name], "extract", episodes=10**7, steps=steps, seed=session,
+                       out=work / f"{name}_session{session}")
+        runs.append({"session": session, "steps": result.env_steps, "episodes": result.episodes,
+                     "train_wall_s": result.wall_s, "policy": Path(result.policy).name,
+                     "curve": [[r["reward"], r["length"], r["success"]] for r in result.curve]})
+    return {"row": name, "runs": runs}
+
+
+def episodes(name: str, model, policy_dir: Optional[Path], count: int) -> list[dict]:
+    """`count` episodes of one placement: outcome, reward, length (decisions) and the actions taken."""
+    if name not in LEARNED:   # no learning: the net runs to its end
+        return [{"success": e.outcome == "success", "reward": None, "length": None, "actions": []}
+                for e in run_episodes(model, count, EVAL_SEED, policy="zero").episodes]
+    env = AdaptivePrimitiveEnv(model, "extract", training=False)
+    policy = choose_policies(model, str(policy_dir / f"{model.name}.extract.safetensors"))["extract"]
+    rng = np.random.default_rng(0)
+    rows = []
+    try:
+        for k in range(count):
+            observation, _ = env.reset(seed=EVAL_SEED + k)
+            policy.reset()
+            total, actions, done, info = 0.0, [], False, {}
+            while not done:
+                action = np.clip(policy.act(observation, rng), -1.0, 1.0)
+                actions.append([round(float(a), 4) for a in action])
+                observation, reward, terminated, truncated, info = env.step(action)
+                total += reward
+                done = terminated or truncated
+            rows.append({"success": bool(info.get("is_success")), "reward": total, "length": len(actions),
+                         "actions": actions})
+    finally:
+        env.close()
+    return rows
+
+
+def summary(rows: list[dict]) -> dict:
+    rewards = [r["reward"] for r in rows if r["reward"] is not None]
+    lengths = [r["length"] for r in rows if r["length"] is not None]
+    return {"successes": sum(r["success"] for r in rows), "episodes": len(rows),
+            "mean_reward": statistics.fmean(rewards) if rewards else None,
+            "mean_length": statistics.fmean(lengths) if lengths else None}
+
+
+def rotation_sweep(name: str, policy_dir: Optional[Path], step: float, count: int) -> dict:
+    cases = []
+    for angle in np.arange(0.0, 180.0 + 1e-9, step):
+        rows = episodes(name, placed(name, float(angle)), policy_dir, count)
+        cases.append({"angle_deg": float(angle), **summary(rows), "actions": [a for r in rows for a in r["actions"]]})
+    return {"row": name, "cases": cases}
+
+
+def position_sweep(name: str, policy_dir: Optional[Path], step: float, count: int) -> dict:
+    cases = []
+    for angle in (50.0, 130.0):
+        for dx in np.arange(-50.0, 50.0 + 1e-9, step):
+            for dy in np.arange(-125.0, 125.0 + 1e-9, step):
+                rows = episodes(name, placed(name, angle, float(dx), float(dy)), policy_dir, count)
+                cases.append({"angle_deg": angle, "dx_mm": float(dx), "dy_mm": float(dy), **summary(rows)})
+    return {"row": name, "cases": cases}
+
+
+def solved(case: dict) -> bool:
+    return case["successes"] > case["episodes"] / 2
+
+
+def report(mode: str, rows: list[dict]) -> None:
+    if mode == "train":
+        print("| row | session | steps | episodes | training time | extracted, last 100 episodes | mean length, last 100 |")
+        print("|---|---:|---:|---:|---:|---:|---:|")
+        for row in rows:
+            for run in row["runs"]:
+                last = run["curve"][-100:]
+                print(f"| {row['row']} | {run['session']} | {run['steps']:,} | {run['episodes']} | "
+                      f"{run['train_wall_s']:.0f} s | {sum(c[2] for c in last)} of {len(last)} | "
+                      f"{statistics.fmean(c[1] for c in last):.1f} |")
+        return
+    print("| row | cases | solved (more than half extracted) | episodes extracted | mean length |")
+    print("|---|---:|---:|---:|---:|")
+    for row in rows:
+        cases = row["cases"]
+        lengths = [c["mean_length"] for c in cases if c["mean_length"] is not None]
+        print(f"| {row['row']} | {len(cases)} | {sum(map(solved, cases)) / len(cases):.1%} | "
+              f"{sum(c['successes'] for c in cases)} of {sum(c['episodes'] for c in cases)} | "
+              f"{statistics.fmean(lengths) if lengths else float('nan'):.1f} |")
+
+
+def plot(mode: str, rows: list[dict], out: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    if mode == "train":
+        fig, axes = plt.subplots(1, 2, figsize=(10, 3.5), dpi=110)
+        for row in rows:
+            grid = np.linspace(0, min(sum(c[1] for c in run["curve"]) for run in row["runs"]), 60)
+            for k, label in ((0, "reward"), (1, "episode length")):
+                series = []
+                for run in row["runs"]:
+                    steps = np.cumsum([c[1] for c in run["curve"]])
+                    window = min(20, len(steps))
+                    values = np.convolve([c[k] for c in run["curve"]], np.ones(window) / window, mode="valid")
+                    series.append(np.interp(grid, steps[window - 1:], values))
+                mean, std = np.mean(series, axis=0), np.std(series, axis=0)
+                axes[k].plot(grid, mean, label=row["row"])
+                axes[k].fill_between(grid, mean - std, mean + std, alpha=0.2)
+                axes[k].set_xlabel("environment steps")
+                axes[k].set_ylabel(f"{label} (20-episode mean; mean +- std over sessions)")
+        axes[0].legend()
+    elif mode == "rotation":
+        fig, axes = plt.subplots(1, 2, figsize=(10, 3.5), dpi=110)
+        for row in rows:
+            angles = [c["angle_deg"] for c in row["cases"]]
+            axes[0].plot(angles, [c["successes"] / c["episodes"] for c in row["cases"]], marker=".", label=row["row"])
+            actions = np.array([a for c in row["cases"] for a in c["actions"]])
+            if len(actions):
+                axes[1].scatter(actions[:, 0], actions[:, 1], s=2, alpha=0.3, label=row["row"])
+        axes[0].set_xlabel("slot rotation (deg)")
+        axes[0].set_ylabel("share of episodes extracted")
+        axes[0].legend()
+        axes[1].set_xlabel("action x (of 1 cm)")
+        axes[1].set_ylabel("action y (of 1 cm)")
+        axes[1].set_aspect("equal")
+        axes[1].set_title("actions taken (Fig. 6)", fontsize=9)
+    else:
+        fig, axes = plt.subplots(len(rows), 2, figsize=(7, 3 * len(rows)), dpi=110, squeeze=False)
+        for r, row in enumerate(rows):
+            for a, angle in enumerate((50.0, 130.0)):
+                cases = [c for c in row["cases"] if c["angle_deg"] == angle]
+                xs, ys = sorted({c["dx_mm"] for c in cases}), sorted({c["dy_mm"] for c in cases})
+                grid = np.full((len(ys), len(xs)), np.nan)
+                for c in cases:
+                    grid[ys.index(c["dy_mm"]), xs.index(c["dx_mm"])] = c["successes"] / c["episodes"]
+                image = axes[r][a].imshow(grid, origin="lower", vmin=0, vmax=1, aspect="auto",
+                                          extent=[xs[0], xs[-1], ys[0], ys[-1]])
+                axes[r][a].set_title(f"{row['row']}, {angle:g} deg", fontsize=9)
+                axes[r][a].set_xlabel("fixture x offset (mm)")
+                axes[r][a].set_ylabel("fixture y offset (mm)")
+        fig.colorbar(image, ax=axes, label="share extracted")
+    fig.savefig(out / f"{mode}.png", bbox_inches="tight")
+    plt.close(fig)
+
+
+def combine(parts: list[dict]) -> tuple[str, list[dict]]:
+    """One mode's partial results (rows or sessions run apart) as one."""
+    mode = parts[0]["mode"]
+    rows: dict[str, dict] = {}
+    for part in parts:
+        assert part["mode"] == mode, "--combine merges results of one mode"
+        for row in part["rows"]:
+            key = "runs" if mode == "train" else "cases"
+            merged = rows.setdefault(row["row"], {"row": row["row"], key: []})
+            merged[key] += row[key]
+    return mode, list(rows.values())
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--mode", choices=("train", "rotation", "position"), default="train")
+    parser.add_argument("--rows", nargs="+", choices=tuple(SKILLS), default=list(LEARNED))
+    parser.add_argument("--sessions", nargs="+", type=int, default=[0, 1, 2])
+    parser.add_argument("--steps", type=int, default=PAPER_STEPS // SCALE)
+    parser.add_argument("--policies", nargs="+", type=Path, default=[],
+                        help="the --out of each learned row's training, in --rows order")
+    parser.add_argument("--session", type=int, default=0, help="the session whose policy the sweeps use")
+    parser.add_argument("--angle-step", type=float, default=5.0)
+    parser.add_argument("--position-step", type=float, default=10.0)
+    parser.add_argument("--episodes", type=int, default=10)
+    parser.add_argument("--combine", nargs="+", type=Path, metavar="JSON")
+    parser.add_argument("--out", type=Path, default=RESULTS)
+    args = parser.parse_args()
+    start = time.perf_counter()
+    if args.combine:
+        mode, rows = combine([json.loads(p.read_text()) for p in args.combine])
+    else:
+        mode, rows = args.mode, []
+        learned = iter(args.policies)
+        for name in args.rows:
+            if mode == "train":
+                if name in LEARNED:
+                    rows.append(train_row(name, args.sessions, args.steps, args.out))
+                continue
+            policy_dir = next(learned) / f"{name}_session{args.session}" if name in LEARNED else None
+            sweep = rotation_sweep if mode == "rotation" else position_sweep
+            step = args.angle_step if mode == "rotation" else args.position_step
+            rows.append(sweep(name, policy_dir, step, args.episodes))
+    args.out.mkdir(parents=True, exist_ok=True)
+    settings = {k: v for k, v in vars(args).items() if k not in ("combine", "out", "policies")}
+    result = {"mode": mode, "scale": SCALE, "arguments": settings | {"merged_runs": len(args.combine or [])},
+              "rows": rows, "wall_s": time.perf_counter() - start}
+    (args.out / f"{mode}.json").write_text(json.dumps(result) + "\n")
+    plot(mode, rows, args.out)
+    report(mode, rows)
+
+
+if __name__ == "__main__":
+    main()

@@ -137,7 +137,8 @@ def solved(case: dict) -> bool:
 
 def report(mode: str, rows: list[dict]) -> None:
     if mode == "train":
-        print("| row | session | steps | episodes | training time | extracted, last 100 episodes | mean length, last 100 |")
+        print("| row | session | steps | episodes | training time | extracted, last 100 episodes "
+              "| mean length, last 100 |")
         print("|---|---:|---:|---:|---:|---:|---:|")
         for row in rows:
             for run in row["runs"]:

@@ -97,7 +97,8 @@ def test_training_moves_the_noise_along_its_schedule(tmp_path):
     from amp_dsl.rl.train import train
 
     skill_file = tmp_path / "noisy.mpnet"
-    skill_file.write_text(skill(learn="algorithm td3\n            noise gaussian(0.1) scale 0.5 decay to 0.1 over 30 steps"))
+    schedule = "noise gaussian(0.1) scale 0.5 decay to 0.1 over 30 steps"
+    skill_file.write_text(skill(learn=f"algorithm td3\n            {schedule}"))
     result = train(skill_file, episodes=3, out=tmp_path)
     assert result.env_steps == 60   # 2 s at 10 Hz per episode
     noise = TD3.load(tmp_path / "s.p.training" / "checkpoint.zip", device="cpu").action_noise

@@ -1,10 +1,11 @@
 """Training adaptive primitives with stable-baselines3 (with `noise`, the only modules that import SB3).
 
-The budget is counted in episodes of the adaptive primitive (a caller may bound environment steps too). A checkpoint
-(SB3's own format, for resuming only) is written at least every 10% of the
-budget and on Ctrl-C or SIGTERM; the trained policy is written as a
-policy file (weights and a JSON header, see `policy_file`). Every file is
-written through `amp_dsl.files`, and a signal never interrupts a write.
+The budget is counted in episodes of the adaptive primitive (a caller may
+bound environment steps too). A checkpoint (SB3's own format, for resuming
+only) is written at least every 10% of the budget and on Ctrl-C or SIGTERM;
+the trained policy is written as a policy file (weights and a JSON header,
+see `policy_file`). Every file is written through `amp_dsl.files`, and a
+signal never interrupts a write.
 """
 
 from __future__ import annotations

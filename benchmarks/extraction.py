@@ -81,8 +81,8 @@ def train_row(name: str, sessions: list[int], steps: int, work: Path) -> dict:
 def episodes(name: str, model, policy_dir: Optional[Path], count: int) -> list[dict]:
     """`count` episodes of one placement: outcome, reward, length (decisions) and the actions taken."""
     if name not in LEARNED:   # no learning: the net runs to its end
-        return [{"success": e.outcome == "success", "reward": None, "length": None, "actions": []}
-                for e in run_episodes(model, count, EVAL_SEED, policy="zero").episodes]
+        return [{"success": e.outcome == "success", "reward": None, "length": None, "actions": [],
+                 "peak_force_n": e.peak_force_n} for e in run_episodes(model, count, EVAL_SEED, policy="zero").episodes]
     env = AdaptivePrimitiveEnv(model, "extract", training=False)
     policy = choose_policies(model, str(policy_dir / f"{model.name}.extract.safetensors"))["extract"]
     rng = np.random.default_rng(0)
@@ -99,7 +99,7 @@ def episodes(name: str, model, policy_dir: Optional[Path], count: int) -> list[d
                 total += reward
                 done = terminated or truncated
             rows.append({"success": bool(info.get("is_success")), "reward": total, "length": len(actions),
-                         "actions": actions})
+                         "actions": actions, "peak_force_n": env.episode.contacts.peak})
     finally:
         env.close()
     return rows
@@ -109,6 +109,7 @@ def summary(rows: list[dict]) -> dict:
     rewards = [r["reward"] for r in rows if r["reward"] is not None]
     lengths = [r["length"] for r in rows if r["length"] is not None]
     return {"successes": sum(r["success"] for r in rows), "episodes": len(rows),
+            "peak_force_n": max(r["peak_force_n"] for r in rows),
             "mean_reward": statistics.fmean(rewards) if rewards else None,
             "mean_length": statistics.fmean(lengths) if lengths else None}
 
@@ -147,14 +148,15 @@ def report(mode: str, rows: list[dict]) -> None:
                       f"{run['train_wall_s']:.0f} s | {sum(c[2] for c in last)} of {len(last)} | "
                       f"{statistics.fmean(c[1] for c in last):.1f} |")
         return
-    print("| row | cases | solved (more than half extracted) | episodes extracted | mean length |")
-    print("|---|---:|---:|---:|---:|")
+    print("| row | cases | solved (more than half extracted) | episodes extracted | mean length | peak contact force |")
+    print("|---|---:|---:|---:|---:|---:|")
     for row in rows:
         cases = row["cases"]
         lengths = [c["mean_length"] for c in cases if c["mean_length"] is not None]
         print(f"| {row['row']} | {len(cases)} | {sum(map(solved, cases)) / len(cases):.1%} | "
               f"{sum(c['successes'] for c in cases)} of {sum(c['episodes'] for c in cases)} | "
-              f"{statistics.fmean(lengths) if lengths else float('nan'):.1f} |")
+              f"{statistics.fmean(lengths) if lengths else float('nan'):.1f} | "
+              f"{max(c['peak_force_n'] for c in cases):.1f} N |")
 
 
 def plot(mode: str, rows: list[dict], out: Path) -> None:

@@ -92,7 +92,11 @@ def _cells(result: dict) -> str:
     duration = result["duration_s"]
     time_cell = f"{duration[0]:.2f} +- {duration[1]:.2f} s" if duration else "-"
     forces = " | ".join(f"{m:.2f} +- {s:.2f}" for m, s in result["force_n"].values())
-    failures = ", ".join(f"{reason} {n}" for reason, n in sorted(result["failures"].items(), key=lambda kv: -kv[1]))
+    kinds: dict[str, int] = {}
+    for reason, n in result["failures"].items():   # "limit: force 211.3 N > 30 N" counts as "limit: force"
+        kind = reason.split(" > ")[0].rstrip("0123456789. N") if reason.startswith("limit:") else reason
+        kinds[kind] = kinds.get(kind, 0) + n
+    failures = ", ".join(f"{reason} {n}" for reason, n in sorted(kinds.items(), key=lambda kv: -kv[1]))
     return f"{result['success']:.0%} | {time_cell} | {forces} | {failures or '-'}"
 
 

@@ -148,15 +148,23 @@ def report(mode: str, rows: list[dict]) -> None:
                       f"{run['train_wall_s']:.0f} s | {sum(c[2] for c in last)} of {len(last)} | "
                       f"{statistics.fmean(c[1] for c in last):.1f} |")
         return
-    print("| row | cases | solved (more than half extracted) | episodes extracted | mean length | peak contact force |")
-    print("|---|---:|---:|---:|---:|---:|")
+    print("| row | session | cases | solved (more than half extracted) | episodes extracted | mean length "
+          "| peak contact force |")
+    print("|---|---:|---:|---:|---:|---:|---:|")
+    shares: dict[str, list[float]] = {}
     for row in rows:
         cases = row["cases"]
         lengths = [c["mean_length"] for c in cases if c["mean_length"] is not None]
-        print(f"| {row['row']} | {len(cases)} | {sum(map(solved, cases)) / len(cases):.1%} | "
+        shares.setdefault(row["row"], []).append(sum(map(solved, cases)) / len(cases))
+        session = "-" if row.get("session") is None else row["session"]
+        print(f"| {row['row']} | {session} | {len(cases)} | {shares[row['row']][-1]:.1%} | "
               f"{sum(c['successes'] for c in cases)} of {sum(c['episodes'] for c in cases)} | "
               f"{statistics.fmean(lengths) if lengths else float('nan'):.1f} | "
               f"{max(c['peak_force_n'] for c in cases):.1f} N |")
+    for name, values in shares.items():
+        if len(values) > 1:
+            print(f"\n{name}: {statistics.fmean(values):.1%} +- {statistics.pstdev(values):.1%} of the cases solved "
+                  f"over {len(values)} sessions")
 
 
 def plot(mode: str, rows: list[dict], out: Path) -> None:
@@ -186,10 +194,11 @@ def plot(mode: str, rows: list[dict], out: Path) -> None:
         fig, axes = plt.subplots(1, 2, figsize=(10, 3.5), dpi=110)
         for row in rows:
             angles = [c["angle_deg"] for c in row["cases"]]
-            axes[0].plot(angles, [c["successes"] / c["episodes"] for c in row["cases"]], marker=".", label=row["row"])
+            label = row["row"] if row.get("session") is None else f"{row['row']} session {row['session']}"
+            axes[0].plot(angles, [c["successes"] / c["episodes"] for c in row["cases"]], marker=".", label=label)
             actions = np.array([a for c in row["cases"] for a in c["actions"]])
             if len(actions):
-                axes[1].scatter(actions[:, 0], actions[:, 1], s=2, alpha=0.3, label=row["row"])
+                axes[1].scatter(actions[:, 0], actions[:, 1], s=2, alpha=0.3, label=label)
         axes[0].set_xlabel("slot rotation (deg)")
         axes[0].set_ylabel("share of episodes extracted")
         axes[0].legend()
@@ -208,7 +217,8 @@ def plot(mode: str, rows: list[dict], out: Path) -> None:
                     grid[ys.index(c["dy_mm"]), xs.index(c["dx_mm"])] = c["successes"] / c["episodes"]
                 image = axes[r][a].imshow(grid, origin="lower", vmin=0, vmax=1, aspect="auto",
                                           extent=[xs[0], xs[-1], ys[0], ys[-1]])
-                axes[r][a].set_title(f"{row['row']}, {angle:g} deg", fontsize=9)
+                session = "" if row.get("session") is None else f" session {row['session']}"
+                axes[r][a].set_title(f"{row['row']}{session}, {angle:g} deg", fontsize=9)
                 axes[r][a].set_xlabel("fixture x offset (mm)")
                 axes[r][a].set_ylabel("fixture y offset (mm)")
         fig.colorbar(image, ax=axes, label="share extracted")
@@ -223,9 +233,11 @@ def combine(parts: list[dict]) -> tuple[str, list[dict]]:
     for part in parts:
         assert part["mode"] == mode, "--combine merges results of one mode"
         for row in part["rows"]:
-            key = "runs" if mode == "train" else "cases"
-            merged = rows.setdefault(row["row"], {"row": row["row"], key: []})
-            merged[key] += row[key]
+            if mode != "train":   # one sweep per row and session
+                rows[f"{row['row']} {row.get('session')}"] = row
+                continue
+            merged = rows.setdefault(row["row"], {"row": row["row"], "runs": []})
+            merged["runs"] += row["runs"]
     return mode, list(rows.values())
 
 
@@ -258,7 +270,8 @@ def main() -> None:
             policy_dir = next(learned) / f"{name}_session{args.session}" if name in LEARNED else None
             sweep = rotation_sweep if mode == "rotation" else position_sweep
             step = args.angle_step if mode == "rotation" else args.position_step
-            rows.append(sweep(name, policy_dir, step, args.episodes))
+            rows.append(sweep(name, policy_dir, step, args.episodes)
+                        | {"session": args.session if name in LEARNED else None})
     args.out.mkdir(parents=True, exist_ok=True)
     settings = {k: v for k, v in vars(args).items() if k not in ("combine", "out", "policies")}
     result = {"mode": mode, "scale": SCALE, "arguments": settings | {"merged_runs": len(args.combine or [])},

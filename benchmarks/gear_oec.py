@@ -32,6 +32,8 @@ from pathlib import Path
 
 import numpy as np
 
+from partial_runs import merge_rows
+
 from amp_dsl.pipeline import check_file
 from amp_dsl.rl.train import train
 from amp_dsl.runtime.session import run_episodes
@@ -75,19 +77,6 @@ def learned_row(name: str, seeds: list[int], episodes: int, final: int, envs: in
     return {"row": name, "runs": runs}
 
 
-def combine(parts: list[dict]) -> list[dict]:
-    """The rows of several partial runs (for example one process per seed) as one result."""
-    rows: dict[str, dict] = {}
-    for part in parts:
-        for row in part["rows"]:
-            if "runs" not in row:
-                rows[row["row"]] = row
-                continue
-            merged = rows.setdefault(row["row"], {"row": row["row"], "runs": []})
-            merged["runs"] = sorted(merged["runs"] + row["runs"], key=lambda r: r["seed"])
-    return list(rows.values())
-
-
 def _cells(result: dict) -> str:
     duration = result["duration_s"]
     time_cell = f"{duration[0]:.2f} +- {duration[1]:.2f} s" if duration else "-"
@@ -124,7 +113,7 @@ def main() -> None:
     args = parser.parse_args()
     start = time.perf_counter()
     if args.combine:
-        rows = combine([json.loads(p.read_text()) for p in args.combine])
+        rows = merge_rows([json.loads(p.read_text()) for p in args.combine])
     else:
         rows = [learned_row(name, args.seeds, args.episodes, args.final, args.envs, args.out) if name in LEARNED
                 else {"row": name} | evaluate(FIXED[name], args.final, "zero") for name in args.rows]

@@ -36,6 +36,8 @@ import statistics
 import time
 from pathlib import Path
 
+from partial_runs import merge_rows
+
 from amp_dsl.pipeline import check_file
 from amp_dsl.rl.train import train
 from amp_dsl.runtime.session import run_episodes
@@ -160,19 +162,13 @@ def plot(rows: list[dict], path: Path) -> None:
 
 def combine(parts: list[dict]) -> tuple[list[dict], list[dict]]:
     """Rows and throughput of several partial runs (for example one process per seed) as one result."""
-    rows: dict[str, dict] = {}
-    speed: dict[str, dict] = {}
-    for part in parts:
-        for row in part["rows"]:
-            if "runs" not in row:
-                rows[row["row"]] = row
-                continue
-            merged = rows.setdefault(row["row"], {"row": row["row"], "runs": []})
-            merged["runs"] = sorted(merged["runs"] + row["runs"], key=lambda r: r["seed"])
-            finals = [r["final"] for r in merged["runs"]]
-            merged["median"], merged["worst"] = statistics.median(finals), min(finals)
-        speed.update({r["row"]: r for r in part.get("throughput", [])})
-    return list(rows.values()), list(speed.values())
+    rows = merge_rows(parts)
+    for row in rows:
+        if "runs" in row:
+            finals = [r["final"] for r in row["runs"]]
+            row["median"], row["worst"] = statistics.median(finals), min(finals)
+    speed = {r["row"]: r for part in parts for r in part.get("throughput", [])}
+    return rows, list(speed.values())
 
 
 def report(rows: list[dict], speed: list[dict]) -> None:

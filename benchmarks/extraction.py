@@ -122,9 +122,10 @@ def rotation_sweep(name: str, policy_dir: Optional[Path], step: float, count: in
     return {"row": name, "cases": cases}
 
 
-def position_sweep(name: str, policy_dir: Optional[Path], step: float, count: int) -> dict:
+def position_sweep(name: str, policy_dir: Optional[Path], step: float, count: int,
+                   angles: tuple[float, ...] = (50.0, 130.0)) -> dict:
     cases = []
-    for angle in (50.0, 130.0):
+    for angle in angles:
         for dx in np.arange(-50.0, 50.0 + 1e-9, step):
             for dy in np.arange(-125.0, 125.0 + 1e-9, step):
                 rows = episodes(name, placed(name, angle, float(dx), float(dy)), policy_dir, count)
@@ -210,6 +211,8 @@ def plot(mode: str, rows: list[dict], out: Path) -> None:
         fig, axes = plt.subplots(len(rows), 2, figsize=(7, 3 * len(rows)), dpi=110, squeeze=False)
         for r, row in enumerate(rows):
             for a, angle in enumerate((50.0, 130.0)):
+                if not any(c["angle_deg"] == angle for c in row["cases"]):
+                    continue
                 cases = [c for c in row["cases"] if c["angle_deg"] == angle]
                 xs, ys = sorted({c["dx_mm"] for c in cases}), sorted({c["dy_mm"] for c in cases})
                 grid = np.full((len(ys), len(xs)), np.nan)
@@ -233,8 +236,12 @@ def combine(parts: list[dict]) -> tuple[str, list[dict]]:
     for part in parts:
         assert part["mode"] == mode, "--combine merges results of one mode"
         for row in part["rows"]:
-            if mode != "train":   # one sweep per row and session
-                rows[f"{row['row']} {row.get('session')}"] = row
+            if mode != "train":   # one sweep per row and session, its cases pooled (angles run apart)
+                key = f"{row['row']} {row.get('session')}"
+                if key in rows:
+                    rows[key] = rows[key] | {"cases": rows[key]["cases"] + row["cases"]}
+                else:
+                    rows[key] = row
                 continue
             merged = rows.setdefault(row["row"], {"row": row["row"], "runs": []})
             merged["runs"] += row["runs"]
@@ -252,6 +259,8 @@ def main() -> None:
     parser.add_argument("--session", type=int, default=0, help="the session whose policy the sweeps use")
     parser.add_argument("--angle-step", type=float, default=5.0)
     parser.add_argument("--position-step", type=float, default=10.0)
+    parser.add_argument("--angles", nargs="+", type=float, default=[50.0, 130.0],
+                        help="the position sweep's slot rotations (deg)")
     parser.add_argument("--episodes", type=int, default=10)
     parser.add_argument("--combine", nargs="+", type=Path, metavar="JSON")
     parser.add_argument("--out", type=Path, default=RESULTS)
@@ -268,10 +277,9 @@ def main() -> None:
                     rows.append(train_row(name, args.sessions, args.steps, args.out))
                 continue
             policy_dir = next(learned) / f"{name}_session{args.session}" if name in LEARNED else None
-            sweep = rotation_sweep if mode == "rotation" else position_sweep
-            step = args.angle_step if mode == "rotation" else args.position_step
-            rows.append(sweep(name, policy_dir, step, args.episodes)
-                        | {"session": args.session if name in LEARNED else None})
+            row = (rotation_sweep(name, policy_dir, args.angle_step, args.episodes) if mode == "rotation"
+                   else position_sweep(name, policy_dir, args.position_step, args.episodes, tuple(args.angles)))
+            rows.append(row | {"session": args.session if name in LEARNED else None})
     args.out.mkdir(parents=True, exist_ok=True)
     settings = {k: v for k, v in vars(args).items() if k not in ("combine", "out", "policies")}
     result = {"mode": mode, "scale": SCALE, "arguments": settings | {"merged_runs": len(args.combine or [])},

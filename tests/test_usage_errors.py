@@ -254,9 +254,11 @@ def test_console_script_reports_no_display_in_one_line(tmp_path):
 
 def _interrupt_twice(argv: list[str], ready: Path, delay: float) -> subprocess.CompletedProcess:
     """Run `amp-run argv` in a process group of its own, wait until `ready` exists, then send the group
-    two SIGINTs 2 ms apart, as a terminal does for a quick double Ctrl-C."""
+    two SIGINTs 2 ms apart, as a terminal does for a quick double Ctrl-C. The child starts with
+    SIGINT's default action whatever the suite inherited (a shell's background job ignores it)."""
     process = subprocess.Popen([sys.executable, "-m", "amp_dsl.cli", *argv], stdout=subprocess.PIPE,
-                               stderr=subprocess.PIPE, text=True, start_new_session=True)
+                               stderr=subprocess.PIPE, text=True, start_new_session=True,
+                               preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     deadline = time.monotonic() + 300
     while not ready.exists() and process.poll() is None and time.monotonic() < deadline:
         time.sleep(0.01)

@@ -38,6 +38,8 @@ from typing import Optional
 
 import numpy as np
 
+from partial_runs import merge_rows
+
 from amp_dsl.pipeline import check_text
 from amp_dsl.rl.env import AdaptivePrimitiveEnv
 from amp_dsl.runtime.policy import choose_policies
@@ -230,21 +232,15 @@ def plot(mode: str, rows: list[dict], out: Path) -> None:
 
 
 def combine(parts: list[dict]) -> tuple[str, list[dict]]:
-    """One mode's partial results (rows or sessions run apart) as one."""
+    """One mode's partial results (sessions, rows or angles run apart) as one."""
     mode = parts[0]["mode"]
-    rows: dict[str, dict] = {}
-    for part in parts:
-        assert part["mode"] == mode, "--combine merges results of one mode"
-        for row in part["rows"]:
-            if mode != "train":   # one sweep per row and session, its cases pooled (angles run apart)
-                key = f"{row['row']} {row.get('session')}"
-                if key in rows:
-                    rows[key] = rows[key] | {"cases": rows[key]["cases"] + row["cases"]}
-                else:
-                    rows[key] = row
-                continue
-            merged = rows.setdefault(row["row"], {"row": row["row"], "runs": []})
-            merged["runs"] += row["runs"]
+    assert all(part["mode"] == mode for part in parts), "--combine merges results of one mode"
+    if mode == "train":
+        return mode, merge_rows(parts, order="session")
+    rows: dict[str, dict] = {}   # one sweep per row and session, its cases pooled (angles run apart)
+    for row in (row for part in parts for row in part["rows"]):
+        key = f"{row['row']} {row.get('session')}"
+        rows[key] = rows[key] | {"cases": rows[key]["cases"] + row["cases"]} if key in rows else row
     return mode, list(rows.values())
 
 

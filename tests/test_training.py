@@ -208,3 +208,13 @@ def test_a_step_budget_ends_training_before_the_episode_budget(tmp_path):
     result = train(HAN, "insert", episodes=1000, steps=45, out=tmp_path, seed=2)
     assert 45 <= result.env_steps < 45 + 30 and not result.interrupted   # within the episode under way
     assert result.episodes < 1000
+
+
+def test_a_step_budget_checkpoints_at_every_tenth_of_its_steps(tmp_path, monkeypatch):
+    from amp_dsl import files
+
+    written = []
+    together = files.writing_together
+    monkeypatch.setattr(files, "writing_together", lambda: (written.append(1), together())[1])
+    train(HAN, "insert", episodes=10**6, steps=90, out=tmp_path, seed=2)   # 30-step episodes, 9 steps a tenth
+    assert len(written) >= 3 + 1   # every episode's end crosses a tenth, and the final save

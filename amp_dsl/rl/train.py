@@ -100,7 +100,7 @@ def train(skill_path: Path, primitive: Optional[str] = None, algorithm: Optional
     """Train one adaptive primitive; `progress(done, total, success_rate_of_last_20, mean_reward)`.
 
     `steps` bounds the run by environment steps as well as by episodes (a paper's protocol that
-    counts steps: pass a large `episodes`).
+    counts steps: pass a large `episodes`); it is checkpointed at every tenth of those steps too.
 
     Without `episodes` and `algorithm`, a resumed run continues to the budget and with the algorithm
     of the run it resumes. Raises TrainingError (or WriteError) before any training for what would
@@ -149,6 +149,8 @@ def train(skill_path: Path, primitive: Optional[str] = None, algorithm: Optional
         if curriculum is not None:
             vec.env_method("set_spread", curriculum.target, curriculum.spread)
         every = max(1, math.ceil(budget / 10))
+        every_steps = max(1, math.ceil(steps / 10)) if steps is not None else None
+        next_steps = [every_steps]   # a step budget checkpoints at every 10% of its steps too
 
         def save_checkpoint() -> None:
             """The three files together: none replaces its previous version before all are written."""
@@ -180,8 +182,10 @@ def train(skill_path: Path, primitive: Optional[str] = None, algorithm: Optional
                             state["spread"] = moved
                             self.training_env.env_method("set_spread", curriculum.target, moved)
                     state["curve"].append(row)
-                    if state["episodes"] % every == 0:
+                    if state["episodes"] % every == 0 or (every_steps and model.num_timesteps >= next_steps[0]):
                         save_checkpoint()
+                        if every_steps:
+                            next_steps[0] = (model.num_timesteps // every_steps + 1) * every_steps
                     if progress is not None:
                         recent = state["curve"][-20:]
                         progress(state["episodes"], budget, sum(r["success"] for r in recent) / len(recent),

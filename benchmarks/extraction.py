@@ -24,6 +24,8 @@ episodes extract the object.
     python benchmarks/extraction.py --mode train --rows ddpg --sessions 0 1 2 --out /tmp/ddpg
     python benchmarks/extraction.py --mode rotation --rows ddpg td3 guided --policies /tmp/ddpg /tmp/td3
     python benchmarks/extraction.py --combine /tmp/*/rotation.json --out benchmarks/results/extraction
+
+`--backend ray` runs every session's training, or every row's sweep, as a Ray task of one CPU.
 """
 
 from __future__ import annotations
@@ -38,6 +40,7 @@ from typing import Optional
 
 import numpy as np
 
+from backends import add_arguments, run_jobs
 from partial_runs import merge_rows
 
 from amp_dsl.pipeline import check_text
@@ -135,6 +138,14 @@ def position_sweep(name: str, policy_dir: Optional[Path], step: float, count: in
     return {"row": name, "cases": cases}
 
 
+def sweep_row(mode: str, name: str, policy_dir: Optional[Path], args, session: Optional[int]) -> dict:
+    """One row's rotation or position sweep, with the session it used and its own wall time."""
+    start = time.perf_counter()
+    row = (rotation_sweep(name, policy_dir, args.angle_step, args.episodes) if mode == "rotation"
+           else position_sweep(name, policy_dir, args.position_step, args.episodes, tuple(args.angles)))
+    return row | {"session": session, "wall_s": time.perf_counter() - start}
+
+
 def solved(case: dict) -> bool:
     return case["successes"] > case["episodes"] / 2
 
@@ -152,18 +163,19 @@ def report(mode: str, rows: list[dict]) -> None:
                       f"{statistics.fmean(c[1] for c in last):.1f} |")
         return
     print("| row | session | cases | solved (more than half extracted) | episodes extracted | mean length "
-          "| peak contact force |")
-    print("|---|---:|---:|---:|---:|---:|---:|")
+          "| peak contact force | sweep time |")
+    print("|---|---:|---:|---:|---:|---:|---:|---:|")
     shares: dict[str, list[float]] = {}
     for row in rows:
         cases = row["cases"]
         lengths = [c["mean_length"] for c in cases if c["mean_length"] is not None]
         shares.setdefault(row["row"], []).append(sum(map(solved, cases)) / len(cases))
         session = "-" if row.get("session") is None else row["session"]
+        length = f"{statistics.fmean(lengths):.1f}" if lengths else "-"
+        wall = f"{row['wall_s']:.0f} s" if row.get("wall_s") else "-"
         print(f"| {row['row']} | {session} | {len(cases)} | {shares[row['row']][-1]:.1%} | "
               f"{sum(c['successes'] for c in cases)} of {sum(c['episodes'] for c in cases)} | "
-              f"{statistics.fmean(lengths) if lengths else float('nan'):.1f} | "
-              f"{max(c['peak_force_n'] for c in cases):.1f} N |")
+              f"{length} | {max(c['peak_force_n'] for c in cases):.1f} N | {wall} |")
     for name, values in shares.items():
         if len(values) > 1:
             print(f"\n{name}: {statistics.fmean(values):.1%} +- {statistics.pstdev(values):.1%} of the cases solved "
@@ -240,7 +252,8 @@ def combine(parts: list[dict]) -> tuple[str, list[dict]]:
     rows: dict[str, dict] = {}   # one sweep per row and session, its cases pooled (angles run apart)
     for row in (row for part in parts for row in part["rows"]):
         key = f"{row['row']} {row.get('session')}"
-        rows[key] = rows[key] | {"cases": rows[key]["cases"] + row["cases"]} if key in rows else row
+        rows[key] = rows[key] | {"cases": rows[key]["cases"] + row["cases"],
+                                 "wall_s": rows[key].get("wall_s", 0.0) + row.get("wall_s", 0.0)} if key in rows else row
     return mode, list(rows.values())
 
 
@@ -260,22 +273,23 @@ def main() -> None:
     parser.add_argument("--episodes", type=int, default=10)
     parser.add_argument("--combine", nargs="+", type=Path, metavar="JSON")
     parser.add_argument("--out", type=Path, default=RESULTS)
+    add_arguments(parser)
     args = parser.parse_args()
     start = time.perf_counter()
     if args.combine:
         mode, rows = combine([json.loads(p.read_text()) for p in args.combine])
     else:
-        mode, rows = args.mode, []
-        learned = iter(args.policies)
-        for name in args.rows:
-            if mode == "train":
-                if name in LEARNED:
-                    rows.append(train_row(name, args.sessions, args.steps, args.out))
-                continue
-            policy_dir = next(learned) / f"{name}_session{args.session}" if name in LEARNED else None
-            row = (rotation_sweep(name, policy_dir, args.angle_step, args.episodes) if mode == "rotation"
-                   else position_sweep(name, policy_dir, args.position_step, args.episodes, tuple(args.angles)))
-            rows.append(row | {"session": args.session if name in LEARNED else None})
+        mode = args.mode
+        if mode == "train":
+            jobs = [(name, [session], args.steps, args.out) for name in args.rows if name in LEARNED
+                    for session in args.sessions]
+            rows = merge_rows([{"rows": [row]} for row in run_jobs(train_row, jobs, args.backend, args.address)],
+                              order="session")
+        else:
+            policies = dict(zip([name for name in args.rows if name in LEARNED], args.policies))
+            jobs = [(mode, name, policies[name] / f"{name}_session{args.session}" if name in LEARNED else None,
+                     args, args.session if name in LEARNED else None) for name in args.rows]
+            rows = run_jobs(sweep_row, jobs, args.backend, args.address)
     args.out.mkdir(parents=True, exist_ok=True)
     settings = {k: v for k, v in vars(args).items() if k not in ("combine", "out", "policies")}
     result = {"mode": mode, "scale": SCALE, "arguments": settings | {"merged_runs": len(args.combine or [])},

@@ -427,6 +427,102 @@ def train_command(
     return EXIT_INTERRUPTED if result.interrupted else EXIT_OK
 
 
+def _seed_range(text: str) -> tuple[int, ...]:
+    """`A-B` (inclusive), `S`, or `S1,S2,...`."""
+    try:
+        if "-" in text.strip("-"):
+            first, last = (int(v) for v in text.split("-", 1))
+            seeds = tuple(range(first, last + 1))
+        else:
+            seeds = tuple(int(v) for v in text.split(","))
+    except ValueError:
+        seeds = ()
+    if not seeds or len(set(seeds)) != len(seeds) or not all(0 <= s < SEEDS for s in seeds):
+        raise Fail(f"--seeds {text}: write A-B (e.g. 0-2), one seed or a list (0,3,7) of distinct seeds "
+                   f"from 0 to {SEEDS - 1}")
+    return seeds
+
+
+def _grid(items: Optional[List[str]]) -> dict[str, tuple[str, ...]]:
+    grid: dict[str, tuple[str, ...]] = {}
+    for item in items or []:
+        name, sep, values = item.partition("=")
+        texts = tuple(v.strip() for v in values.split(","))
+        if not sep or not name.strip() or not all(texts):
+            raise Fail(f"--grid {item}: write NAME=V1,V2,..., e.g. --grid learning_rate=1e-4,3e-4")
+        if name.strip() in grid:
+            raise Fail(f"--grid {name.strip()}: given twice; list all its values in one --grid")
+        grid[name.strip()] = texts
+    return grid
+
+
+@app.command()
+def sweep(
+    file: Path = typer.Argument(..., help="A skill file with an adaptive primitive."),
+    seeds: Optional[str] = typer.Option(None, "--seeds", help="Seeds: A-B, one, or a list (default 0-2)."),
+    grid: Optional[List[str]] = typer.Option(None, "--grid", metavar="NAME=V1,V2",
+                                             help="A hyperparameter or param and its values (repeatable)."),
+    primitive: Optional[str] = typer.Option(None, "--primitive", help="The adaptive primitive to train."),
+    episodes: Optional[int] = typer.Option(None, "--episodes", min=1, help="Training episodes per trial."),
+    eval_episodes: Optional[int] = typer.Option(None, "--eval-episodes", min=1,
+                                                help="Fresh evaluation episodes per trial (default 100)."),
+    address: Optional[str] = typer.Option(None, "--address", help="local (default) or HOST:PORT of a Ray cluster."),
+    cpus_per_trial: Optional[int] = typer.Option(None, "--cpus-per-trial", min=1,
+                                                 help="CPUs per trial, one training environment each (default 1)."),
+    out: Optional[Path] = typer.Option(None, "-o", "--out", help="The sweep's folder (default sweeps/SKILL.PRIMITIVE)."),
+    resume: bool = typer.Option(False, "--resume", help="Continue the sweep in the folder."),
+    json_out: bool = typer.Option(False, "--json", help="Print one JSON document on stdout."),
+    set_: Optional[List[str]] = SetOption,
+) -> int:
+    """Train and evaluate an adaptive primitive for every seed x grid combination, as trials on Ray."""
+    import json
+
+    from amp_dsl import reporting
+    from amp_dsl.rl import on_ray, sweep as sweeps
+
+    if not on_ray.available():
+        raise Fail(on_ray.INSTALL)
+    seed_list = _seed_range(seeds or "0-2")
+    sets = _sets(set_)
+    model = _runnable(file, sets)
+    interrupted = False
+    try:
+        wanted = sweeps.plan(model, primitive, seed_list, _grid(grid), sets, episodes, eval_episodes or 100,
+                             cpus_per_trial or 1)
+        folder = out or Path(file).parent / "sweeps" / f"{model.name}.{wanted.primitive}"
+        given = {name for name, value in (("seeds", seeds), ("grid", grid), ("params", grid), ("sets", set_),
+                                          ("episodes", episodes), ("eval_episodes", eval_episodes),
+                                          ("cpus_per_trial", cpus_per_trial)) if value}
+        with on_ray.connected(address):
+            plan = sweeps.prepare(folder, wanted, resume, given)
+            trials = plan.trials()
+            earlier = {t.name for t in trials if sweeps.finished(folder / sweeps.TRIALS / t.name) is not None}
+            board = reporting.SweepBoard(trials, sweeps.describe, earlier, json_out)
+            try:
+                on_ray.run(plan, folder, board.event)
+            except KeyboardInterrupt:
+                interrupted = True
+            finally:
+                board.stop()
+    except sweeps.SweepError as error:
+        raise Fail(str(error))
+    records = sweeps.records(folder, plan)
+    from amp_dsl.files import WriteError
+
+    try:
+        document = sweeps.write_results(folder, plan, records)
+    except WriteError as error:
+        raise Fail(f"-o {error}")
+    interrupted = interrupted or len(records) < len(trials)
+    if json_out:
+        typer.echo(json.dumps(document))
+    else:
+        reporting.sweep_tables(document, sweeps.describe, folder)
+        reporting.console.print(f"{len(records)} of {len(trials)} trials in {folder}"
+                                + (" (interrupted: continue with --resume)" if interrupted else ""), soft_wrap=True)
+    return EXIT_INTERRUPTED if interrupted else EXIT_OK
+
+
 demo_app = typer.Typer(no_args_is_help=True, rich_markup_mode=None,
                        help="Record a demonstration by running a scripted skill once, or show one as its VMP sees it.")
 app.add_typer(demo_app, name="demo")

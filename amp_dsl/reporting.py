@@ -91,3 +91,89 @@ def eval_table(stats: dict) -> None:
     forces = [f"{stats['force_mean_n'][a]:.2f} / {stats['force_peak_n'][a]:.1f}" for a in "xyz"]
     table.add_row(f"{stats['success_rate']:.0%}", duration, *forces)
     console.print(table)
+
+
+class SweepBoard:
+    """The live table of a sweep: one line per trial (its grid values, seed, state, progress, result)."""
+
+    def __init__(self, trials, describe, earlier: set[str], quiet: bool = False):
+        from rich.live import Live
+
+        self.describe = describe
+        self.rows = {t.name: {"trial": t, "state": "finished" if t.name in earlier else "pending", "episodes": "",
+                              "success": "", "note": "(earlier run)" if t.name in earlier else ""} for t in trials}
+        self.live = Live(self._table(), console=console, refresh_per_second=2, transient=True,
+                         auto_refresh=False) if not quiet and console.is_terminal else None
+        if self.live is not None:
+            self.live.start()
+
+    def event(self, trial, kind: str, data: dict) -> None:
+        """A trial's event from the sweep's runner (`amp_dsl.rl.on_ray.run`)."""
+        if kind == "started":
+            self.update(trial, state="running")
+        elif kind == "progress":
+            rate = data.get("recent_success")
+            self.update(trial, episodes=f"{data.get('episodes', 0)}/{data.get('budget', '?')}",
+                        success="" if rate is None else f"{rate:.0%} (last 20)")
+        elif kind == "finished":
+            self.update(trial, state="finished", success=f"{data['success_rate']:.0%} (eval)", note="")
+        else:
+            self.update(trial, state="failed", note=data["error"])
+
+    def update(self, trial, **values) -> None:
+        self.rows[trial.name].update(values)
+        if self.live is not None:
+            self.live.update(self._table(), refresh=True)
+
+    def _table(self) -> Table:
+        table = Table(title="sweep", title_justify="left")
+        for column, justify in (("grid", "left"), ("seed", "right"), ("state", "left"), ("episodes", "right"),
+                                ("success", "right"), ("", "left")):
+            table.add_column(column, justify=justify)
+        style = {"finished": "green", "failed": "red", "running": "yellow"}
+        for row in self.rows.values():
+            state = row["state"]
+            table.add_row(self.describe(row["trial"].config), str(row["trial"].seed),
+                          f"[{style[state]}]{state}[/]" if state in style else state, row["episodes"],
+                          row["success"], row["note"])
+        return table
+
+    def stop(self) -> None:
+        if self.live is not None:
+            self.live.stop()
+
+
+def sweep_tables(document: dict, describe, folder) -> None:
+    """The finished sweep: one line per trial (its policy relative to the sweep's `folder`), then one
+    per combination, ranked."""
+    import os
+
+    trials = Table(title="trials", title_justify="left")
+    for column, justify in (("grid", "left"), ("seed", "right"), ("success", "right"), ("duration", "right"),
+                            ("training", "right"), ("env steps/s", "right"), ("policy or error", "left")):
+        trials.add_column(column, justify=justify)
+    for t in document["trials"]:
+        failed = t.get("success_rate") is None
+        trials.add_row(describe(t["config"]), str(t["seed"]),
+                       "[red]failed[/]" if failed else f"{t['success_rate']:.0%}",
+                       _seconds(t.get("mean_duration_s")), _seconds(t.get("train_wall_s"), 0),
+                       "-" if not t.get("env_steps_per_s") else f"{t['env_steps_per_s']:.1f}",
+                       t["error"] if failed else os.path.relpath(t["policy"], folder))
+    console.print(trials)
+    groups = Table(title="combinations (best first)", title_justify="left")
+    for column, justify in (("rank", "right"), ("grid", "left"), ("seeds", "right"), ("median", "right"),
+                            ("worst", "right"), ("best", "right"), ("duration", "right"), ("training", "right"),
+                            ("env steps/s", "right")):
+        groups.add_column(column, justify=justify)
+    for g in document["groups"]:
+        percent = (lambda v: "-" if v is None else f"{v:.0%}")
+        seeds = f"{len(g['seeds'])}" + (f" ({len(g['failed'])} failed)" if g["failed"] else "")
+        groups.add_row("-" if g["rank"] is None else str(g["rank"]), describe(g["config"]), seeds,
+                       percent(g["median"]), percent(g["worst"]), percent(g["best"]),
+                       _seconds(g["mean_duration_s"]), _seconds(g["train_wall_s"], 0),
+                       "-" if not g["env_steps_per_s"] else f"{g['env_steps_per_s']:.1f}")
+    console.print(groups)
+
+
+def _seconds(value, digits: int = 2) -> str:
+    return "-" if value is None else f"{value:.{digits}f} s"

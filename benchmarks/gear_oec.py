@@ -20,6 +20,8 @@ the table into `--out`; partial runs (a row, a seed) can run in parallel process
 
     python benchmarks/gear_oec.py --rows ours --seeds 0 --out /tmp/ours0
     python benchmarks/gear_oec.py --combine /tmp/*/gear_oec.json
+
+or, with `--backend ray`, as Ray tasks (one per row and seed, each reserving `--envs` CPUs).
 """
 
 from __future__ import annotations
@@ -32,6 +34,7 @@ from pathlib import Path
 
 import numpy as np
 
+from backends import add_arguments, run_jobs
 from partial_runs import merge_rows
 
 from amp_dsl.pipeline import check_file
@@ -77,6 +80,10 @@ def learned_row(name: str, seeds: list[int], episodes: int, final: int, envs: in
     return {"row": name, "runs": runs}
 
 
+def fixed_row(name: str, final: int) -> dict:
+    return {"row": name} | evaluate(FIXED[name], final, "zero")
+
+
 def _cells(result: dict) -> str:
     duration = result["duration_s"]
     time_cell = f"{duration[0]:.2f} +- {duration[1]:.2f} s" if duration else "-"
@@ -110,13 +117,18 @@ def main() -> None:
     parser.add_argument("--combine", nargs="+", type=Path, metavar="JSON",
                         help="merge the gear_oec.json of partial runs into --out instead of running")
     parser.add_argument("--out", type=Path, default=RESULTS / "gear_oec")
+    add_arguments(parser)
     args = parser.parse_args()
     start = time.perf_counter()
     if args.combine:
         rows = merge_rows([json.loads(p.read_text()) for p in args.combine])
     else:
-        rows = [learned_row(name, args.seeds, args.episodes, args.final, args.envs, args.out) if name in LEARNED
-                else {"row": name} | evaluate(FIXED[name], args.final, "zero") for name in args.rows]
+        learned = [(name, [seed], args.episodes, args.final, args.envs, args.out)
+                   for name in args.rows if name in LEARNED for seed in args.seeds]
+        fixed = [(name, args.final) for name in args.rows if name not in LEARNED]
+        parts = run_jobs(learned_row, learned, args.backend, args.address, args.envs) + \
+            run_jobs(fixed_row, fixed, args.backend, args.address)
+        rows = sorted(merge_rows([{"rows": [row]} for row in parts]), key=lambda row: args.rows.index(row["row"]))
     args.out.mkdir(parents=True, exist_ok=True)
     settings = {k: v for k, v in vars(args).items() if k not in ("combine", "out")}  # no paths of this machine
     result = {"arguments": settings | {"merged_runs": len(args.combine or [])}, "rows": rows,

@@ -26,6 +26,10 @@ run in parallel processes and be merged:
     python benchmarks/han_modular.py --seeds 0 1 2 --episodes 500
     python benchmarks/han_modular.py --rows plus --seeds 1 --out /tmp/plus1
     python benchmarks/han_modular.py --combine /tmp/*/han_modular.json
+
+or, with `--backend ray`, as Ray tasks (one per row and seed, each reserving `--envs` CPUs):
+
+    python benchmarks/han_modular.py --rows plus paper --envs 1 --backend ray
 """
 
 from __future__ import annotations
@@ -36,6 +40,7 @@ import statistics
 import time
 from pathlib import Path
 
+from backends import add_arguments, run_jobs
 from partial_runs import merge_rows
 
 from amp_dsl.pipeline import check_file
@@ -202,18 +207,19 @@ def main() -> None:
     parser.add_argument("--combine", nargs="+", type=Path, metavar="JSON",
                         help="merge the han_modular.json of partial runs into --out instead of running")
     parser.add_argument("--out", type=Path, default=RESULTS / "han_modular")
+    add_arguments(parser)
     args = parser.parse_args()
     start = time.perf_counter()
     if args.combine:
         rows, speed = combine([json.loads(p.read_text()) for p in args.combine])
     else:
-        rows = []
-        for name in args.rows:
-            if name in LEARNED:
-                rows.append(learned_row(name, args.seeds, args.episodes, args.every, args.probe, args.final,
-                                        args.envs, args.out))
-            else:
-                rows.append(fixed_row(name, args.final))
+        learned = [(name, [seed], args.episodes, args.every, args.probe, args.final, args.envs, args.out)
+                   for name in args.rows if name in LEARNED for seed in args.seeds]
+        fixed = [(name, args.final) for name in args.rows if name not in LEARNED]
+        parts = run_jobs(learned_row, learned, args.backend, args.address, args.envs) + \
+            run_jobs(fixed_row, fixed, args.backend, args.address)
+        rows, _ = combine([{"rows": [row]} for row in parts])
+        rows.sort(key=lambda row: args.rows.index(row["row"]))
         speed = [] if args.no_throughput else [throughput(name) for name in args.rows if name in LEARNED]
     args.out.mkdir(parents=True, exist_ok=True)
     settings = {k: v for k, v in vars(args).items() if k not in ("combine", "out")}  # no paths of this machine

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import contextlib
 import csv
+import dataclasses
 import importlib
 import json
 import math
@@ -28,7 +29,8 @@ import numpy as np
 
 from amp_dsl import files
 from amp_dsl.lang import model as m
-from amp_dsl.lang.algorithms import ALGORITHMS, OFF_POLICY, ON_POLICY
+from amp_dsl.lang.algorithms import ALGORITHMS, OFF_POLICY, ON_POLICY, PROJECT_KEYS
+from amp_dsl.lang.hyperparameters import HYPERPARAMETERS, Value as Hyper
 from amp_dsl.rl.curriculum import Curriculum
 from amp_dsl.rl.env import AdaptivePrimitiveEnv, load_skill
 from amp_dsl.runtime import policy_file
@@ -96,11 +98,12 @@ def train(skill_path: Path, primitive: Optional[str] = None, algorithm: Optional
           episodes: Optional[int] = None, envs: int = 1, seed: int = 0, out: Optional[Path] = None,
           resume: bool = False, overrides: Optional[dict[str, str]] = None,
           progress: Optional[Callable[[int, int, float, float], None]] = None,
-          steps: Optional[int] = None) -> TrainResult:
+          steps: Optional[int] = None, hyper: Optional[dict[str, Hyper]] = None) -> TrainResult:
     """Train one adaptive primitive; `progress(done, total, success_rate_of_last_20, mean_reward)`.
 
     `steps` bounds the run by environment steps as well as by episodes (a paper's protocol that
     counts steps: pass a large `episodes`); it is checkpointed at every tenth of those steps too.
+    `hyper` replaces or adds learn-block hyperparameters (a sweep's grid), checked as the checker does.
 
     Without `episodes` and `algorithm`, a resumed run continues to the budget and with the algorithm
     of the run it resumes. Raises TrainingError (or WriteError) before any training for what would
@@ -128,6 +131,10 @@ def train(skill_path: Path, primitive: Optional[str] = None, algorithm: Optional
     state |= {"algorithm": algorithm, "budget": budget}
     if not resume and algorithm != learn.algorithm:
         _check_hyperparameters(learn, algorithm)
+    if hyper:
+        learn = _with_hyperparameters(learn, algorithm, hyper)
+        prim = prim.model_copy(update={"learn": learn})
+        instance = dataclasses.replace(instance, primitive=prim)
     previous = target.with_name(f"{target.stem}.prev{target.suffix}") if not resume and target.exists() else None
     work.mkdir(parents=True, exist_ok=True)
 
@@ -345,6 +352,21 @@ def _check_hyperparameters(learn: m.Learn, algorithm: str) -> None:
         raise TrainingError(f"--algo {algorithm}: the learn block's `noise` is action noise for off-policy "
                             f"algorithms, and {algorithm} explores with its own policy's spread; remove "
                             f"`noise` or train with --algo {learn.algorithm}")
+
+
+def _with_hyperparameters(learn: m.Learn, algorithm: str, hyper: dict[str, Hyper]) -> m.Learn:
+    """The learn block with `hyper` in place of its own entries, each refused as the checker's E041 would."""
+    for name, value in hyper.items():
+        if name in PROJECT_KEYS:
+            raise TrainingError(f"{name}: part of a policy's fingerprint, so a policy trained with another "
+                                f"`{name}` would not fit the skill; write one skill file per `{name}`")
+        if name not in ALGORITHMS[algorithm].arguments:
+            raise TrainingError(f"{name}: {algorithm} takes no such hyperparameter (it takes "
+                                f"{', '.join(sorted(ALGORITHMS[algorithm].arguments))})")
+        if not (accepted := HYPERPARAMETERS[algorithm][name]).accepts(value):
+            shown = f"{value:g}" if isinstance(value, float) else value
+            raise TrainingError(f"{name} = {shown}: {ALGORITHMS[algorithm].class_name} takes {accepted.describe()}")
+    return learn.model_copy(update={"hyper": learn.hyper | hyper})
 
 
 def _resumed_state(work: Path, algorithm: Optional[str]) -> dict:

@@ -121,7 +121,7 @@ def choose_policies(skill: m.Skill, choice: str) -> dict[str, Policy]:
                     f"adaptive primitive `{instance.name}` has no trained policy ({path}); train it with "
                     f"`amp-run train {skill.file} --primitive {instance.name}`, or run with --policy zero "
                     "or --policy random")
-            out[instance.name] = _trained(path, instance)
+            out[instance.name] = trained_policy(path, instance)
     return out
 
 
@@ -137,7 +137,7 @@ def algorithm_notes(skill: m.Skill, policies: dict[str, Policy]) -> list[str]:
     return notes
 
 
-def _trained(path: Path, instance: AdaptiveInstance) -> Policy:
+def trained_policy(path: Path, instance: AdaptiveInstance) -> Policy:
     from amp_dsl.runtime.inference import TrainedPolicy
     from amp_dsl.runtime.policy_file import PolicyFileError
 

@@ -1,0 +1,32 @@
+"""A benchmark's independent jobs (a row's seed, a sweep of one row) here one after another, or as Ray tasks.
+
+`--backend ray` runs each job as a Ray task that reserves `cpus` CPUs (a
+training's environments), on a local Ray or the cluster at `--address`,
+the way `amp-run sweep` does (`amp_dsl.rl.on_ray.connected`); the results
+come back in the jobs' order, so that the tables are the sequential ones.
+"""
+
+from __future__ import annotations
+
+from typing import Callable, Optional, Sequence
+
+
+def add_arguments(parser) -> None:
+    parser.add_argument("--backend", choices=("sequential", "ray"), default="sequential",
+                        help="run the jobs here one after another (default) or as Ray tasks, in parallel")
+    parser.add_argument("--address", default=None,
+                        help="with --backend ray: HOST:PORT of a running Ray cluster (default: a local Ray)")
+
+
+def run_jobs(function: Callable, jobs: Sequence[tuple], backend: str, address: Optional[str] = None,
+             cpus: int = 1) -> list:
+    """`function(*job)` for every job, in the jobs' order."""
+    if backend == "sequential":
+        return [function(*job) for job in jobs]
+    import ray
+
+    from amp_dsl.rl.on_ray import connected
+
+    with connected(address):
+        task = ray.remote(num_cpus=cpus, max_retries=0)(function)
+        return ray.get([task.remote(*job) for job in jobs])

@@ -1,0 +1,93 @@
+"""`amp-run sweep`: the plan, one trial, the merged results, and sweeps on a Ray started here on loopback."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+from conftest import ROOT
+
+from amp_dsl.cli import run
+from amp_dsl.pipeline import check_file
+from amp_dsl.rl import sweep as sweeps
+
+HAN = ROOT / "skills" / "han_modular.mpnet"
+
+
+def han_plan(**changes) -> sweeps.Plan:
+    values = dict(primitive=None, seeds=(0, 1), grid={"learning_rate": ("1e-4", "3e-4")}, sets={}, episodes=3,
+                  eval_episodes=2, cpus_per_trial=1) | changes
+    return sweeps.plan(check_file(HAN).model, **values)
+
+
+def test_the_plan_has_one_trial_per_seed_and_combination():
+    plan = han_plan(grid={"learning_rate": ("1e-4", "3e-4"), "approach_speed": ("5mm/s", "8mm/s")})
+    trials = plan.trials()
+    assert len(trials) == 8 and len({t.name for t in trials}) == 8
+    assert trials[0].config == {"learning_rate": 1e-4, "approach_speed": "5mm/s"} and trials[0].seed == 0
+    assert trials[0].name == "learning_rate=0.0001_approach_speed=5mm/s_seed0"
+    assert plan.params == ("approach_speed",) and sweeps.Plan.from_json(json.loads(json.dumps(plan.as_json()))) == plan
+
+
+@pytest.mark.parametrize("name, says", [("learning_rat", "neither a param of han_modular_insert"),
+                                        ("net", "part of a policy's fingerprint")])
+def test_a_grid_name_that_is_no_param_or_hyperparameter_is_refused(name, says):
+    with pytest.raises(sweeps.SweepError, match=says):
+        han_plan(grid={name: ("1", "2")})
+
+
+def test_a_folder_with_a_sweep_is_not_overwritten_and_resume_must_match(tmp_path):
+    plan = han_plan()
+    sweeps.prepare(tmp_path / "s", plan, resume=False, given=set())
+    with pytest.raises(sweeps.SweepError, match="holds a sweep already; continue it with --resume"):
+        sweeps.prepare(tmp_path / "s", plan, resume=False, given=set())
+    assert sweeps.prepare(tmp_path / "s", han_plan(seeds=(0, 1, 2)), resume=True, given=set()) == plan
+    with pytest.raises(sweeps.SweepError, match="started with other seeds"):
+        sweeps.prepare(tmp_path / "s", han_plan(seeds=(0, 1, 2)), resume=True, given={"seeds"})
+    with pytest.raises(sweeps.SweepError, match="no sweep in"):
+        sweeps.prepare(tmp_path / "t", plan, resume=True, given=set())
+
+
+def test_combinations_are_ranked_by_median_then_worst():
+    plan = han_plan(seeds=(0, 1, 2))
+    rates = {1e-4: [0.9, 0.5, 0.8], 3e-4: [0.8, 0.8, 0.7]}
+    records = [{"seed": s, "config": {"learning_rate": lr}, "success_rate": r, "train_wall_s": 10.0 + s,
+                "env_steps_per_s": 100.0, "mean_duration_s": 2.0} for lr, rs in rates.items() for s, r in enumerate(rs)]
+    records[1] = {"seed": 1, "config": {"learning_rate": 1e-4}, "success_rate": None, "error": "boom"}
+    first, second = sweeps.groups(plan, records)
+    assert first["config"] == {"learning_rate": 1e-4} and first["median"] == pytest.approx(0.85)
+    assert first["seeds"] == [0, 2] and first["failed"] == [1] and first["worst"] == 0.8 and first["best"] == 0.9
+    assert second["median"] == 0.8 and second["worst"] == 0.7 and second["rank"] == 2
+
+
+def test_one_trial_trains_evaluates_and_records_itself(tmp_path):
+    plan = han_plan(seeds=(3,))
+    trial = plan.trials()[1]
+    record = sweeps.run_trial(plan, trial, tmp_path / trial.name)
+    assert record["seed"] == 3 and record["config"] == {"learning_rate": 3e-4} and record["episodes"] == 3
+    assert 0.0 <= record["success_rate"] <= 1.0 and record["env_steps"] >= 3 and len(record["curve"]) == 3
+    assert sweeps.finished(tmp_path / trial.name) == record
+    assert run(["run", str(HAN), "--policy", record["policy"]]) == 0
+    document = sweeps.write_results(tmp_path, plan, [record])
+    rows = (tmp_path / "sweep.csv").read_text().splitlines()
+    assert rows[0].startswith("seed,learning_rate,status,success_rate") and rows[1].startswith("3,0.0003,finished,")
+    ran, empty = document["groups"]  # ranked: the combination without a finished trial last, unranked
+    assert ran["config"] == trial.config and ran["median"] == record["success_rate"] and ran["rank"] == 1
+    assert empty["median"] is None and empty["rank"] is None and (tmp_path / "learning_curves.png").stat().st_size
+
+
+def test_a_trial_with_a_value_the_algorithm_rejects_records_why(tmp_path):
+    plan = han_plan(grid={"learning_rate": ("-1",)}, seeds=(0,))
+    trial = plan.trials()[0]
+    with pytest.raises(Exception, match="learning_rate = -1: PPO takes a number > 0"):
+        sweeps.run_trial(plan, trial, tmp_path / sweeps.TRIALS / trial.name)
+    assert sweeps.records(tmp_path, plan) == [{"seed": 0, "config": {"learning_rate": -1.0}, "success_rate": None,
+                                               "error": "learning_rate = -1: PPO takes a number > 0"}]
+
+
+def test_without_ray_the_sweep_says_how_to_install_it(monkeypatch, capsys):
+    from amp_dsl.rl import on_ray
+
+    monkeypatch.setattr(on_ray, "available", lambda: False)
+    assert run(["sweep", str(HAN)]) == 2
+    assert capsys.readouterr().err.strip() == f"amp-run: error: {on_ray.INSTALL}"

@@ -1,0 +1,104 @@
+"""`amp-run sweep` on a Ray head started by the test on loopback (2 CPUs): trials, failures, resume."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+from conftest import ROOT
+
+from amp_dsl.cli import run
+
+pytest.importorskip("ray.tune", reason="the sweep's Ray tests need the [ray] extra")
+
+HAN = ROOT / "skills" / "han_modular.mpnet"
+AMP_RUN = [sys.executable, "-m", "amp_dsl.cli"]
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+@pytest.fixture(scope="module")
+def ray_address(tmp_path_factory):
+    """A Ray head on 127.0.0.1 with 2 CPUs, its processes ended with the test module."""
+    port = _free_port()
+    ray_cli = Path(sys.executable).with_name("ray")
+    head = subprocess.Popen([str(ray_cli), "start", "--head", "--block", f"--port={port}", "--node-ip-address=127.0.0.1",
+                             "--num-cpus=2", "--include-dashboard=false", "--disable-usage-stats"],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
+    address = f"127.0.0.1:{port}"
+    deadline = time.monotonic() + 120
+    while time.monotonic() < deadline:
+        probe = subprocess.run([str(ray_cli), "status", f"--address={address}"], capture_output=True)
+        if probe.returncode == 0:
+            break
+        time.sleep(1)
+    else:
+        head.kill()
+        pytest.fail("the Ray head did not come up")
+    yield address
+    os.killpg(head.pid, signal.SIGTERM)
+    try:
+        head.wait(60)
+    except subprocess.TimeoutExpired:
+        os.killpg(head.pid, signal.SIGKILL)
+
+
+def sweep(address: str, *args: str, **kwargs) -> subprocess.CompletedProcess:
+    return subprocess.run([*AMP_RUN, "sweep", str(HAN), "--address", address, *args], capture_output=True, text=True,
+                          timeout=600, **kwargs)
+
+
+def test_a_two_by_two_sweep_gives_four_policies_that_run_accepts(ray_address, tmp_path):
+    done = sweep(ray_address, "--seeds", "0-1", "--grid", "learning_rate=1e-4,3e-4", "--episodes", "3",
+                 "--eval-episodes", "2", "-o", str(tmp_path / "s"), "--json")
+    assert done.returncode == 0, done.stderr
+    document = json.loads(done.stdout)
+    assert sorted((t["seed"], t["config"]["learning_rate"]) for t in document["trials"]) == \
+        [(0, 1e-4), (0, 3e-4), (1, 1e-4), (1, 3e-4)]
+    for trial in document["trials"]:
+        assert 0.0 <= trial["success_rate"] <= 1.0 and trial["wall_s"] > 0
+        assert run(["run", str(HAN), "--policy", trial["policy"]]) == 0
+    assert [len(g["seeds"]) for g in document["groups"]] == [2, 2] and {g["rank"] for g in document["groups"]} == {1, 2}
+    assert len((tmp_path / "s" / "sweep.csv").read_text().splitlines()) == 5
+
+
+def test_a_failed_trial_is_reported_and_the_others_finish(ray_address, tmp_path):
+    done = sweep(ray_address, "--seeds", "0", "--grid", "learning_rate=-1,1e-4", "--episodes", "3",
+                 "--eval-episodes", "2", "-o", str(tmp_path / "s"), "--json")
+    assert done.returncode == 0, done.stderr
+    failed, good = json.loads(done.stdout)["trials"]
+    assert failed["success_rate"] is None and failed["error"] == "learning_rate = -1: PPO takes a number > 0"
+    assert good["config"] == {"learning_rate": 1e-4} and good["success_rate"] is not None
+
+
+def test_an_interrupted_sweep_resumes_without_redoing_finished_trials(ray_address, tmp_path):
+    folder = tmp_path / "s"
+    args = ["--seeds", "0-2", "--episodes", "30", "--eval-episodes", "2", "--cpus-per-trial", "2", "-o", str(folder)]
+    process = subprocess.Popen([*AMP_RUN, "sweep", str(HAN), "--address", ray_address, *args],
+                               stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                               env=os.environ | {"FORCE_COLOR": "1"},  # the live table, as on a terminal
+                               preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
+    deadline = time.monotonic() + 300
+    while not list(folder.glob("trials/*/trial.json")) and time.monotonic() < deadline:
+        time.sleep(0.5)
+    first = list(folder.glob("trials/*/trial.json"))
+    assert first, "no trial finished"
+    stamp = first[0].stat().st_mtime_ns
+    process.send_signal(signal.SIGTERM)
+    _, err = process.communicate(timeout=120)
+    assert process.returncode == 130 and "interrupted: continue with --resume" in err
+    assert len(list(folder.glob("trials/*/trial.json"))) < 3
+    done = sweep(ray_address, "-o", str(folder), "--resume", "--json")
+    assert done.returncode == 0, done.stderr
+    assert [t["seed"] for t in json.loads(done.stdout)["trials"]] == [0, 1, 2]
+    assert first[0].stat().st_mtime_ns == stamp  # the finished trial was not run again

@@ -48,14 +48,12 @@ def _trainable(config: dict) -> None:
 
 def _settings() -> None:
     """Ray and Tune as a sweep wants them: their own console output off (the sweep shows its own
-    table), no per-trial loggers, workers at the driver's priority."""
+    table), no per-trial loggers."""
     os.environ.setdefault("RAY_AIR_NEW_OUTPUT", "0")
     os.environ.setdefault("TUNE_DISABLE_AUTO_CALLBACK_LOGGERS", "1")
     os.environ.setdefault("RAY_ACCEL_ENV_VAR_OVERRIDE_ON_ZERO", "0")
     os.environ.setdefault("TUNE_MAX_PENDING_TRIALS_PG", "1")
     os.environ.setdefault("RAY_DEDUP_LOGS", "0")
-    # a local Ray starts its workers at nice 15, below its own dashboard, agents and log monitor
-    os.environ.setdefault("RAY_worker_niceness", "0")
     for name in ("ray", "ray.tune", "ray.train", "ray.air"):
         logging.getLogger(name).setLevel(logging.CRITICAL)
 

@@ -168,6 +168,7 @@ def run_trial(plan: Plan, trial: Trial, folder: Path,
     """Train and evaluate one trial exactly as `train` and `eval` would; its record, also written to
     `folder/trial.json`. A trial with a training checkpoint in `folder` continues from it. An error is
     written to `folder/error.json` (one line, then the traceback) and raised again."""
+    from amp_dsl.rl.env import load_skill
     from amp_dsl.rl.train import train
     from amp_dsl.runtime.policy import choose_primitive, choose_policies, trained_policy
     from amp_dsl.runtime.session import run_episodes
@@ -182,8 +183,6 @@ def run_trial(plan: Plan, trial: Trial, folder: Path,
                        seed=trial.seed, out=folder, resume=resume, overrides=sets, progress=progress, hyper=hyper)
         if result.interrupted:
             raise KeyboardInterrupt
-        from amp_dsl.rl.env import load_skill
-
         model = load_skill(Path(plan.skill), sets)
         instance = choose_primitive(model, plan.primitive)
         policies = choose_policies(model, "zero") | {instance.name: trained_policy(Path(result.policy), instance)}

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import signal
@@ -20,6 +21,9 @@ pytest.importorskip("ray.tune", reason="the sweep's Ray tests need the [ray] ext
 
 HAN = ROOT / "skills" / "han_modular.mpnet"
 AMP_RUN = [sys.executable, "-m", "amp_dsl.cli"]
+#: the test's head and its clients without Ray's token authentication (on by default for `ray start` in
+#: recent Ray, 2.61): a loopback cluster that lives as long as the test module
+RAY_ENV = os.environ | {"RAY_AUTH_MODE": "disabled"}
 
 def _free_port() -> int:
     with socket.socket() as s:
@@ -32,19 +36,21 @@ def ray_address(tmp_path_factory):
     """A Ray head on 127.0.0.1 with 2 CPUs, its processes ended with the test module."""
     port = _free_port()
     ray_cli = Path(sys.executable).with_name("ray")
+    log = tmp_path_factory.mktemp("ray") / "head.log"
     head = subprocess.Popen([str(ray_cli), "start", "--head", "--block", f"--port={port}", "--node-ip-address=127.0.0.1",
                              "--num-cpus=2", "--include-dashboard=false", "--disable-usage-stats"],
-                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
+                            stdout=log.open("w"), stderr=subprocess.STDOUT, start_new_session=True, env=RAY_ENV)
     address = f"127.0.0.1:{port}"
     deadline = time.monotonic() + 120
-    while time.monotonic() < deadline:
-        probe = subprocess.run([str(ray_cli), "status", f"--address={address}"], capture_output=True)
+    while time.monotonic() < deadline and head.poll() is None:
+        probe = subprocess.run([str(ray_cli), "status", f"--address={address}"], capture_output=True, env=RAY_ENV)
         if probe.returncode == 0:
             break
         time.sleep(1)
     else:
-        head.kill()
-        pytest.fail("the Ray head did not come up")
+        with contextlib.suppress(ProcessLookupError):
+            os.killpg(head.pid, signal.SIGKILL)
+        pytest.fail("the Ray head did not come up: " + " | ".join(log.read_text().splitlines()[-3:]))
     yield address
     os.killpg(head.pid, signal.SIGTERM)
     try:
@@ -55,7 +61,7 @@ def ray_address(tmp_path_factory):
 
 def sweep(address: str, *args: str, **kwargs) -> subprocess.CompletedProcess:
     return subprocess.run([*AMP_RUN, "sweep", str(HAN), "--address", address, *args], capture_output=True, text=True,
-                          timeout=600, **kwargs)
+                          timeout=600, env=RAY_ENV, **kwargs)
 
 
 def test_a_two_by_two_sweep_gives_four_policies_that_run_accepts(ray_address, tmp_path):
@@ -86,7 +92,7 @@ def test_an_interrupted_sweep_resumes_without_redoing_finished_trials(ray_addres
     args = ["--seeds", "0-2", "--episodes", "30", "--eval-episodes", "2", "--cpus-per-trial", "2", "-o", str(folder)]
     process = subprocess.Popen([*AMP_RUN, "sweep", str(HAN), "--address", ray_address, *args],
                                stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                               env=os.environ | {"FORCE_COLOR": "1"},  # the live table, as on a terminal
+                               env=RAY_ENV | {"FORCE_COLOR": "1"},  # the live table, as on a terminal
                                preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     deadline = time.monotonic() + 300
     while not list(folder.glob("trials/*/trial.json")) and time.monotonic() < deadline:

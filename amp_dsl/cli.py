@@ -518,7 +518,7 @@ def sweep(
         typer.echo(json.dumps(document))
     else:
         reporting.sweep_tables(document, sweeps.describe, folder)
-        reporting.console.print(f"{len(records)} of {len(trials)} trials in {folder}"
+        reporting.console.print(f"{len(records)} of {len(trials)} trials in {reporting.escape(str(folder))}"
                                 + (" (interrupted: continue with --resume)" if interrupted else ""), soft_wrap=True)
     return EXIT_INTERRUPTED if interrupted else EXIT_OK
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from rich.console import Console
+from rich.markup import escape
 from rich.table import Table
 
 console = Console(stderr=True, highlight=False)
@@ -133,9 +134,9 @@ class SweepBoard:
         style = {"finished": "green", "failed": "red", "running": "yellow"}
         for row in self.rows.values():
             state = row["state"]
-            table.add_row(self.describe(row["trial"].config), str(row["trial"].seed),
+            table.add_row(escape(self.describe(row["trial"].config)), str(row["trial"].seed),
                           f"[{style[state]}]{state}[/]" if state in style else state, row["episodes"],
-                          row["success"], row["note"])
+                          row["success"], escape(row["note"]))
         return table
 
     def stop(self) -> None:
@@ -154,11 +155,11 @@ def sweep_tables(document: dict, describe, folder) -> None:
         trials.add_column(column, justify=justify)
     for t in document["trials"]:
         failed = t.get("success_rate") is None
-        trials.add_row(describe(t["config"]), str(t["seed"]),
+        trials.add_row(escape(describe(t["config"])), str(t["seed"]),
                        "[red]failed[/]" if failed else f"{t['success_rate']:.0%}",
                        _seconds(t.get("mean_duration_s")), _seconds(t.get("train_wall_s"), 0),
                        "-" if not t.get("env_steps_per_s") else f"{t['env_steps_per_s']:.1f}",
-                       t["error"] if failed else os.path.relpath(t["policy"], folder))
+                       escape(t["error"] if failed else os.path.relpath(t["policy"], folder)))
     console.print(trials)
     groups = Table(title="combinations (best first)", title_justify="left")
     for column, justify in (("rank", "right"), ("grid", "left"), ("seeds", "right"), ("median", "right"),
@@ -166,13 +167,16 @@ def sweep_tables(document: dict, describe, folder) -> None:
                             ("env steps/s", "right")):
         groups.add_column(column, justify=justify)
     for g in document["groups"]:
-        percent = (lambda v: "-" if v is None else f"{v:.0%}")
         seeds = f"{len(g['seeds'])}" + (f" ({len(g['failed'])} failed)" if g["failed"] else "")
-        groups.add_row("-" if g["rank"] is None else str(g["rank"]), describe(g["config"]), seeds,
-                       percent(g["median"]), percent(g["worst"]), percent(g["best"]),
+        groups.add_row("-" if g["rank"] is None else str(g["rank"]), escape(describe(g["config"])), seeds,
+                       _percent(g["median"]), _percent(g["worst"]), _percent(g["best"]),
                        _seconds(g["mean_duration_s"]), _seconds(g["train_wall_s"], 0),
                        "-" if not g["env_steps_per_s"] else f"{g['env_steps_per_s']:.1f}")
     console.print(groups)
+
+
+def _percent(value) -> str:
+    return "-" if value is None else f"{value:.0%}"
 
 
 def _seconds(value, digits: int = 2) -> str:

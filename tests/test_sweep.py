@@ -91,3 +91,16 @@ def test_without_ray_the_sweep_says_how_to_install_it(monkeypatch, capsys):
     monkeypatch.setattr(on_ray, "available", lambda: False)
     assert run(["sweep", str(HAN)]) == 2
     assert capsys.readouterr().err.strip() == f"amp-run: error: {on_ray.INSTALL}"
+
+
+def test_the_tables_show_an_error_as_written(tmp_path, capsys, monkeypatch):
+    from amp_dsl import reporting
+
+    monkeypatch.setattr(reporting.console, "width", 200)  # one line per row
+    plan = han_plan(seeds=(0,), grid={"gamma": ("2",)})
+    error = "cannot write [/tmp/full disk]: gamma = 2, a number in [0, 1] [bold]"  # not markup
+    document = sweeps.write_results(tmp_path, plan, [{"seed": 0, "config": {"gamma": 2.0}, "success_rate": None,
+                                                      "error": error}])
+    reporting.sweep_tables(document, sweeps.describe, tmp_path)
+    err = capsys.readouterr().err
+    assert error in err and "1 failed" in err  # brackets are not taken for markup

@@ -81,8 +81,9 @@ def test_a_trial_with_a_value_the_algorithm_rejects_records_why(tmp_path):
     trial = plan.trials()[0]
     with pytest.raises(Exception, match="learning_rate = -1: PPO takes a number > 0"):
         sweeps.run_trial(plan, trial, tmp_path / sweeps.TRIALS / trial.name)
-    assert sweeps.records(tmp_path, plan) == [{"seed": 0, "config": {"learning_rate": -1.0}, "success_rate": None,
-                                               "error": "learning_rate = -1: PPO takes a number > 0"}]
+    (failed,) = sweeps.records(tmp_path, plan)
+    assert failed["error"] == "learning_rate = -1: PPO takes a number > 0" and failed["config"] == {"learning_rate": -1}
+    assert failed["success_rate"] is None and failed["policy"] is None and failed["wall_s"] > 0
 
 
 def test_without_ray_the_sweep_says_how_to_install_it(monkeypatch, capsys):

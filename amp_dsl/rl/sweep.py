@@ -156,8 +156,9 @@ def records(folder: Path, plan: Plan) -> list[dict]:
     out = []
     for trial in plan.trials():
         record = finished(folder / TRIALS / trial.name)
-        if record is None and (error := failure(folder / TRIALS / trial.name)) is not None:
-            record = {"seed": trial.seed, "config": trial.config, "success_rate": None, "error": error}
+        if record is None and (failed := _failure_record(folder / TRIALS / trial.name)) is not None:
+            record = {"seed": trial.seed, "config": trial.config, "success_rate": None, "wall_s": failed.get("wall_s"),
+                      "policy": None, "error": failed["error"]}
         if record is not None:
             out.append(record)
     return out
@@ -188,7 +189,8 @@ def run_trial(plan: Plan, trial: Trial, folder: Path,
         policies = choose_policies(model, "zero") | {instance.name: trained_policy(Path(result.policy), instance)}
         summary = run_episodes(model, plan.eval_episodes, EVAL_SEED, policy=policies)
     except Exception as error:
-        record_failure(folder, (str(error).strip() or type(error).__name__).splitlines()[0], traceback.format_exc())
+        record_failure(folder, (str(error).strip() or type(error).__name__).splitlines()[0], traceback.format_exc(),
+                       time.perf_counter() - start)
         raise
     record = {"seed": trial.seed, "config": trial.config, "success_rate": summary.success_rate,
               "wall_s": time.perf_counter() - start, "policy": str(Path(result.policy).resolve()),
@@ -202,10 +204,10 @@ def run_trial(plan: Plan, trial: Trial, folder: Path,
     return record
 
 
-def record_failure(folder: Path, message: str, details: str) -> None:
-    """A failed trial's `error.json`: its one-line message, then the traceback."""
+def record_failure(folder: Path, message: str, details: str, wall_s: Optional[float] = None) -> None:
+    """A failed trial's `error.json`: its one-line message, the traceback, how long it ran."""
     folder.mkdir(parents=True, exist_ok=True)
-    files.write_text(folder / ERROR, json.dumps({"error": message, "traceback": details}))
+    files.write_text(folder / ERROR, json.dumps({"error": message, "traceback": details, "wall_s": wall_s}))
 
 
 def finished(folder: Path) -> Optional[dict]:
@@ -218,10 +220,15 @@ def finished(folder: Path) -> Optional[dict]:
 
 def failure(folder: Path) -> Optional[str]:
     """The one-line error of a failed trial, or None."""
+    return (_failure_record(folder) or {}).get("error")
+
+
+def _failure_record(folder: Path) -> Optional[dict]:
     try:
-        return json.loads((folder / ERROR).read_text(encoding="utf-8"))["error"]
-    except (OSError, ValueError, KeyError, TypeError):
+        data = json.loads((folder / ERROR).read_text(encoding="utf-8"))
+    except (OSError, ValueError):
         return None
+    return data if isinstance(data, dict) and isinstance(data.get("error"), str) else None
 
 
 def groups(plan: Plan, records: list[dict]) -> list[dict]:

@@ -49,11 +49,15 @@ class Plan:
     eval_episodes: int
     cpus_per_trial: int
 
-    def trials(self) -> list[Trial]:
+    def combinations(self) -> list[dict[str, GridValue]]:
+        """The grid's product, in the grid's order."""
         combinations: list[dict[str, GridValue]] = [{}]
         for name, values in self.grid.items():
             combinations = [c | {name: v} for c in combinations for v in values]
-        return [Trial(seed, config) for config in combinations for seed in self.seeds]
+        return combinations
+
+    def trials(self) -> list[Trial]:
+        return [Trial(seed, config) for config in self.combinations() for seed in self.seeds]
 
     def as_json(self) -> dict:
         return asdict(self) | {"grid": {k: list(v) for k, v in self.grid.items()}}
@@ -235,7 +239,7 @@ def groups(plan: Plan, records: list[dict]) -> list[dict]:
     """Per grid combination: success over its seeds (median, worst, best), duration, training cost;
     ranked best first (median, then worst)."""
     out = []
-    for config in _combinations(plan):
+    for config in plan.combinations():
         runs = [r for r in records if r["config"] == config and r.get("success_rate") is not None]
         failed = [r for r in records if r["config"] == config and r.get("success_rate") is None]
         rates = [r["success_rate"] for r in runs]
@@ -251,14 +255,6 @@ def groups(plan: Plan, records: list[dict]) -> list[dict]:
     for rank, group in enumerate(ranked, 1):
         group["rank"] = rank if group["median"] is not None else None
     return ranked
-
-
-def _combinations(plan: Plan) -> list[dict]:
-    seen: list[dict] = []
-    for trial in plan.trials():
-        if trial.config not in seen:
-            seen.append(trial.config)
-    return seen
 
 
 def describe(config: dict) -> str:
@@ -297,7 +293,7 @@ def _plot(path: Path, plan: Plan, records: list[dict], window: int = 20) -> None
     import numpy as np
 
     fig, ax = plt.subplots(figsize=(8, 4.2), dpi=110)
-    for config in _combinations(plan):
+    for config in plan.combinations():
         curves = [np.array(r["curve"], dtype=float) for r in records if r["config"] == config and r.get("curve")]
         if not curves:
             continue

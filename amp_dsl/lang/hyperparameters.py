@@ -12,7 +12,7 @@ import math
 from dataclasses import dataclass
 from typing import Optional, Union
 
-from amp_dsl.lang.algorithms import ALGORITHMS
+from amp_dsl.lang.algorithms import ALGORITHMS, PROJECT_KEYS
 
 Value = Union[bool, float, str, tuple]
 
@@ -139,3 +139,11 @@ HYPERPARAMETERS: dict[str, dict[str, Accepts]] = {
     name: {arg: _SPECIFIC.get(name, {}).get(arg, COMMON.get(arg)) for arg in sorted(spec.arguments)}
     for name, spec in ALGORITHMS.items()
 }
+
+
+def fingerprint_refusal(name: str) -> Optional[str]:
+    """Why `name` may not be replaced from outside the skill (a sweep's grid), or None."""
+    if name in PROJECT_KEYS:
+        return (f"part of a policy's fingerprint, so a policy trained with another `{name}` would not fit the "
+                f"skill; write one skill file per `{name}`")
+    return None

@@ -96,7 +96,8 @@ def grid_value(text: str) -> GridValue:
 def plan(skill: m.Skill, primitive: Optional[str], seeds: tuple[int, ...], grid: dict[str, tuple[str, ...]],
          sets: dict[str, str], episodes: Optional[int], eval_episodes: int, cpus_per_trial: int) -> Plan:
     """The sweep's plan, refused (SweepError) for a grid name that is neither a param nor a hyperparameter."""
-    from amp_dsl.lang.algorithms import ALGORITHMS, PROJECT_KEYS
+    from amp_dsl.lang.algorithms import ALGORITHMS
+    from amp_dsl.lang.hyperparameters import fingerprint_refusal
     from amp_dsl.runtime.policy import choose_primitive
 
     try:
@@ -110,9 +111,8 @@ def plan(skill: m.Skill, primitive: Optional[str], seeds: tuple[int, ...], grid:
         if name in skill.params:
             params.append(name)
             values[name] = texts
-        elif name in PROJECT_KEYS:
-            raise SweepError(f"--grid {name}: part of a policy's fingerprint (a policy trained with another "
-                             f"`{name}` would not fit the skill); write one skill file per `{name}`")
+        elif (refusal := fingerprint_refusal(name)) is not None:
+            raise SweepError(f"--grid {name}: {refusal}")
         elif name in arguments:
             values[name] = tuple(grid_value(t) for t in texts)
         else:

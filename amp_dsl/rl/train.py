@@ -29,8 +29,8 @@ import numpy as np
 
 from amp_dsl import files
 from amp_dsl.lang import model as m
-from amp_dsl.lang.algorithms import ALGORITHMS, OFF_POLICY, ON_POLICY, PROJECT_KEYS
-from amp_dsl.lang.hyperparameters import HYPERPARAMETERS, Value as Hyper
+from amp_dsl.lang.algorithms import ALGORITHMS, OFF_POLICY, ON_POLICY
+from amp_dsl.lang.hyperparameters import HYPERPARAMETERS, Value as Hyper, fingerprint_refusal
 from amp_dsl.rl.curriculum import Curriculum
 from amp_dsl.rl.env import AdaptivePrimitiveEnv, load_skill
 from amp_dsl.runtime import policy_file
@@ -357,9 +357,8 @@ def _check_hyperparameters(learn: m.Learn, algorithm: str) -> None:
 def _with_hyperparameters(learn: m.Learn, algorithm: str, hyper: dict[str, Hyper]) -> m.Learn:
     """The learn block with `hyper` in place of its own entries, each refused as the checker's E041 would."""
     for name, value in hyper.items():
-        if name in PROJECT_KEYS:
-            raise TrainingError(f"{name}: part of a policy's fingerprint, so a policy trained with another "
-                                f"`{name}` would not fit the skill; write one skill file per `{name}`")
+        if (refusal := fingerprint_refusal(name)) is not None:
+            raise TrainingError(f"{name}: {refusal}")
         if name not in ALGORITHMS[algorithm].arguments:
             raise TrainingError(f"{name}: {algorithm} takes no such hyperparameter (it takes "
                                 f"{', '.join(sorted(ALGORITHMS[algorithm].arguments))})")

@@ -7,7 +7,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: demo test check-speed runtime-speed clean
+.PHONY: demo test docs check-speed runtime-speed clean
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -27,6 +27,9 @@ demo: $(STAMP)
 test: $(STAMP)
 	$(BIN)/python -m pytest -q -n 2 tests
 
+docs: $(STAMP)
+	$(BIN)/mkdocs build --strict
+
 check-speed: $(STAMP)
 	$(BIN)/python benchmarks/check_speed.py
 
@@ -34,4 +37,4 @@ runtime-speed: $(STAMP)
 	$(BIN)/python benchmarks/runtime_speed.py
 
 clean:
-	rm -rf $(VENV) out build *.egg-info
+	rm -rf $(VENV) out build site *.egg-info

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import os
 import signal
 import sys
@@ -411,7 +412,8 @@ def train_command(
         bar.update(done, total, f"success(20) {success:.0%}  reward {reward:.1f}")
 
     try:
-        result = train(file, primitive, algo, episodes, envs, seed, out, resume, _sets(set_), progress)
+        result = train(file, primitive, algo, episodes, envs, seed, out, resume, _sets(set_), progress,
+                       note=lambda text: typer.echo(f"amp-run: note: {text}", err=True))
     except (TrainingError, WriteError) as error:
         raise Fail(str(error))
     finally:
@@ -521,6 +523,16 @@ def sweep(
         reporting.console.print(f"{len(records)} of {len(trials)} trials in {reporting.escape(str(folder))}"
                                 + (" (interrupted: continue with --resume)" if interrupted else ""), soft_wrap=True)
     return EXIT_INTERRUPTED if interrupted else EXIT_OK
+
+
+@app.command()
+def lsp() -> int:
+    """The language server for editors, over stdin and stdout: diagnostics while typing, hover,
+    completion, go to definition, outline, formatting (editors/vscode/ has a client)."""
+    from amp_dsl.lsp.server import main as serve
+
+    serve()
+    return EXIT_OK
 
 
 demo_app = typer.Typer(no_args_is_help=True, rich_markup_mode=None,
@@ -691,8 +703,9 @@ def main() -> None:
     checked skill (which costs as much as a third of checking it). The signal handler stays,
     disarmed, so that a late Ctrl-C cannot interrupt the exit."""
     code = _run(None, restore=False)
-    sys.stdout.flush()
-    sys.stderr.flush()
+    for stream in (sys.stdout, sys.stderr):
+        with contextlib.suppress(ValueError, OSError):  # closed (the language server's stdout) or gone
+            stream.flush()
     os._exit(code)
 
 

@@ -1,4 +1,4 @@
-"""The via-point movement primitive of LANGUAGE.md section 8, each piece against its equation."""
+"""The via-point movement primitive of docs/reference.md section 8, each piece against its equation."""
 
 from __future__ import annotations
 

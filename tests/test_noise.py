@@ -1,4 +1,4 @@
-"""Exploration noise with a schedule: `noise ... scale K decay to F over N steps` (LANGUAGE.md section 6)."""
+"""Exploration noise with a schedule: `noise ... scale K decay to F over N steps` (docs/reference.md section 6)."""
 
 from __future__ import annotations
 

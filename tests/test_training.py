@@ -166,7 +166,7 @@ def test_a_failed_checkpoint_write_keeps_the_previous_checkpoint(tmp_path, monke
 
     monkeypatch.setattr(BaseAlgorithm, "save", full_disk_at_the_third)
     assert run(["train", str(HAN), "--episodes", "4", "--out", str(tmp_path)]) == 2
-    err = capsys.readouterr().err.strip().splitlines()
+    err = [line for line in capsys.readouterr().err.strip().splitlines() if not line.startswith("amp-run: note:")]
     assert len(err) == 1 and err[0].endswith("checkpoint.zip: cannot write: No space left on device")
     work = tmp_path / "han_modular_insert.insert.training"
     assert sorted(p.name for p in work.iterdir()) == ["checkpoint.zip", "normalize.npz", "state.json"]
@@ -218,3 +218,10 @@ def test_a_step_budget_checkpoints_at_every_tenth_of_its_steps(tmp_path, monkeyp
     monkeypatch.setattr(files, "writing_together", lambda: (written.append(1), together())[1])
     train(HAN, "insert", episodes=10**6, steps=90, out=tmp_path, seed=2)   # 30-step episodes, 9 steps a tenth
     assert len(written) >= 3 + 1   # every episode's end crosses a tenth, and the final save
+
+
+def test_a_budget_too_small_for_one_update_is_said_before_training(tmp_path, capsys):
+    """PPO updates after a rollout of n_steps; 4 episodes of the Han net cannot fill one."""
+    assert run(["train", str(HAN), "--episodes", "4", "--out", str(tmp_path)]) == 0
+    notes = [line for line in capsys.readouterr().err.splitlines() if line.startswith("amp-run: note:")]
+    assert len(notes) == 1 and "will not learn" in notes[0] and "n_steps" in notes[0]

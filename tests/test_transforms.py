@@ -55,7 +55,7 @@ def test_the_rotation_vector_near_zero_and_half_a_turn_matches_scipy(abc):
 
 @pytest.mark.parametrize("reference", [np.eye(3), FLIP_X], ids=["tcp-based", "tool-aligned"])
 def test_the_tcp_in_a_frame_is_its_definition(reference):
-    """x y z along the frame's axes; a b c the fixed-axis angles of R_frame^T R_tcp C^T (LANGUAGE.md section 3)."""
+    """x y z along the frame's axes; a b c the fixed-axis angles of R_frame^T R_tcp C^T (docs/reference.md section 3)."""
     for k in range(20):
         frame = Pose(RNG.uniform(-1, 1, 3), Rotation.from_rotvec(RNG.uniform(-2, 2, 3)).as_matrix())
         tcp = Pose(RNG.uniform(-1, 1, 3), Rotation.from_rotvec(RNG.uniform(-2, 2, 3)).as_matrix())

@@ -72,7 +72,7 @@ def test_the_gear_is_one_body_of_all_its_boxes():
             world.close()
 
 
-# ---- dimensions as WORLDS.md gives them ----------------------------------------------------------
+# ---- dimensions as docs/worlds.md gives them ----------------------------------------------------------
 
 @pytest.mark.parametrize("clearance_mm", [0.1, 2.0])
 def test_the_gear_bore_leaves_the_clearance_and_the_keyway_the_key_play(clearance_mm):

@@ -1,4 +1,4 @@
-"""The checked net as a networkx graph (CLI.md "Graph JSON"): one node per state, one edge per transition."""
+"""The checked net as a networkx graph (`graph --format json` is its node-link form): one node per state, one edge per transition."""
 
 from __future__ import annotations
 

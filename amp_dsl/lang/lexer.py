@@ -27,8 +27,9 @@ _SCAN = re.compile(
 )
 
 
-def scan_comments(text: str) -> Iterator[tuple[int, int, str]]:
-    """(line, column, text) of every comment, found with the lexer's own scanner."""
+def scan(text: str) -> Iterator[tuple[str, str, int, int]]:
+    """(kind, text, line, column) of every lexeme but whitespace, found with the lexer's own scanner;
+    kinds are the scanner's groups (`comment`, `string`, `number`, `word`, `punct`, ...)."""
     line, line_start, pos = 1, 0, 0
     while pos < len(text):
         match = _SCAN.match(text, pos)
@@ -36,13 +37,18 @@ def scan_comments(text: str) -> Iterator[tuple[int, int, str]]:
             pos += 1
             continue
         kind, value = match.lastgroup, match.group()
-        if kind == "comment":
-            yield line, pos - line_start + 1, value
+        if kind != "ws":
+            yield kind, value, line, pos - line_start + 1
         newlines = value.count("\n")
         if newlines:
             line += newlines
             line_start = match.start() + value.rindex("\n") + 1
         pos = match.end()
+
+
+def scan_comments(text: str) -> Iterator[tuple[int, int, str]]:
+    """(line, column, text) of every comment."""
+    return ((line, column, value) for kind, value, line, column in scan(text) if kind == "comment")
 
 
 _new_str = str.__new__

@@ -20,6 +20,7 @@ from amp_dsl.lang.diagnostics import Diagnostic, one_of
 from amp_dsl.lang.lexer import ContextualLexer, scan_comments
 from amp_dsl.lang.nesting import MAX_WRITTEN_DEPTH, expression_roots, too_deep
 from amp_dsl.lang.nesting import message as nesting_message
+from amp_dsl.lang.slips import explain
 
 GRAMMAR_PACKAGE = "amp_dsl.grammars"
 GRAMMAR_FILE = "mpnet.lark"
@@ -583,7 +584,7 @@ def parse(text: str, path: str = "<string>", comments: bool = False) -> tuple[Op
     try:
         skill = _lark().parse(text)
     except UnexpectedInput as error:
-        return None, [_syntax_diagnostic(path, error, text)]
+        return None, [explain(text, path) or _syntax_diagnostic(path, error, text)]
     except NonFiniteNumber as error:
         tok = error.token
         return None, [Diagnostic(path, _span_of_token(tok), "E001", f"number `{tok}` is too large to represent")]

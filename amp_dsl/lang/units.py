@@ -1,6 +1,6 @@
 """Units and dimensions of the language: the closed unit table and exponent algebra.
 
-The language has a fixed set of units (LANGUAGE.md section 1), so a
+The language has a fixed set of units (docs/reference.md section 1), so a
 dimension is a vector of integer exponents over length, mass, time and angle
 (angle is kept as its own base so that `Nm/rad` differs from `N`). The table
 is checked against pint in the test-suite; pint itself is not imported here
@@ -104,7 +104,7 @@ _SI = {
 
 _DEG = 3.141592653589793 / 180.0
 
-#: unit symbol -> (factor to SI, dimension); LANGUAGE.md section 1
+#: unit symbol -> (factor to SI, dimension); docs/reference.md section 1
 UNITS: dict[str, tuple[float, Dim]] = {
     "m": (1.0, LENGTH),
     "cm": (1e-2, LENGTH),
@@ -136,7 +136,7 @@ AXES = LINEAR_AXES + ANGULAR_AXES
 
 
 def setpoint_dim(axis: str, mode: str) -> Dim:
-    """Dimension of a set-point of `mode` on `axis` (LANGUAGE.md section 4)."""
+    """Dimension of a set-point of `mode` on `axis` (docs/reference.md section 4)."""
     linear = axis in LINEAR_AXES
     if mode in ("position", "step"):
         return LENGTH if linear else ANGLE

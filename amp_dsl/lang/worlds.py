@@ -1,4 +1,4 @@
-"""What the checker knows of the built-in worlds (WORLDS.md) and of world files, as pure data."""
+"""What the checker knows of the built-in worlds (docs/worlds.md) and of world files, as pure data."""
 
 from __future__ import annotations
 

@@ -98,12 +98,15 @@ def train(skill_path: Path, primitive: Optional[str] = None, algorithm: Optional
           episodes: Optional[int] = None, envs: int = 1, seed: int = 0, out: Optional[Path] = None,
           resume: bool = False, overrides: Optional[dict[str, str]] = None,
           progress: Optional[Callable[[int, int, float, float], None]] = None,
-          steps: Optional[int] = None, hyper: Optional[dict[str, Hyper]] = None) -> TrainResult:
+          steps: Optional[int] = None, hyper: Optional[dict[str, Hyper]] = None,
+          note: Optional[Callable[[str], None]] = None) -> TrainResult:
     """Train one adaptive primitive; `progress(done, total, success_rate_of_last_20, mean_reward)`.
 
     `steps` bounds the run by environment steps as well as by episodes (a paper's protocol that
     counts steps: pass a large `episodes`); it is checkpointed at every tenth of those steps too.
     `hyper` replaces or adds learn-block hyperparameters (a sweep's grid), checked as the checker does.
+    `note(text)` hears, before training starts, that the budget is too small for the algorithm to
+    update its policy even once.
 
     Without `episodes` and `algorithm`, a resumed run continues to the budget and with the algorithm
     of the run it resumes. Raises TrainingError (or WriteError) before any training for what would
@@ -152,6 +155,9 @@ def train(skill_path: Path, primitive: Optional[str] = None, algorithm: Optional
         except BaseException:
             vec.close()
             raise
+        left = first_update_missed(model, (budget - state["episodes"]) * learn.horizon, algorithm, budget)
+        if left is not None and note is not None:
+            note(left)
         curriculum = Curriculum(learn.curriculum, state.get("spread")) if learn.curriculum is not None else None
         if curriculum is not None:
             vec.env_method("set_spread", curriculum.target, curriculum.spread)
@@ -231,6 +237,24 @@ def train(skill_path: Path, primitive: Optional[str] = None, algorithm: Optional
     return TrainResult(instance.name, state["episodes"], int(model.num_timesteps), wall,
                        sum(r["success"] for r in recent) / len(recent) if recent else 0.0, str(target),
                        interrupted, state["curve"], None if previous is None else str(previous))
+
+
+def first_update_missed(model, most_steps: int, algorithm: str, budget: int) -> Optional[str]:
+    """Why a budget of at most `most_steps` environment steps trains nothing, or None if it updates.
+
+    On-policy algorithms update after each rollout of `n_steps` per environment; off-policy ones
+    start after `learning_starts` steps (SB3's rules)."""
+    if ALGORITHMS[algorithm].family == ON_POLICY:
+        first, what = model.n_steps * model.n_envs, f"a rollout of n_steps = {model.n_steps}"
+        if model.n_envs > 1:
+            what += f" x {model.n_envs} environments"
+    else:
+        first, what = model.learning_starts + 1, f"learning_starts = {model.learning_starts}"
+    if most_steps >= first:
+        return None
+    return (f"{budget} episodes are at most {most_steps} environment steps, but {algorithm} first updates its policy "
+            f"after {what} steps: this run will not learn; give more episodes or a smaller "
+            f"{'n_steps' if ALGORITHMS[algorithm].family == ON_POLICY else 'learning_starts'} in `hyper`")
 
 
 def _episode_stream(seed: int, done: int) -> int:

@@ -2,7 +2,7 @@
 
 Recording stands in for teleoperation: the scripted skill runs once (its
 adaptive primitives, if any, with the zero policy), the TCP pose is sampled
-at `rate` and written as LANGUAGE.md section 8 says, with a `# object` line
+at `rate` and written as docs/reference.md section 8 says, with a `# object` line
 per object (its true pose when the run started). An optional wobble adds
 what a human hand adds: a smooth deviation of at most `noise` on each
 position axis (a sum of slow sines, 0.3-1.5 Hz), zero at the start.

@@ -1,6 +1,6 @@
 """One demonstration as a piece-wise via-point movement primitive (VMP), re-targeted to a believed frame.
 
-LANGUAGE.md section 8, after OEC-IRRL (Wang et al., equations 5-13). Time is
+docs/reference.md section 8, after OEC-IRRL (Wang et al., equations 5-13). Time is
 canonical, t = (time - t_first) / D in [0, 1] with D the demonstrated
 duration; three via-points (the start, the bottleneck at t_m, the goal)
 split the demonstration into two segments:

@@ -21,7 +21,7 @@ def sample(entries: tuple[m.RandomEntry, ...], nominal: dict[str, Pose], rng: np
     """(true poses, believed poses, start offset) for one episode.
 
     An object without `estimate` entries is believed at its nominal pose; with
-    any, at its true pose plus the estimate noise (LANGUAGE.md section 7).
+    any, at its true pose plus the estimate noise (docs/reference.md section 7).
     `spreads` overrides an entry's spread (curriculum): the standard deviation
     of a normal, the half-width of a uniform around its centre.
     """

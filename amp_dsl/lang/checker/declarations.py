@@ -29,6 +29,7 @@ from amp_dsl.lang.units import (
     LINEAR_VELOCITY,
     TIME,
     TORQUE,
+    example_unit,
 )
 from amp_dsl.lang.worlds import WORLDS, WorldFileError, WorldSpec, read_world_file
 
@@ -183,6 +184,28 @@ def check_params(ck: "SkillChecker") -> None:
     for name, override in ck.overrides.items():
         if name not in ck.params:
             override.unknown(ck, name, list(ck.params))
+
+
+def place_param_misreads(ck: "SkillChecker") -> None:
+    """A param every read of which wants one other dimension (`param contact = 2 mm` read as a force
+    everywhere) is wrong where it is declared: one E030 there, naming the reads, instead of one at each."""
+    declared = {}
+    for item in ck.skill.items:
+        if isinstance(item, n.Param):
+            declared[item.name.name] = None if item.name.name in declared else item  # twice: E010 already
+    for name, misreads in ck.expr.param_misreads.items():
+        item, wanted, reads = declared.get(name), {dim for dim, _, _ in misreads}, {at for _, at, _ in misreads}
+        if item is None or name in ck.overrides or len(wanted) != 1 or ck.expr.param_reads.get(name, set()) - reads:
+            continue
+        wrong = {id(d) for _, _, d in misreads}
+        ck.r.diagnostics = [d for d in ck.r.diagnostics if id(d) not in wrong]
+        dim, info = wanted.pop(), ck.scope.params[name]
+        lines = sorted({span.line for span in reads})
+        where = f"line {lines[0]}" if len(lines) == 1 else "lines " + ", ".join(map(str, lines))
+        example = (f"`{item.value.text} {example_unit(dim)}`" if isinstance(item.value, n.Number)
+                   else f"a value in {example_unit(dim)}")
+        ck.r.report("E030", item.value.span, f"param `{name}` is {info.dim.describe()} (`{ck.expr.text(item.value)}`), "
+                    f"but {where} read it as {dim.describe()}; if it is meant as one, write e.g. {example}")
 
 
 def check_frames(ck: "SkillChecker") -> None:

@@ -8,7 +8,7 @@ from typing import Callable, Optional, Union
 
 from amp_dsl.lang import model as m
 from amp_dsl.lang import nodes as n
-from amp_dsl.lang.diagnostics import Reporter, did_you_mean
+from amp_dsl.lang.diagnostics import Diagnostic, Reporter, did_you_mean
 from amp_dsl.lang.nesting import MAX_DEPTH
 from amp_dsl.lang.nesting import message as nesting_message
 from amp_dsl.lang.printer import expression as expression_text
@@ -84,6 +84,10 @@ class Context:
     in_adaptive: bool = False
 
 
+def _param_name(node: n.Expr) -> Optional[str]:
+    return node.parts[0] if isinstance(node, n.Name) and len(node.parts) == 1 else None
+
+
 def _dim_name(info: Info) -> str:
     if info.type == BOOL:
         return "a condition (true/false)"
@@ -95,6 +99,9 @@ class ExpressionChecker:
         self.r = reporter
         self.scope = scope
         self._texts: dict[int, str] = {}
+        #: where each param is read, and the reports its reads caused as another dimension (`wanted`)
+        self.param_reads: dict[str, set[n.Span]] = {}
+        self.param_misreads: dict[str, list[tuple[Dim, n.Span, Diagnostic]]] = {}
         self._dispatch = {
             n.Number: self._number, n.Name: self._name, n.Boolean: self._boolean, n.Negate: self._negate,
             n.Binary: self._binary, n.Compare: self._compare, n.Logic: self._logic, n.Not: self._not,
@@ -141,7 +148,15 @@ class ExpressionChecker:
                           f"write it with one, e.g. `{text} {example_unit(dim)}`")
         else:
             self.r.report(code, node.span, f"{what} needs {dim.describe()}, but `{text}` is {_dim_name(info)}")
+            self._misread(node, dim)
         return False
+
+    def _misread(self, node: n.Expr, wanted: Dim) -> None:
+        """Remember the report just made if `node` is a param read as `wanted` (its declaration may be
+        what is wrong: see `declarations.place_param_misreads`)."""
+        name = _param_name(node)
+        if name in self.scope.params:
+            self.param_misreads.setdefault(name, []).append((wanted, node.span, self.r.diagnostics[-1]))
 
     def expect_bool(self, node: n.Expr, info: Info, what: str) -> bool:
         if info.type == NUM:
@@ -275,6 +290,10 @@ class ExpressionChecker:
                 return None
         self.r.report("E030", node.span, f"{what} combines {left.dim.describe()} (`{expression_text(lnode)}`) "
                       f"with {right.dim.describe()} (`{expression_text(rnode)}`)")
+        params = [(side, wanted) for side, wanted in ((lnode, right.dim), (rnode, left.dim))
+                  if _param_name(side) in self.scope.params]
+        if len(params) == 1:  # with a param on each side, either may be the wrong one
+            self._misread(*params[0])
         return None
 
     def _compare(self, node: n.Compare, ctx: Context) -> Info:
@@ -345,6 +364,7 @@ class ExpressionChecker:
             return Info(NUM, m.Const.make(value=math.pi), DIMENSIONLESS, const=math.pi)
         if name in self.scope.params:
             self.scope.used.add(name)
+            self.param_reads.setdefault(name, set()).add(node.span)
             p = self.scope.params[name]
             if p.type == ERROR:
                 return ERR  # its definition already reported

@@ -114,6 +114,7 @@ class SkillChecker:
         flow.check_stop_conditions(self)
         flow.check_reachability(self)
         flow.check_unused(self)
+        declarations.place_param_misreads(self)
         if self.r.has_errors or self.world is None or self.start is None:
             return None, self.r.diagnostics
         return m.Skill.make(

@@ -17,12 +17,12 @@ if TYPE_CHECKING:
     from amp_dsl.lang.checker.skill import SkillChecker
 
 HEADER = ("time_s", "x", "y", "z", "qx", "qy", "qz", "qw")
-#: the fewest samples a demonstration may have (LANGUAGE.md section 8)
+#: the fewest samples a demonstration may have (docs/reference.md section 8)
 MIN_SAMPLES = 10
 
 
 class DemonstrationError(ValueError):
-    """A demonstration file that does not follow LANGUAGE.md section 8."""
+    """A demonstration file that does not follow docs/reference.md section 8."""
 
 
 def read_demonstration(path: Path) -> tuple[list[tuple[float, ...]], dict[str, tuple[float, ...]]]:

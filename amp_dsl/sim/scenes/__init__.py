@@ -1,4 +1,4 @@
-"""The built-in worlds of WORLDS.md, by name."""
+"""The built-in worlds of docs/worlds.md, by name."""
 
 from __future__ import annotations
 

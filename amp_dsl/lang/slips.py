@@ -1,0 +1,103 @@
+"""Syntax errors explained by the slip that caused them, not by what the parser expected next.
+
+An LALR parser notices a missing `}` only where the text stops making sense,
+often a whole primitive later. When a file does not parse, these checks look
+at the whole text for the common slips and name the place a person has to
+edit: the block left open (found by indentation, as rustc does), the `}` that
+closes nothing, the `->` with no target after it.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Optional
+
+from amp_dsl.lang import nodes as n
+from amp_dsl.lang.diagnostics import Diagnostic
+from amp_dsl.lang.lexer import scan
+
+
+@dataclass(frozen=True)
+class _Brace:
+    line: int
+    column: int
+    indent: int          # indentation of the brace's line
+    leads_line: bool     # only blanks and other `}` before it on its line
+    opens: str = ""      # for `{`: the words before it on its line (`primitive approach`)
+
+    @property
+    def span(self) -> n.Span:
+        return n.Span(self.line, self.column, self.line, self.column + 1)
+
+
+def _braces(text: str) -> list[tuple[str, _Brace]]:
+    lines = text.splitlines()
+    out, words, word_line = [], [], 0
+    for kind, value, line, column in scan(text):
+        if line != word_line:
+            words, word_line = [], line
+        if kind == "word":
+            words.append(value)
+        if value in ("{", "}"):
+            source = lines[line - 1] if line <= len(lines) else ""
+            indent = len(source) - len(source.lstrip(" \t"))
+            leads = not source[:column - 1].replace("}", "").strip()
+            out.append((value, _Brace(line, column, indent, leads, " ".join(words))))
+            words = []
+    return out
+
+
+def _unbalanced(text: str, path: str) -> Optional[Diagnostic]:
+    """A missing or an extra `}`: the block that was never closed, or the brace that closes nothing.
+
+    A `}` that leads its line and sits left of the line that opened the block it would close shows
+    that block was left open; one that sits right of it does not belong there. Without such a hint, the innermost block
+    open at the end of the file (or the first `}` with nothing open) is named."""
+    braces = _braces(text)
+    opened = sum(1 for kind, _ in braces if kind == "{")
+    closed = len(braces) - opened
+    if opened == closed:
+        return None
+    stack: list[_Brace] = []
+    left_open: list[_Brace] = []
+    stray: list[_Brace] = []
+    for kind, brace in braces:
+        if kind == "{":
+            stack.append(brace)
+            continue
+        if not stack:
+            stray.append(brace)
+            continue
+        if brace.leads_line and stack[-1].line < brace.line:
+            while len(stack) > 1 and brace.indent < stack[-1].indent:
+                left_open.append(stack.pop())
+            if brace.indent > stack[-1].indent and closed > opened:
+                stray.append(brace)
+                continue
+        stack.pop()
+    if opened > closed:
+        block = left_open[0] if left_open else stack[-1]
+        what = f"`{block.opens} {{`" if block.opens else "the block"
+        return Diagnostic(path, block.span, "E001", f"missing `}}`: {what} opened on line {block.line} is never "
+                          "closed; add a `}` where it should end")
+    brace = stray[0] if stray else braces[-1][1]
+    return Diagnostic(path, brace.span, "E001", f"unmatched `}}`: one `}}` too many on line {brace.line}; remove it "
+                      "or add the `{` it was meant to close")
+
+
+def _arrow_without_target(text: str, path: str) -> Optional[Diagnostic]:
+    """The first `->` with nothing after it on its line (the parser would take the next line's first
+    word as its target)."""
+    lexemes = [lexeme for lexeme in scan(text) if lexeme[0] != "comment"]
+    for here, after in zip(lexemes, lexemes[1:] + [("end", "", 0, 0)]):
+        kind, value, line, column = here
+        if value == "->" and (after[2] != line or after[0] != "word"):
+            return Diagnostic(path, n.Span(line, column, line, column + 2), "E001",
+                              "`->` without a target: name the next primitive, `success` or `failure "
+                              "\"reason\"` after it, on the same line")
+    return None
+
+
+def explain(text: str, path: str) -> Optional[Diagnostic]:
+    """The slip behind a syntax error in `text`, if it is one of the common ones."""
+    return _unbalanced(text, path) or _arrow_without_target(text, path)

@@ -1,0 +1,382 @@
+"""What an editor asks of a skill file, answered from its text: findings, the word under the cursor,
+what it means, what may be written there, where it is declared, and the outline.
+
+Positions here are the checker's: lines and columns from 1, end columns exclusive. The language server
+(`amp_dsl.lsp.server`) converts them to the protocol's and keeps, per open file, the last analysis of
+a text that parsed, so that hover, completion and go to definition keep working while a line is half
+typed.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Iterator, Optional
+
+from lark.exceptions import UnexpectedInput
+
+from amp_dsl.lang import nodes as n
+from amp_dsl.lang.checker.expressions import BUILTIN_FRAMES, FUNCTIONS, SEGMENTS
+from amp_dsl.lang.checker.skill import SkillChecker
+from amp_dsl.lang.diagnostics import Diagnostic, unique_sorted
+from amp_dsl.lang.lexer import scan
+from amp_dsl.lang.parser import _lark, parse
+from amp_dsl.lang.units import ANGULAR_AXES, AXES, LINEAR_AXES, UNITS
+from amp_dsl.lang.worlds import WORLDS
+from amp_dsl.pipeline import UsedSkills
+
+#: the built-in signals, as docs/reference.md's table describes them (values in the primitive's task frame)
+SIGNALS = {
+    "force": ("external force at the TCP, in the primitive's task frame", "N", LINEAR_AXES),
+    "torque": ("external torque at the TCP, in the primitive's task frame", "Nm", ANGULAR_AXES),
+    "pose": ("TCP pose in the task frame; `pose(F).z` reads it in frame F", "m, rad", AXES),
+    "velocity": ("TCP twist in the task frame", "m/s, rad/s", AXES),
+    "action": ("last normalised action on a learned axis", "in [-1, 1]", AXES),
+    "tool": ("tool state: `tool.done` (the last open/close finished), `tool.closed`", "true/false", ("done", "closed")),
+    "net": ("`net.time`: seconds since the run started", "s", ("time",)),
+}
+WORDS = {
+    "time": "seconds since the primitive started (s)",
+    "steps": "policy decisions taken in the current adaptive primitive",
+    "pi": "the constant 3.14159...",
+    "contact_force_n": "ground-truth norm of the contact force on the held part (N); for reward, success and "
+                       "verify only",
+    "world": "the world frame: at the robot's base, z up",
+    "base": "the robot's base frame",
+    "tcp": "the tool centre point: the tip of the held part (or the gripper's fingertips when empty)",
+}
+
+
+@dataclass(frozen=True)
+class Declaration:
+    kind: str           # param, signal, frame, trajectory, use, primitive, call
+    name: str
+    span: n.Span        # the name where it is declared
+    whole: n.Span       # the whole declaration
+    detail: str         # one line: its definition as written
+
+
+@dataclass
+class Analysis:
+    """One text, parsed and checked: diagnostics plus what the checker learnt of its names."""
+
+    text: str
+    path: str
+    diagnostics: list[Diagnostic]
+    source: Optional[n.SourceFile] = None
+    checker: Optional[SkillChecker] = None
+    declarations: dict[str, Declaration] = field(default_factory=dict)
+
+    @property
+    def parsed(self) -> bool:
+        return self.source is not None
+
+
+def analyse(text: str, path: str) -> Analysis:
+    """Parse and check `text` as the file `path` (its `use`, world and trajectory files are read from
+    beside it)."""
+    source, diagnostics = parse(text, path)
+    if source is None:
+        return Analysis(text, path, diagnostics)
+    checker = SkillChecker(source.skill, path, {}, UsedSkills(), (Path(path).absolute(),))
+    _, diagnostics = checker.run()
+    mine = [d for d in unique_sorted(diagnostics) if d.file == path]
+    return Analysis(text, path, mine, source, checker, dict(_declarations(source.skill, text)))
+
+
+def _declarations(skill: n.Skill, text: str) -> Iterator[tuple[str, Declaration]]:
+    lines = text.splitlines()
+    kinds = {n.Param: "param", n.Signal: "signal", n.FrameDecl: "frame", n.Trajectory: "trajectory",
+             n.Use: "use", n.Primitive: "primitive", n.CallState: "call"}
+    for item in skill.items:
+        kind = kinds.get(type(item))
+        if kind is None:
+            continue
+        if kind == "primitive" and item.adaptive:
+            kind = "adaptive primitive"
+        detail = lines[item.span.line - 1].strip() if item.span.line <= len(lines) else ""
+        yield item.name.name, Declaration(kind, item.name.name, item.name.span, item.span, detail)
+
+
+# ---- the word under the cursor -------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Word:
+    """The lexeme at a position, with the dotted name it belongs to and the quantity it is part of."""
+
+    kind: str
+    text: str
+    span: n.Span
+    dotted: tuple[str, ...] = ()     # `pose.z` for either of its words
+    index: int = 0                   # which part of `dotted` the cursor is on
+    quantity: Optional[tuple[str, str]] = None  # (number, unit) when the cursor is on either
+
+
+def _lexemes(text: str) -> list[tuple[str, str, int, int]]:
+    return [lex for lex in scan(text) if lex[0] != "comment"]
+
+
+def word_at(text: str, line: int, column: int) -> Optional[Word]:
+    lexemes = _lexemes(text)
+    for i, (kind, value, at_line, at_column) in enumerate(lexemes):
+        if at_line == line and at_column <= column <= at_column + len(value) - (0 if kind == "word" else 1):
+            if kind not in ("word", "number", "slashunit", "string"):
+                continue
+            span = n.Span(line, at_column, line, at_column + len(value))
+            return Word(kind, value, span, *_dotted(lexemes, i), quantity=_quantity(lexemes, i))
+    return None
+
+
+def _dotted(lexemes, i: int) -> tuple[tuple[str, ...], int]:
+    if lexemes[i][0] != "word":
+        return (), 0
+    start = i
+    while start >= 2 and lexemes[start - 1][1] == "." and lexemes[start - 2][0] == "word":
+        start -= 2
+    end = i
+    while end + 2 < len(lexemes) and lexemes[end + 1][1] == "." and lexemes[end + 2][0] == "word":
+        end += 2
+    return tuple(lexemes[k][1] for k in range(start, end + 1, 2)), (i - start) // 2
+
+
+def _quantity(lexemes, i: int) -> Optional[tuple[str, str]]:
+    kind, value, line, column = lexemes[i]
+    if kind == "number" and i + 1 < len(lexemes):
+        unit = lexemes[i + 1]
+        if unit[1] in UNITS and unit[2] == line:
+            return value, unit[1]
+    if kind in ("word", "slashunit") and value in UNITS and i > 0 and lexemes[i - 1][0] == "number":
+        return lexemes[i - 1][1], value
+    return None
+
+
+# ---- hover ---------------------------------------------------------------------------------------
+
+
+def _si(value: float, unit: str) -> str:
+    factor, dim = UNITS[unit]
+    si = dim.si_unit()
+    return f"{value * factor:g} {si}" if si != "1" else f"{value * factor:g}"
+
+
+def _noun(dim) -> str:
+    words = dim.describe()
+    for article in ("a ", "an "):
+        if words.startswith(article):
+            return words[len(article):]
+    return words
+
+
+def hover(analysis: Analysis, line: int, column: int) -> Optional[tuple[str, n.Span]]:
+    """Markdown for the word at the position, and the span it covers."""
+    word = word_at(analysis.text, line, column)
+    if word is None:
+        return None
+    if word.quantity is not None:
+        number, unit = word.quantity
+        _, dim = UNITS[unit]
+        return f"**{number} {unit}** ({_noun(dim)}) = {_si(float(number), unit)} in SI", word.span
+    if word.kind == "number":
+        return f"**{word.text}**: a plain number (no unit)", word.span
+    if word.kind == "string" or not word.dotted:
+        return None
+    text = _describe(analysis, word)
+    return (text, word.span) if text else None
+
+
+def _describe(analysis: Analysis, word: Word) -> Optional[str]:
+    head, parts = word.dotted[0], word.dotted
+    declared = analysis.declarations.get(head)
+    checker = analysis.checker
+    if declared is not None and word.index == 0:
+        return _declared(analysis, declared)
+    if head in SIGNALS and head not in analysis.declarations:
+        meaning, unit, _ = SIGNALS[head]
+        name = ".".join(parts)
+        return f"**{name}**: {meaning} ({unit})"
+    if head in WORDS and len(parts) == 1:
+        return f"**{head}**: {WORDS[head]}"
+    if head in BUILTIN_FRAMES:
+        return f"**{'.'.join(parts)}**: " + (f"coordinate {parts[1]} of {WORDS[head]}, in world coordinates"
+                                              if len(parts) > 1 else WORDS[head])
+    if head in FUNCTIONS:
+        return f"**{head}(...)**: a built-in function"
+    if head in UNITS:
+        _, dim = UNITS[head]
+        return f"**{head}**: unit of {_noun(dim)}"
+    if checker is not None and checker.world_spec is not None and head in checker.world_spec.objects:
+        sites = checker.world_spec.objects[head]
+        return f"**{head}**: an object of world `{checker.world_spec.name}`; sites: {', '.join(sites)}"
+    if head in WORLDS:
+        return f"**{head}**: a built-in world"
+    return None
+
+
+def _declared(analysis: Analysis, d: Declaration) -> str:
+    checker = analysis.checker
+    out = f"**{d.kind} {d.name}** (line {d.span.line})\n\n```mpnet\n{d.detail}\n```"
+    if d.kind == "param" and checker is not None:
+        info = checker.scope.params.get(d.name)
+        if info is not None and info.const is not None and not isinstance(info.const, bool):
+            out += f"\n\n{_noun(info.dim)}: {info.const:g} {info.dim.si_unit()} in SI"
+    if d.kind == "signal" and checker is not None:
+        signal = checker.signals.get(d.name)
+        if signal is not None:
+            out += f"\n\n{signal.value.text}, in {signal.value.unit}"
+    return out
+
+
+# ---- definition ----------------------------------------------------------------------------------
+
+
+def definition(analysis: Analysis, line: int, column: int) -> Optional[tuple[str, n.Span]]:
+    """(file, span) where the name at the position is declared; a `use`, world or trajectory path
+    leads to its file."""
+    word = word_at(analysis.text, line, column)
+    if word is None:
+        return None
+    if word.kind == "string":
+        target = _path_at(analysis, word.span)
+        return (target, n.Span(1, 1, 1, 1)) if target else None
+    if not word.dotted or word.index != 0:
+        return None
+    declared = analysis.declarations.get(word.dotted[0])
+    if declared is None or declared.span == word.span:
+        return None
+    return analysis.path, declared.span
+
+
+def _path_at(analysis: Analysis, span: n.Span) -> Optional[str]:
+    if analysis.source is None:
+        return None
+    for item in analysis.source.skill.items:
+        path_span = getattr(item, "path_span", None)
+        if path_span is not None and path_span.line == span.line and path_span.column == span.column:
+            candidate = Path(analysis.path).absolute().parent / item.path
+            return str(candidate) if candidate.is_file() else None
+    return None
+
+
+# ---- completion ----------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Completion:
+    label: str
+    kind: str     # keyword, param, signal, frame, trajectory, primitive, axis, unit, object, site, function
+    detail: str = ""
+
+
+def _offset(text: str, line: int, column: int) -> int:
+    lines = text.split("\n")
+    return sum(len(x) + 1 for x in lines[:line - 1]) + column - 1
+
+
+def completions(analysis: Analysis, line: int, column: int) -> list[Completion]:
+    """What may be written at the position: after `NAME.` the members of NAME, elsewhere the keywords
+    the grammar accepts there and the names in scope."""
+    text = analysis.text
+    offset = _offset(text, line, column)
+    start = offset
+    while start > 0 and (text[start - 1].isalnum() or text[start - 1] == "_"):
+        start -= 1
+    before = text[:start]
+    stripped = before.rstrip(" \t")
+    if stripped.endswith("."):
+        return _members(analysis, stripped[:-1])
+    accepted = _accepted(before)
+    out: list[Completion] = []
+    keywords = _keywords()
+    if accepted is None:
+        accepted = set(keywords) | {"NAME", "UNIT"}
+    out += [Completion(word, "keyword") for terminal, word in keywords.items() if terminal in accepted]
+    if "UNIT" in accepted and before.rstrip() and before.rstrip()[-1].isdigit():
+        out += [Completion(unit, "unit", _noun(dim)) for unit, (_, dim) in UNITS.items()]
+    if "NAME" in accepted:
+        out += _names(analysis)
+    seen, unique = set(), []
+    for c in out:
+        if c.label not in seen:
+            seen.add(c.label)
+            unique.append(c)
+    return unique
+
+
+def _members(analysis: Analysis, before: str) -> list[Completion]:
+    words = [lex for lex in _lexemes(before)]
+    if not words or words[-1][0] != "word":
+        return []
+    head = words[-1][1]
+    previous = words[-2][1] if len(words) > 1 else ""
+    checker = analysis.checker
+    if previous in ("object", "truth"):
+        sites = checker.world_spec.objects.get(head, ()) if checker and checker.world_spec else ()
+        return [Completion(site, "site", f"site of {head}") for site in sites]
+    if head in analysis.declarations:
+        kind = analysis.declarations[head].kind
+        if kind == "frame":
+            return [Completion(axis, "axis", f"coordinate of frame {head}") for axis in AXES]
+        if kind == "trajectory":
+            return [Completion(segment, "segment") for segment in SEGMENTS]
+        return []
+    if len(words) >= 3 and words[-2][1] == "." and words[-3][1] in analysis.declarations:
+        return [Completion("phase", "signal", "share 0..1 of the segment done"),
+                Completion("done", "signal", "true once the segment is followed to its end")]
+    if head in SIGNALS:
+        meaning, _, members = SIGNALS[head]
+        return [Completion(axis, "axis", meaning) for axis in members]
+    if head in BUILTIN_FRAMES:
+        return [Completion(axis, "axis", f"coordinate of {head}") for axis in AXES]
+    return []
+
+
+def _names(analysis: Analysis) -> list[Completion]:
+    out = [Completion(d.name, d.kind.split()[-1], d.detail) for d in analysis.declarations.values()]
+    out += [Completion(name, "signal", meaning) for name, (meaning, _, _) in SIGNALS.items()]
+    out += [Completion(name, "signal", meaning) for name, meaning in WORDS.items()]
+    out += [Completion(f, "function") for f in FUNCTIONS if f not in SIGNALS]
+    out += [Completion("success", "keyword"), Completion("failure", "keyword")]
+    checker = analysis.checker
+    if checker is not None and checker.world_spec is not None:
+        out += [Completion(obj, "object", f"object of world {checker.world_spec.name}")
+                for obj in checker.world_spec.objects]
+    out += [Completion(world, "world") for world in WORLDS]
+    return out
+
+
+_KEYWORDS: Optional[dict[str, str]] = None
+
+
+def _keywords() -> dict[str, str]:
+    """The grammar's keyword terminals: terminal name -> the word."""
+    global _KEYWORDS
+    if _KEYWORDS is None:
+        _KEYWORDS = {t.name: t.pattern.value for t in _lark().terminals
+                     if t.pattern.type == "str" and t.pattern.value.isidentifier()}
+    return _KEYWORDS
+
+
+def _accepted(before: str) -> Optional[set[str]]:
+    """The terminals the parser accepts after `before`, or None when `before` itself does not parse."""
+    try:
+        interactive = _lark().parse_interactive(before)
+        interactive.exhaust_lexer()
+        return set(interactive.accepts())
+    except (UnexpectedInput, Exception):  # a half-written file: offer everything
+        return None
+
+
+# ---- outline -------------------------------------------------------------------------------------
+
+
+def outline(analysis: Analysis) -> Optional[tuple[str, n.Span, n.Span, list[Declaration]]]:
+    """The skill (name, its span, its name's span) and its declarations in source order."""
+    if analysis.source is None:
+        return None
+    skill = analysis.source.skill
+    return skill.name.name, skill.span, skill.name.span, list(analysis.declarations.values())
+
+
+__all__ = ["Analysis", "Completion", "Declaration", "analyse", "completions", "definition", "hover", "outline",
+           "word_at"]

@@ -1,0 +1,161 @@
+"""`amp-run lsp`: the language server over stdio, on pygls.
+
+Every change is checked at once (a 100-primitive file checks in tens of milliseconds, so there is
+nothing to debounce) and its diagnostics published; hover, completion, definition and the outline
+use the last text of the file that parsed, so they keep working while a line is half written.
+Formatting is `amp-run fmt`'s, offered only for a file that parses.
+"""
+
+from __future__ import annotations
+
+from typing import Optional
+
+from lsprotocol import types as t
+from pygls.lsp.server import LanguageServer
+from pygls.uris import to_fs_path
+
+from amp_dsl import __version__
+from amp_dsl.lang import nodes as n
+from amp_dsl.lsp import analysis as a
+
+_COMPLETION_KINDS = {
+    "keyword": t.CompletionItemKind.Keyword, "param": t.CompletionItemKind.Constant,
+    "signal": t.CompletionItemKind.Variable, "frame": t.CompletionItemKind.Struct,
+    "trajectory": t.CompletionItemKind.Value, "primitive": t.CompletionItemKind.Function,
+    "call": t.CompletionItemKind.Function, "use": t.CompletionItemKind.Module, "axis": t.CompletionItemKind.Field,
+    "unit": t.CompletionItemKind.Unit, "object": t.CompletionItemKind.Class, "site": t.CompletionItemKind.Field,
+    "function": t.CompletionItemKind.Function, "segment": t.CompletionItemKind.Field,
+    "world": t.CompletionItemKind.Module,
+}
+_SYMBOL_KINDS = {
+    "param": t.SymbolKind.Constant, "signal": t.SymbolKind.Variable, "frame": t.SymbolKind.Struct,
+    "trajectory": t.SymbolKind.Array, "use": t.SymbolKind.Module, "primitive": t.SymbolKind.Function,
+    "adaptive primitive": t.SymbolKind.Method, "call": t.SymbolKind.Function,
+}
+
+
+def _range(span: n.Span) -> t.Range:
+    """A checker span (from 1, end exclusive) as a protocol range (from 0)."""
+    return t.Range(t.Position(span.line - 1, max(span.column - 1, 0)),
+                   t.Position(span.end_line - 1, max(span.end_column - 1, 0)))
+
+
+def _diagnostic(d) -> t.Diagnostic:
+    severity = t.DiagnosticSeverity.Error if d.is_error else t.DiagnosticSeverity.Warning
+    return t.Diagnostic(range=_range(d.span), message=d.message, severity=severity, code=d.code, source="amp-run")
+
+
+class SkillServer(LanguageServer):
+    """The server plus, per open file, its latest analysis and the latest one of a text that parsed."""
+
+    def __init__(self):
+        super().__init__("amp-run", __version__, text_document_sync_kind=t.TextDocumentSyncKind.Full)
+        self.latest: dict[str, a.Analysis] = {}
+        self.parsed: dict[str, a.Analysis] = {}
+
+    def check(self, uri: str) -> None:
+        document = self.workspace.get_text_document(uri)
+        analysis = a.analyse(document.source, to_fs_path(uri) or uri)
+        self.latest[uri] = analysis
+        if analysis.parsed:
+            self.parsed[uri] = analysis
+        self.text_document_publish_diagnostics(t.PublishDiagnosticsParams(
+            uri=uri, version=document.version, diagnostics=[_diagnostic(d) for d in analysis.diagnostics]))
+
+    def known(self, uri: str) -> Optional[a.Analysis]:
+        """The analysis of the file's current text if it parsed, else of its last text that did."""
+        return self.parsed.get(uri) or self.latest.get(uri)
+
+
+server = SkillServer()
+
+
+@server.feature(t.TEXT_DOCUMENT_DID_OPEN)
+def _opened(ls: SkillServer, params: t.DidOpenTextDocumentParams) -> None:
+    ls.check(params.text_document.uri)
+
+
+@server.feature(t.TEXT_DOCUMENT_DID_CHANGE)
+def _changed(ls: SkillServer, params: t.DidChangeTextDocumentParams) -> None:
+    ls.check(params.text_document.uri)
+
+
+@server.feature(t.TEXT_DOCUMENT_DID_CLOSE)
+def _closed(ls: SkillServer, params: t.DidCloseTextDocumentParams) -> None:
+    ls.latest.pop(params.text_document.uri, None)
+    ls.parsed.pop(params.text_document.uri, None)
+    ls.text_document_publish_diagnostics(t.PublishDiagnosticsParams(uri=params.text_document.uri, diagnostics=[]))
+
+
+def _current(ls: SkillServer, uri: str) -> Optional[a.Analysis]:
+    """The analysis for a position request: the current text for the words, the last parsed one for
+    what they mean."""
+    known = ls.known(uri)
+    latest = ls.latest.get(uri)
+    if known is None or latest is None or known is latest:
+        return known
+    return a.Analysis(latest.text, latest.path, latest.diagnostics, known.source, known.checker, known.declarations)
+
+
+@server.feature(t.TEXT_DOCUMENT_HOVER)
+def _hover(ls: SkillServer, params: t.HoverParams) -> Optional[t.Hover]:
+    analysis = _current(ls, params.text_document.uri)
+    found = analysis and a.hover(analysis, params.position.line + 1, params.position.character + 1)
+    if not found:
+        return None
+    text, span = found
+    return t.Hover(contents=t.MarkupContent(kind=t.MarkupKind.Markdown, value=text), range=_range(span))
+
+
+@server.feature(t.TEXT_DOCUMENT_COMPLETION, t.CompletionOptions(trigger_characters=["."]))
+def _complete(ls: SkillServer, params: t.CompletionParams) -> t.CompletionList:
+    analysis = _current(ls, params.text_document.uri)
+    items = [] if analysis is None else a.completions(analysis, params.position.line + 1,
+                                                          params.position.character + 1)
+    return t.CompletionList(is_incomplete=False, items=[
+        t.CompletionItem(label=c.label, kind=_COMPLETION_KINDS.get(c.kind), detail=c.detail or None) for c in items])
+
+
+@server.feature(t.TEXT_DOCUMENT_DEFINITION)
+def _definition(ls: SkillServer, params: t.DefinitionParams) -> Optional[t.Location]:
+    analysis = _current(ls, params.text_document.uri)
+    found = analysis and a.definition(analysis, params.position.line + 1, params.position.character + 1)
+    if not found:
+        return None
+    path, span = found
+    uri = params.text_document.uri if path == analysis.path else f"file://{path}"
+    return t.Location(uri=uri, range=_range(span))
+
+
+@server.feature(t.TEXT_DOCUMENT_DOCUMENT_SYMBOL)
+def _outline(ls: SkillServer, params: t.DocumentSymbolParams) -> list[t.DocumentSymbol]:
+    analysis = ls.known(params.text_document.uri)
+    found = analysis and a.outline(analysis)
+    if not found:
+        return []
+    name, span, name_span, declarations = found
+    children = [t.DocumentSymbol(name=d.name, kind=_SYMBOL_KINDS[d.kind], range=_range(d.whole),
+                                 selection_range=_range(d.span), detail=d.kind) for d in declarations]
+    return [t.DocumentSymbol(name=name, kind=t.SymbolKind.Module, range=_range(span),
+                             selection_range=_range(name_span), detail="skill", children=children)]
+
+
+@server.feature(t.TEXT_DOCUMENT_FORMATTING)
+def _format(ls: SkillServer, params: t.DocumentFormattingParams) -> list[t.TextEdit]:
+    from amp_dsl.lang.formatter import format_source
+    from amp_dsl.lang.parser import parse
+
+    document = ls.workspace.get_text_document(params.text_document.uri)
+    source, _ = parse(document.source, comments=True)
+    if source is None:
+        return []
+    formatted = format_source(source, document.source)
+    if formatted == document.source:
+        return []
+    lines = document.source.split("\n")
+    whole = t.Range(t.Position(0, 0), t.Position(len(lines), 0))
+    return [t.TextEdit(range=whole, new_text=formatted)]
+
+
+def main() -> None:
+    server.start_io()

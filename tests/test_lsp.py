@@ -1,0 +1,125 @@
+"""`amp-run lsp` over stdio, spoken to as an editor does (JSON-RPC with Content-Length framing)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from amp_dsl.lang.formatter import format_source
+from amp_dsl.lang.parser import parse
+from amp_dsl.lsp.client import Client
+
+HERE = Path(__file__).parent
+HUNDRED = HERE / "lsp" / "hundred_primitives.mpnet"
+PLUS = HERE.parent / "skills" / "han_modular_plus.mpnet"
+
+
+@pytest.fixture(scope="module")
+def client():
+    client = Client()
+    client.initialize()
+    yield client
+    assert client.close() == 0
+
+
+def _position(text: str, needle: str, offset: int = 0) -> tuple[int, int]:
+    """The protocol position (from 0) of `needle`'s first occurrence, plus `offset` characters."""
+    for number, line in enumerate(text.splitlines()):
+        if needle in line:
+            return number, line.index(needle) + offset
+    raise AssertionError(needle)
+
+
+def test_the_server_says_what_it_offers():
+    client = Client()
+    capabilities = client.initialize()["capabilities"]
+    assert client.close() == 0
+    for feature in ("hoverProvider", "completionProvider", "definitionProvider", "documentSymbolProvider",
+                    "documentFormattingProvider"):
+        assert capabilities[feature], feature
+
+
+def test_a_typo_is_reported_with_its_code_and_range_as_it_is_typed(client):
+    text = HUNDRED.read_text()
+    assert client.open(HUNDRED, text)["diagnostics"] == []
+    typo = text.replace("until force.z > contact + 4.2 N", "until force.z > contcat + 4.2 N")
+    (found,) = client.change(HUNDRED, typo, 2)["diagnostics"]
+    line, character = _position(typo, "contcat")
+    assert found["code"] == "E011" and "did you mean `contact`" in found["message"]
+    assert found["range"] == {"start": {"line": line, "character": character},
+                              "end": {"line": line, "character": character + len("contcat")}}
+    assert client.change(HUNDRED, text, 3)["diagnostics"] == []
+
+
+def test_hover_gives_a_quantity_in_si_with_its_dimension(client):
+    text = PLUS.read_text()
+    client.open(PLUS, text)
+    found = client.at("textDocument/hover", PLUS, *_position(text, "contact = 2 N", len("contact = ")))
+    assert "2 N" in found["contents"]["value"] and "(force)" in found["contents"]["value"]
+    found = client.at("textDocument/hover", PLUS, *_position(text, "10 mm/s", 4))
+    assert "0.01 m/s" in found["contents"]["value"]
+
+
+def test_hover_on_names_says_what_they_are(client):
+    text = PLUS.read_text()
+    client.open(PLUS, text)
+    param = client.at("textDocument/hover", PLUS, *_position(text, "> contact ->", 2))["contents"]["value"]
+    assert "param contact" in param and "2 N" in param
+    signal = client.at("textDocument/hover", PLUS, *_position(text, "until force.z", len("until ")))
+    assert "external force at the TCP" in signal["contents"]["value"]
+
+
+def test_completion_after_a_sensor_offers_its_axes(client):
+    text = PLUS.read_text().replace("until force.z > contact", "until force. > contact")
+    client.open(PLUS, text, version=5)
+    items = client.at("textDocument/completion", PLUS, *_position(text, "until force.", len("until force.")))
+    assert sorted(item["label"] for item in items["items"]) == ["x", "y", "z"]
+
+
+def test_completion_offers_keywords_the_grammar_allows_and_names_in_scope(client):
+    text = PLUS.read_text()
+    client.open(PLUS, text, version=6)
+    line, _ = _position(text, "        until force.z > contact")
+    labels = {item["label"] for item in client.at("textDocument/completion", PLUS, line, 8)["items"]}
+    assert {"until", "timeout", "stiffness", "contact", "approach_speed", "seat"} <= labels
+    assert not {"skill", "primitive", "limits", "randomize"} & labels  # not inside a primitive
+    line, character = _position(text, "z: velocity -approach_speed", len("z: velocity -approach_speed"))
+    assert "mm/s" not in {item["label"] for item in client.at("textDocument/completion", PLUS, line, character)["items"]}
+
+
+def test_go_to_definition_on_a_used_frame_jumps_to_its_declaration(client):
+    text = PLUS.read_text()
+    client.open(PLUS, text, version=7)
+    found = client.at("textDocument/definition", PLUS, *_position(text, "frame slot fixed", len("frame ")))
+    line, character = _position(text, "frame slot = object", len("frame "))
+    assert found["uri"] == PLUS.absolute().as_uri()
+    assert found["range"]["start"] == {"line": line, "character": character}
+
+
+def test_the_outline_lists_the_declarations(client):
+    text = PLUS.read_text()
+    client.open(PLUS, text, version=8)
+    (skill,) = client.request("textDocument/documentSymbol", {"textDocument": {"uri": PLUS.absolute().as_uri()}})
+    names = [child["name"] for child in skill["children"]]
+    assert skill["name"] == "han_modular_plus"
+    assert names[:4] == ["approach_speed", "contact", "pitch", "turn"] and "search" in names and "move_up" in names
+
+
+def test_formatting_is_fmt(client):
+    text = PLUS.read_text()
+    messy = text.replace("    param contact = 2 N", "param   contact=2 N")
+    client.open(PLUS, messy, version=9)
+    (edit,) = client.request("textDocument/formatting", {"textDocument": {"uri": PLUS.absolute().as_uri()},
+                                                         "options": {"tabSize": 4, "insertSpaces": True}})
+    assert edit["newText"] == format_source(parse(messy, comments=True)[0], messy) == text
+
+
+def test_a_half_written_line_keeps_hover_working_and_names_the_slip(client):
+    text = PLUS.read_text()
+    client.open(PLUS, text, version=10)
+    broken = text.replace("        until force.z > contact -> search\n", "        until force.z > contact ->\n")
+    (found,) = client.change(PLUS, broken, 11)["diagnostics"]
+    assert found["code"] == "E001" and "without a target" in found["message"]
+    hover = client.at("textDocument/hover", PLUS, *_position(broken, "> contact ->", 2))
+    assert "param contact" in hover["contents"]["value"]

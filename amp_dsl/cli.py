@@ -271,10 +271,12 @@ def run_command(
     trace: Optional[Path] = typer.Option(None, "--trace", help="Write DIR/episode_<n>.csv and .png."),
     gui: bool = typer.Option(False, "--gui", help="Show the PyBullet window."),
     record: Optional[Path] = typer.Option(None, "--record", help="Write a GIF or MP4 of the first episode."),
+    report: Optional[Path] = typer.Option(None, "--report", help="Write one self-contained HTML page of the run."),
     json_out: bool = typer.Option(False, "--json", help="Print one JSON document on stdout."),
     set_: Optional[List[str]] = SetOption,
 ) -> int:
     """Execute the net in its world."""
+    import dataclasses
     import json
 
     from amp_dsl import reporting
@@ -282,6 +284,10 @@ def run_command(
     _check_seed(seed, episodes, "episode")
     if record is not None:
         _video(record)
+    if report is not None:
+        if report.suffix.lower() not in (".html", ".htm"):
+            raise Fail(f"--report {report}: the file must end in .html")
+        _writable(report, "--report")
     if trace is not None:
         _trace_folder(trace, episodes)
     model = _runnable(file, _sets(set_))
@@ -291,14 +297,21 @@ def run_command(
         except OSError as error:
             raise Fail(f"--trace {trace}: cannot create the folder: {error.strerror}")
     counter = iter(range(episodes))
+    pictured = []
 
     def keep(result):
+        from amp_dsl.report_page import PICTURED, Pictured, trace_picture
+
         n = next(counter)
+        title = (f"{model.name}, episode {n} (seed {result.seed}): {result.outcome}"
+                 + (f" ({result.reason})" if result.reason else ""))
         if trace is not None and result.trace is not None:
             result.trace.write_csv(trace / f"episode_{n}.csv")
-            result.trace.plot(trace / f"episode_{n}.png", f"{model.name}, episode {n} (seed {result.seed}): "
-                              f"{result.outcome}" + (f" ({result.reason})" if result.reason else ""))
-    summary = _episodes(model, episodes, seed, policy, trace is not None, gui, keep, json_out)
+            result.trace.plot(trace / f"episode_{n}.png", title)
+        if report is not None and result.trace is not None and n < PICTURED:
+            pictured.append(Pictured(n, dataclasses.replace(result, trace=None), trace_picture(result, title)))
+    recording = trace is not None or report is not None
+    summary = _episodes(model, episodes, seed, policy, recording, gui, keep, json_out)
     if record is not None and not summary.interrupted:
         from amp_dsl.runtime.recording import RecordingError, record_episode
 
@@ -307,7 +320,18 @@ def run_command(
         except RecordingError as error:
             raise Fail(str(error))
         if not json_out:
-            reporting.console.print(f"wrote {record} ({frames} frames of episode 0)", soft_wrap=True)
+            reporting.console.print(f"wrote {record} ({frames} frames of episode 0, seed {seed})", soft_wrap=True)
+    if report is not None and summary.episodes:
+        from amp_dsl.files import WriteError
+        from amp_dsl.graph.build import build_graph
+        from amp_dsl.report_page import write_report
+
+        try:
+            write_report(report, model, build_graph(model), summary, pictured)
+        except WriteError as error:
+            raise Fail(f"--report {error}")
+        if not json_out:
+            reporting.console.print(f"wrote {report}", soft_wrap=True)
     if json_out:
         typer.echo(json.dumps(summary.as_json()))
     else:
@@ -368,8 +392,10 @@ def verify(
     holds = all(c.holds for c in checks)
     if json_out:
         typer.echo(json.dumps({"skill": model.name, "runs": count, "bounds": [c.as_json() for c in checks],
-                               "failure_reasons": reasons, "holds": holds}))
+                               "failure_reasons": reasons, "holds": holds,
+                               "episodes": [e.as_json() for e in summary.episodes]}))
     else:
+        reporting.run_table(summary)
         reporting.verify_table(checks, reasons)
         reporting.console.print(f"{count} runs: " + ("all bounds hold" if holds else "a bound fails"))
     return EXIT_OK if holds else EXIT_SKILL

@@ -61,8 +61,13 @@ def test_the_site_builds_without_a_warning_and_every_skill_block_lexes(tmp_path:
 
 
 @pytest.mark.parametrize("skill", sorted(TUTORIALS.glob("*.mpnet")), ids=lambda p: p.stem)
-def test_every_tutorial_skill_checks_clean(skill: Path):
+def test_every_tutorial_skill_checks_clean_and_is_formatted(skill: Path):
+    from amp_dsl.lang.formatter import format_source
+    from amp_dsl.lang.parser import parse
+
     assert check_file(skill).diagnostics == []
+    text = skill.read_text()
+    assert format_source(parse(text, comments=True)[0], text) == text
 
 
 def _amp_run(*args: str, cwd: Path = ROOT) -> str:

@@ -34,7 +34,8 @@ def test_trace_files_have_the_contract_columns(tmp_path: Path, capsys):
     with (tmp_path / "episode_0.csv").open() as handle:
         rows = list(csv.reader(handle))
     assert rows[0] == ["time_s", "state", "tcp_x", "tcp_y", "tcp_z", "tcp_a", "tcp_b", "tcp_c", "force_x", "force_y",
-                       "force_z", "torque_a", "torque_b", "torque_c", "contact_force_n", "action_x", "action_y"]
+                       "force_z", "torque_a", "torque_b", "torque_c", "contact_force_n", "action_x", "action_y",
+                       "task_x", "task_y", "task_z", "task_a", "task_b", "task_c"]
     states = {r[1] for r in rows[1:]}
     assert {"approach", "insert"} <= states
     inserting = [r for r in rows[1:] if r[1] == "insert"]
@@ -81,10 +82,21 @@ def test_interrupt_keeps_the_finished_episodes(tmp_path: Path, monkeypatch, caps
     assert sorted(p.name for p in tmp_path.iterdir()) == ["episode_0.csv", "episode_0.png"]
 
 
-def test_record_writes_a_gif(tmp_path: Path, capsys):
+def test_record_writes_a_gif_framed_on_the_part_and_captioned(tmp_path: Path, capsys):
+    import imageio.v3 as iio
+    import numpy as np
+
     gif = tmp_path / "press.gif"
-    assert run(["run", str(SIM / "press.mpnet"), "--record", str(gif)]) == 0
+    assert run(["run", str(SIM / "press.mpnet"), "--seed", "7", "--record", str(gif)]) == 0
     assert gif.read_bytes()[:6] == b"GIF89a"
+    assert "(75 frames of episode 0, seed 7)" in capsys.readouterr().err
+    frames = iio.imread(gif, index=None)
+    assert frames.shape[1:3] == (480, 640)
+    band, scene = frames[50, :44, :, :3], frames[50, 44:, :, :3]
+    assert (band.min(axis=2) < 100).mean() > 0.01      # caption text, dark on the white band
+    assert band.max(axis=2).mean() > 200 and scene.std() > 10
+    held = frames[50, 200:280, 280:360, :3].reshape(-1, 3).astype(float)
+    assert held.std(axis=0).max() > 5                      # the centre (the TCP) shows something, not sky
 
 
 def test_record_writes_an_mp4_and_says_so_in_one_line(tmp_path: Path, capsys):
@@ -93,7 +105,7 @@ def test_record_writes_an_mp4_and_says_so_in_one_line(tmp_path: Path, capsys):
     video = tmp_path / "press.mp4"
     assert run(["run", str(SIM / "press.mpnet"), "--record", str(video), "--json"]) == 0
     assert capsys.readouterr().err == ""
-    assert video.read_bytes()[4:8] == b"ftyp" and iio.imread(video, index=0).shape == (360, 480, 3)
+    assert video.read_bytes()[4:8] == b"ftyp" and iio.imread(video, index=0).shape == (480, 640, 3)
     assert [p.name for p in tmp_path.iterdir()] == ["press.mp4"]
 
 
@@ -138,3 +150,18 @@ def test_han_modular_with_its_trained_policy_inserts_clearly_more_often(han_zero
     """The committed policy file, on the same 20 episodes."""
     trained = session.run_episodes(check_file(HAN).model, 20, 0, policy="auto")
     assert trained.success_rate >= han_zero_policy.success_rate + 0.2
+
+
+def test_the_trace_has_the_tcp_in_each_primitives_task_frame(tmp_path: Path):
+    """press.mpnet starts 10 mm above `table.top` and works in that frame: task z is the height above it."""
+    import csv
+
+    assert run(["run", str(SIM / "press.mpnet"), "--trace", str(tmp_path)]) == 0
+    rows = list(csv.DictReader((tmp_path / "episode_0.csv").open()))
+    assert {"task_x", "task_y", "task_z", "task_a", "task_b", "task_c"} <= set(rows[0])
+    assert abs(float(rows[0]["task_z"]) - 0.010) < 3e-4
+    top = [float(r["tcp_z"]) - float(r["task_z"]) for r in rows if r["state"] == "approach"]
+    assert max(top) - min(top) < 3e-6  # world z minus task z: the table top (the CSV keeps 6 digits)
+    pressed = [float(r["task_z"]) for r in rows if r["state"] == "press"]
+    assert -2e-3 < min(pressed) <= max(pressed) < 1e-3    # at the surface while pressing
+    assert (tmp_path / "episode_0.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"

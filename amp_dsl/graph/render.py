@@ -1,12 +1,10 @@
-"""Renderings of the net graph for people: Graphviz DOT, Mermaid, and a PNG drawn with matplotlib."""
+"""Renderings of the net graph for people: Graphviz DOT, Mermaid, and a PNG (`drawing`)."""
 
 from __future__ import annotations
 
 from pathlib import Path
 
 import networkx as nx
-
-from amp_dsl import files
 
 _SHAPES = {"primitive": "box", "adaptive": "box", "call": "component", "terminal": "doublecircle"}
 _COLOURS = {"primitive": "#dbe9f6", "adaptive": "#fde2b8", "call": "#e3f1dc", "terminal": "#eeeeee"}
@@ -72,57 +70,7 @@ def to_mermaid(g: nx.MultiDiGraph) -> str:
     return "\n".join(lines) + "\n"
 
 
-def _layers(g: nx.MultiDiGraph) -> dict[str, int]:
-    """Breadth-first depth from start; terminals on the last layer, unreached states after."""
-    depth = {g.graph["start"]: 0}
-    frontier = [g.graph["start"]]
-    while frontier:
-        nxt = []
-        for node in frontier:
-            for succ in sorted(g.successors(node)):
-                if succ not in depth and g.nodes[succ]["kind"] != "terminal":
-                    depth[succ] = depth[node] + 1
-                    nxt.append(succ)
-        frontier = nxt
-    last = max(depth.values(), default=0) + 1
-    for node, data in g.nodes(data=True):
-        if data["kind"] == "terminal":
-            depth[node] = last
-        depth.setdefault(node, last + 1)
-    return depth
-
-
 def to_png(g: nx.MultiDiGraph, path: Path) -> None:
-    import matplotlib
+    from amp_dsl.graph.drawing import draw
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    layers = _layers(g)
-    for node, layer in layers.items():
-        g.nodes[node]["layer"] = layer
-    pos = nx.multipartite_layout(g, subset_key="layer", align="horizontal", scale=1.0)
-    pos = {k: (x, -y) for k, (x, y) in pos.items()}
-    for node in g.nodes:
-        del g.nodes[node]["layer"]
-    width = max(6.0, 2.4 * max(list(layers.values()).count(v) for v in set(layers.values())))
-    height = max(4.0, 1.6 * (max(layers.values()) + 1))
-    fig, ax = plt.subplots(figsize=(width, height), dpi=110)
-    ax.set_title(f"{g.graph['skill']}  (world {g.graph['world']['name']})")
-    colours = [_COLOURS[g.nodes[n]["kind"]] for n in g.nodes]
-    nx.draw_networkx_nodes(g, pos, ax=ax, node_color=colours, node_size=2600, edgecolors="#444444",
-                           node_shape="s")
-    labels = {n: _node_label(n, d) for n, d in g.nodes(data=True)}
-    nx.draw_networkx_labels(g, pos, labels, ax=ax, font_size=8)
-    for source, target, key, data in _ordered_edges(g):
-        rad = 0.15 * (key % 3) + (0.25 if source == target else 0.0)
-        nx.draw_networkx_edges(g, pos, edgelist=[(source, target)], ax=ax, node_size=2600, arrows=True,
-                               arrowstyle="-|>", connectionstyle=f"arc3,rad={rad}", edge_color="#555555")
-        (x1, y1), (x2, y2) = pos[source], pos[target]
-        ax.annotate(f"{data['priority']}: {_edge_label(data)}", ((x1 + x2) / 2 + 0.05 * key, (y1 + y2) / 2),
-                    fontsize=6, color="#333333", ha="center")
-    ax.axis("off")
-    fig.tight_layout()
-    with files.open_replacing(path, "wb") as handle:
-        fig.savefig(handle, format="png")
-    plt.close(fig)
+    draw(g, path)

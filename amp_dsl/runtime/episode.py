@@ -260,7 +260,7 @@ class Episode:
         robot.send(controller.tau.tolist())
         if self.trace is not None:
             self.trace.add(self.net_tick * DT, active.name, robot.tcp_p, robot.tcp_r, active.signals.task_force,
-                           world.contact_force, self._action_columns(active))
+                           active.signals.task_pose, world.contact_force, self._action_columns(active))
         world.step(robot.tcp_p)
         active.tick += 1
         self.net_tick += 1
@@ -371,7 +371,8 @@ class Episode:
         if self.trace is not None and self.net_tick > 0:
             robot = self.world.robot
             self.trace.add(self.net_tick * DT, outcome, robot.tcp_p, robot.tcp_r, self.active.signals.task_force,
-                           self.world.contact_force, [math.nan] * len(self.learned_columns))
+                           self.active.signals.task_pose, self.world.contact_force,
+                           [math.nan] * len(self.learned_columns))
 
     def _action_columns(self, active: Activation):
         learned = active.primitive.model.learned_axes

@@ -12,6 +12,8 @@ from amp_dsl.runtime.program import CONTROL_RATE_HZ, compile_skill
 from amp_dsl.runtime.session import open_world
 
 FRAMES_PER_S = 25
+SIZE = (640, 480)
+CLOSE_UP_M = 0.22  #: camera distance: the held part and what it meets fill the middle of the frame
 
 
 class RecordingError(Exception):
@@ -19,18 +21,18 @@ class RecordingError(Exception):
 
 
 def record_episode(skill: m.Skill, seed: int, policy: str, path: Path) -> int:
-    """Run one episode (seed `seed`) and write every 40th tick as a frame; returns the frame count."""
+    """Run one episode (seed `seed`) and write every 40th tick as a frame, the camera close on the TCP and
+    each frame captioned with the time, the state and the wrist force; returns the frame count."""
     import imageio.v2 as imageio
 
     world = open_world(skill, seed=seed)
     frames = []
     every = int(round(CONTROL_RATE_HZ / FRAMES_PER_S))
     try:
-        target = world.objects[world.target[0]].true_pose.p
-
         def capture(episode: Episode) -> None:
             if episode.net_tick % every == 0:
-                frames.append(world.physics.camera_image(target))
+                image = world.physics.camera_image(world.robot.tcp_p, distance=CLOSE_UP_M, size=SIZE)
+                frames.append(_captioned(image, f"{skill.name}, seed {seed}", episode))
 
         Episode(compile_skill(skill), world, choose_policies(skill, policy), observer=capture).run(seed)
     finally:
@@ -39,7 +41,7 @@ def record_episode(skill: m.Skill, seed: int, policy: str, path: Path) -> int:
         with files.replacing(path, suffix=path.suffix) as temporary:  # imageio picks the format by the suffix
             if path.suffix.lower() == ".gif":
                 imageio.mimsave(temporary, frames, duration=1.0 / FRAMES_PER_S, loop=0)
-            else:  # blocks of 8 pixels: the frames (480 x 360) need no resizing for the codec
+            else:  # blocks of 8 pixels: the frames (640 x 480) need no resizing for the codec
                 imageio.mimsave(temporary, frames, fps=FRAMES_PER_S, macro_block_size=8)
     except files.WriteError as error:
         raise RecordingError(f"--record {error}")
@@ -47,3 +49,21 @@ def record_episode(skill: m.Skill, seed: int, policy: str, path: Path) -> int:
         first = (str(error).strip() or type(error).__name__).splitlines()[0]
         raise RecordingError(f"--record {path}: cannot write the video ({first}); a .gif needs no extra package")
     return len(frames)
+
+
+def _captioned(image, title: str, episode: Episode):
+    """The frame with a caption band: the run, net time, the active state, the wrist force in its task frame."""
+    import numpy as np
+    from PIL import Image, ImageDraw, ImageFont
+
+    active = episode.active
+    fx, fy, fz = (float(v) for v in active.signals.task_force[:3])
+    lines = (f"{title}   t = {episode.net_tick / CONTROL_RATE_HZ:5.2f} s   state: {active.name}",
+             f"wrist force  x {fx:+6.1f} N   y {fy:+6.1f} N   z {fz:+6.1f} N   |f| {np.hypot(np.hypot(fx, fy), fz):5.1f} N")
+    picture = Image.fromarray(image)
+    draw = ImageDraw.Draw(picture)
+    font = ImageFont.load_default(size=15)
+    draw.rectangle((0, 0, picture.width, 44), fill=(255, 255, 255))
+    for k, line in enumerate(lines):
+        draw.text((8, 4 + 19 * k), line, fill=(20, 20, 20), font=font)
+    return np.asarray(picture)

@@ -1,0 +1,60 @@
+"""The net's PNG stays readable up to 20 states: no box, badge or label on another, arrowheads on
+every edge, failures beside their states (not one node every state points at)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from amp_dsl.graph.build import build_graph
+from amp_dsl.graph.drawing import draw
+from amp_dsl.pipeline import check_file, check_text
+
+ROOT = Path(__file__).parents[1]
+
+
+def _twenty_states() -> str:
+    """Four stages of five states each: approach, search, insert with a retry back, release, leave."""
+    lines = ["skill twenty {", "    world surface", "    limits {", "        force 30 N", "        time 120 s",
+             "    }", "    defaults {", "        frame world fixed", "        a, b, c: position 0 rad", "    }",
+             "    start s0_0"]
+    for stage in range(4):
+        for k in range(5):
+            name, after = f"s{stage}_{k}", (f"s{stage}_{k + 1}" if k < 4 else
+                                            (f"s{stage + 1}_0" if stage < 3 else "success"))
+            retry = f"s{stage}_{max(k - 2, 0)}"
+            lines += [f'    primitive {name} "stage {stage}, step {k}" {{', "        x, y: position 0 mm",
+                      "        z: velocity -1 mm/s", f"        until force.z > {k + 1} N -> {after}",
+                      f"        until force.x > {k + 2} N -> {retry}" if k >= 2 else "",
+                      f'        timeout {k + 2} s -> failure "stage {stage} step {k} timed out"', "    }"]
+    return "\n".join(lines + ["}"]) + "\n"
+
+
+def _overlaps(layout) -> list[str]:
+    things = [(f"state {n}", b) for n, b in layout.boxes.items()]
+    things += [(f"badge {t.splitlines()[0]}", b) for b, t in layout.badges]
+    things += [(f"label {e.label!r}", e.label_box) for e in layout.edges if e.label_box is not None]
+    return [f"{a} on {b}" for i, (a, box_a) in enumerate(things) for b, box_b in things[i + 1:]
+            if box_a.overlaps(box_b, margin=0.0)]
+
+
+@pytest.mark.parametrize("name", ["twenty", "han_modular_plus", "han_modular", "gear_residual"])
+def test_nothing_in_the_picture_lies_on_anything_else(name: str, tmp_path: Path):
+    checked = check_text(_twenty_states()) if name == "twenty" else check_file(ROOT / "skills" / f"{name}.mpnet")
+    assert checked.ok, checked.diagnostics
+    g = build_graph(checked.model)
+    layout = draw(g, tmp_path / "net.png")
+    assert (tmp_path / "net.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert _overlaps(layout) == []
+    states = [n for n, d in g.nodes(data=True) if d["kind"] != "terminal"]
+    assert set(states) <= set(layout.boxes)
+    failures = sum(1 for _, t in g.edges() if t == "failure")
+    assert len(layout.badges) == failures and "failure" not in layout.boxes
+    assert len(layout.edges) == g.number_of_edges()  # each transition drawn once: to a state, success or a badge
+
+
+def test_twenty_states_fit_a_page_wide_picture(tmp_path: Path):
+    layout = draw(build_graph(check_text(_twenty_states()).model), tmp_path / "net.png")
+    left, right, bottom, top = layout.extent()
+    assert len(layout.boxes) == 21 and right - left < 30 and top - bottom < 40  # inches

@@ -7,7 +7,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: demo test docs check-speed runtime-speed clean
+.PHONY: demo test docs pictures check-speed runtime-speed clean
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -29,6 +29,9 @@ test: $(STAMP)
 
 docs: $(STAMP)
 	$(BIN)/mkdocs build --strict
+
+pictures: $(STAMP)
+	$(BIN)/python docs/figures/pictures.py
 
 check-speed: $(STAMP)
 	$(BIN)/python benchmarks/check_speed.py

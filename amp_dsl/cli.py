@@ -435,7 +435,7 @@ def train_command(
     bar = reporting.Bar("training", episodes or 1, json_out, stats=True)
 
     def progress(done: int, total: int, success: float, reward: float) -> None:
-        bar.update(done, total, f"success(20) {success:.0%}  reward {reward:.1f}")
+        bar.update(done, total, f"success(last {min(done, 20)}) {success:.0%}  reward {reward:.1f}")
 
     try:
         result = train(file, primitive, algo, episodes, envs, seed, out, resume, _sets(set_), progress,
@@ -449,7 +449,8 @@ def train_command(
     else:
         reporting.console.print(
             f"{result.primitive}: {result.episodes} episodes, {result.env_steps} env steps in {result.wall_s:.0f} s, "
-            f"success of the last 20: {result.final_success_rate:.0%}; policy written to {result.policy}"
+            f"success of the last {min(result.episodes, 20)}: {result.final_success_rate:.0%}; "
+            f"policy written to {result.policy}"
             + (f" (the previous one kept as {result.previous})" if result.previous else "")
             + (" (interrupted: resume with --resume)" if result.interrupted else ""), soft_wrap=True)
     return EXIT_INTERRUPTED if result.interrupted else EXIT_OK

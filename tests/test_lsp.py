@@ -123,3 +123,21 @@ def test_a_half_written_line_keeps_hover_working_and_names_the_slip(client):
     assert found["code"] == "E001" and "without a target" in found["message"]
     hover = client.at("textDocument/hover", PLUS, *_position(broken, "> contact ->", 2))
     assert "param contact" in hover["contents"]["value"]
+
+
+def test_completion_knows_the_world_its_parameters_objects_and_sites(client):
+    text = PLUS.read_text()
+    client.open(PLUS, text, version=20)
+    labels = lambda *at: {i["label"] for i in client.at("textDocument/completion", PLUS, *at)["items"]}  # noqa: E731
+    assert labels(*_position(text, "world han_modular(", len("world han_modular("))) == {
+        "clearance", "chamfer", "snap_force", "friction"}
+    assert labels(*_position(text, "object frame.slot", len("object frame."))) == {"slot", "seat"}
+    assert "frame" in labels(*_position(text, "object frame.slot", len("object ")))  # the world's object
+
+
+def test_go_to_definition_on_a_demonstration_path_opens_the_file(client):
+    skill = HERE.parent / "skills" / "gear_residual.mpnet"
+    text = skill.read_text()
+    client.open(skill, text)
+    found = client.at("textDocument/definition", skill, *_position(text, '"demos/gear_demo.csv"', 3))
+    assert found["uri"] == (skill.parent / "demos" / "gear_demo.csv").absolute().as_uri()

@@ -9,6 +9,7 @@ typed.
 
 from __future__ import annotations
 
+import re
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Iterator, Optional
@@ -285,6 +286,10 @@ def completions(analysis: Analysis, line: int, column: int) -> list[Completion]:
     stripped = before.rstrip(" \t")
     if stripped.endswith("."):
         return _members(analysis, stripped[:-1])
+    world = re.search(r"\bworld\s+(\w+)\s*\(([^)]*)$", before)
+    if world and world.group(1) in WORLDS and re.search(r"(^|,)\s*$", world.group(2)):
+        spec = WORLDS[world.group(1)]
+        return [Completion(name, "param", f"world parameter, {param.range_text}") for name, param in spec.params.items()]
     accepted = _accepted(before)
     out: list[Completion] = []
     keywords = _keywords()

@@ -448,10 +448,10 @@ def _write_curve(folder: Path, curve: list[dict], title: str) -> None:
 
     episodes = np.array([r["episode"] for r in curve])
     success = np.array([r["success"] for r in curve], dtype=float)
-    window = min(20, len(success))
-    rate = np.convolve(success, np.ones(window) / window, mode="valid")
+    rate = np.array([success[max(0, i - 19):i + 1].mean() for i in range(len(success))])  # a point per episode
     fig, ax = plt.subplots(figsize=(7, 4), dpi=100)
-    ax.plot(episodes[window - 1:], rate * 100, label=f"success, last {window} episodes")
+    ax.plot(episodes, rate * 100, marker="o" if len(curve) < 50 else None, ms=3,
+            label="success of the last 20 episodes (of all, before 20)")
     ax.set_xlabel("training episode")
     ax.set_ylabel("success (%)")
     ax.set_ylim(-2, 102)

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import re
+
 import gymnasium
 import numpy as np
 import pytest
@@ -73,3 +75,91 @@ def test_stop_conditions_terminate_outside_fixed_horizon_training():
         assert terminated and steps <= 31  # `timeout 3 s` at 10 Hz
     finally:
         env.close()
+
+
+# ---- a Gymnasium citizen: rendering, info, semantics, spaces, actions, pickling ----------------------
+
+
+def test_record_video_films_the_held_part_close_up(tmp_path):
+    """`RecordVideo` over `render_mode="rgb_array"`: the close-up of `run --record`, the module ~90 px wide."""
+    import imageio.v3 as iio
+    from gymnasium.wrappers import RecordVideo
+
+    env = RecordVideo(AdaptivePrimitiveEnv(HAN, "insert", render_mode="rgb_array"), str(tmp_path / "videos"),
+                      episode_trigger=lambda episode: True, disable_logger=True)
+    try:
+        env.reset(seed=3)
+        for _ in range(10):
+            env.step(np.zeros(2))
+    finally:
+        env.close()
+    (video,) = (tmp_path / "videos").glob("*.mp4")
+    frames = iio.imread(video, index=None)
+    assert len(frames) >= 10 and frames.shape[1:3] == (480, 640)  # reset and 10 steps, at 10 frames per s
+    widths = []
+    for frame in frames:
+        dark = frame[140:225, :, :3].max(axis=2) < 80   # the module, dark against the frame and the table
+        columns = np.flatnonzero(dark.any(axis=0))
+        widths.append(columns.max() - columns.min() + 1 if len(columns) else 0)
+    assert min(widths) >= 80, widths
+
+
+def test_an_unknown_render_mode_is_refused():
+    with pytest.raises(ValueError, match="render_mode 'video'"):
+        AdaptivePrimitiveEnv(HAN, "insert", render_mode="video")
+
+
+def test_info_says_the_state_and_at_the_end_how_and_why():
+    env = AdaptivePrimitiveEnv(HAN, "insert", training=False)
+    try:
+        _, info = env.reset(seed=3)
+        assert info["state"] == "insert"
+        assert info["observation_names"] == ("force.x", "force.y", "force.z", "pose.z", "action.x", "action.y")
+        done = False
+        while not done:
+            _, _, terminated, truncated, info = env.step(np.zeros(2))
+            done = terminated or truncated
+        assert terminated and info["state"] == "press_for_snap" and info["outcome"] == "left"
+        assert info["condition"] == "0.5 mm < depth < 1.5 mm and time >= 3 s" and info["line"] == 44
+        assert info["terminal_reward"] == "success" and info["is_success"] and info["reason"] is None
+    finally:
+        env.close()
+
+
+def test_the_semantics_are_named_in_the_repr(han):
+    assert "training=True (training: stop conditions ignored for `horizon N fixed`)" in repr(han)
+    evaluating = AdaptivePrimitiveEnv(HAN, "insert", training=False)
+    try:
+        assert "training=False (evaluation" in repr(evaluating)
+    finally:
+        evaluating.close()
+
+
+def test_spaces_are_named_and_bounded_where_the_language_knows(han):
+    assert han.observation_names[-2:] == ("action.x", "action.y")
+    assert list(han.observation_space.low[-2:]) == [-1, -1] and list(han.observation_space.high[-2:]) == [1, 1]
+    assert np.isinf(han.observation_space.low[:4]).all()
+
+
+@pytest.mark.parametrize("action, words", [
+    (np.zeros(3), "shape (2,)"), (np.zeros(1), "shape (2,)"), ([np.nan, 0.0], "not finite"),
+    ("left", "2 numbers"), ([[0.0, 0.0]], "shape (2,)")])
+def test_a_bad_action_is_a_clear_error_and_the_episode_goes_on(han, action, words):
+    han.reset(seed=5)
+    with pytest.raises(ValueError, match=re.escape(words)):
+        han.step(action)
+    obs, *_ = han.step(np.zeros(2))   # the decision is still pending: a good action goes through
+    assert np.isfinite(obs).all()
+
+
+def test_an_environment_pickles_as_the_arguments_it_was_made_with(han):
+    import pickle
+
+    copy = pickle.loads(pickle.dumps(han))
+    try:
+        first, _ = han.reset(seed=11)
+        again, _ = copy.reset(seed=11)
+        np.testing.assert_array_equal(first, again)
+        assert repr(copy) == repr(han)
+    finally:
+        copy.close()

@@ -7,14 +7,20 @@ their own policies); `step(action)` holds the action for one decision
 rewards the `reward` terms, all read from the primitive's own signals. A
 stop condition of the primitive terminates the episode; `horizon` decisions
 truncate it; with `horizon N fixed` the stop conditions are ignored while
-training. `info["is_success"]` is the `success` predicate when the episode
-ends.
+training (`training=True`, the default, is training semantics; pass
+`training=False` to evaluate as `amp-run eval` does). `info` says at every
+step which state the net is in, and at the end how and why the episode ended
+(docs/learning.md has the table). `render_mode="rgb_array"` gives the close-up
+of `run --record`, `"human"` PyBullet's window. An environment pickles as the
+arguments it was made with: unpickled, it is a fresh one, to be reset.
 """
 
 from __future__ import annotations
 
 from pathlib import Path
 from typing import Optional, Union
+
+import re
 
 import gymnasium
 import numpy as np
@@ -45,11 +51,26 @@ def load_skill(skill: Union[str, Path, m.Skill], overrides: Optional[dict[str, s
     return result.model
 
 
+#: observations whose range the language knows: last actions, followed segments' phases
+_BOUNDED = ((re.compile(r"action\.[xyzabc]"), -1.0, 1.0), (re.compile(r"\w+\.(transfer|assembly)\.phase"), 0.0, 1.0))
+
+
+def _bounds(text: str) -> tuple[float, float]:
+    return next(((low, high) for pattern, low, high in _BOUNDED if pattern.fullmatch(text)), (-np.inf, np.inf))
+
+
 class AdaptivePrimitiveEnv(gymnasium.Env):
-    metadata = {"render_modes": []}
+    metadata = {"render_modes": ["rgb_array", "human"], "render_fps": 10}
 
     def __init__(self, skill: Union[str, Path, m.Skill], primitive: Optional[str] = None, others: str = "zero",
-                 training: bool = True, overrides: Optional[dict[str, str]] = None):
+                 training: bool = True, overrides: Optional[dict[str, str]] = None,
+                 render_mode: Optional[str] = None):
+        if render_mode not in (None, *self.metadata["render_modes"]):
+            raise ValueError(f"render_mode {render_mode!r}: choose one of {self.metadata['render_modes']} or None")
+        self._made_with = {"skill": skill, "primitive": primitive, "others": others, "training": training,
+                           "overrides": overrides, "render_mode": render_mode}
+        self.render_mode = render_mode
+        self.training = training
         self.model = load_skill(skill, overrides)
         instance = choose_primitive(self.model, primitive)
         self.name = instance.name
@@ -62,13 +83,37 @@ class AdaptivePrimitiveEnv(gymnasium.Env):
             policies.setdefault(other.name, ZeroPolicy(len(other.primitive.learned_axes)))
         program = compile_skill(self.model)
         self.learning = program.find(self.name).learning
-        self.world = open_world(self.model)
+        self.world = open_world(self.model, gui=render_mode == "human")
         self.episode = Episode(program, self.world, policies)
         self.spreads: dict[str, float] = {}
-        n_actions, n_observations = len(self.primitive.learned_axes), len(learn.observe)
-        self.action_space = gymnasium.spaces.Box(-1.0, 1.0, (n_actions,), dtype=np.float32)
-        self.observation_space = gymnasium.spaces.Box(-np.inf, np.inf, (n_observations,), dtype=np.float32)
+        #: the `observe` expressions as written, one per entry of an observation (in SI)
+        self.observation_names = tuple(e.text for e in learn.observe)
+        low, high = zip(*(_bounds(name) for name in self.observation_names))
+        self.action_space = gymnasium.spaces.Box(-1.0, 1.0, (len(self.primitive.learned_axes),), dtype=np.float32)
+        self.observation_space = gymnasium.spaces.Box(np.array(low, dtype=np.float32),
+                                                      np.array(high, dtype=np.float32), dtype=np.float32)
+        self.metadata = {**self.metadata, "render_fps": learn.rate}
         self.decisions = 0
+
+    def __repr__(self) -> str:
+        semantics = ("training: stop conditions ignored for `horizon N fixed`" if self.ignore_stops else
+                     "training" if self.training else "evaluation: the net's stop conditions end episodes")
+        return (f"AdaptivePrimitiveEnv({self.model.name}.{self.name}, training={self.training} ({semantics}), "
+                f"horizon={self.horizon})")
+
+    def __getstate__(self) -> dict:
+        return dict(self._made_with)
+
+    def __setstate__(self, made_with: dict) -> None:
+        self.__init__(**made_with)
+
+    def render(self):
+        """The close-up frame of `run --record` (rgb_array), or nothing: PyBullet's window shows itself."""
+        if self.render_mode == "rgb_array":
+            from amp_dsl.runtime.recording import close_up
+
+            return close_up(self.world)
+        return None
 
     def set_spread(self, target: str, spread: float) -> None:
         """Training only: the spread of one randomize entry from the next episode on (curriculum)."""
@@ -83,7 +128,8 @@ class AdaptivePrimitiveEnv(gymnasium.Env):
             self.episode.reset(int(self.np_random.integers(2**31 - 1)), self.spreads or None)
             if self._advance() is Event.DECISION:
                 self.decisions = 0
-                return self._observation(self.episode.active), {}
+                return self._observation(self.episode.active), {"state": self.episode.active.name,
+                                                                "observation_names": self.observation_names}
         raise RuntimeError(f"{self.model.name}: {MAX_RESETS} episodes in a row ended before primitive "
                            f"`{self.name}` started; check the states before it")
 
@@ -91,9 +137,23 @@ class AdaptivePrimitiveEnv(gymnasium.Env):
     def _observation(activation) -> np.ndarray:
         return activation.observation().astype(np.float32)
 
+    def _checked(self, action) -> np.ndarray:
+        """The action as the primitive takes it, or ValueError saying what is wrong with it."""
+        try:
+            values = np.asarray(action, dtype=float)
+        except (TypeError, ValueError):
+            raise ValueError(f"{self.name}: an action is {self.action_space.shape[0]} numbers, not {action!r}")
+        if values.shape != self.action_space.shape:
+            axes = ", ".join(self.primitive.learned_axes)
+            raise ValueError(f"{self.name}: an action has shape {self.action_space.shape} (one value per learned "
+                             f"axis: {axes}), not {values.shape}")
+        if not np.all(np.isfinite(values)):
+            raise ValueError(f"{self.name}: the action {values.tolist()} is not finite")
+        return values
+
     def step(self, action):
         episode = self.episode
-        episode.act(np.asarray(action, dtype=float))
+        episode.act(self._checked(action))
         self.decisions += 1
         event = self._advance()
         activation = episode.left if event is Event.LEFT else episode.active  # the primitive's own signals
@@ -102,19 +162,23 @@ class AdaptivePrimitiveEnv(gymnasium.Env):
         reward = float(learning.reward(s))
         terminated = event is not Event.DECISION
         truncated = not terminated and self.decisions >= self.horizon
-        info: dict = {}
+        info: dict = {"state": episode.active.name if episode.outcome is None else episode.outcome}
         if terminated or truncated:
             success = bool(learning.success(s)) if learning.success is not None else episode.outcome == "success"
             info["is_success"] = success
             if terminated and success:
-                outcome = "success"
+                terminal = "success"
             elif terminated and episode.outcome == "failure":
-                outcome = "failure"
+                terminal = "failure"
             else:
-                outcome = "end"
-            if outcome in learning.terminal:
-                reward += float(learning.terminal[outcome](s))
-            info["outcome"] = outcome
+                terminal = "end"
+            if terminal in learning.terminal:
+                reward += float(learning.terminal[terminal](s))
+            info["terminal_reward"] = terminal
+            info["outcome"] = episode.outcome or ("truncated" if truncated else "left")
+            info["reason"] = episode.reason
+            fired = episode.fired if terminated else None
+            info["condition"], info["line"] = (fired.text, fired.line) if fired is not None else (None, None)
         return self._observation(activation), reward, terminated, truncated, info
 
     def close(self) -> None:

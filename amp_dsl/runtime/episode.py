@@ -119,6 +119,7 @@ class Episode:
         self.path: list[str] = []
         self.outcome = None
         self.reason: Optional[str] = None
+        self.fired = None  #: the last stop condition that fired (its `text` and `line`)
         self.contacts = ContactStatistics()
         self.trace = Trace(self.learned_columns) if self.record else None
         self.left: Optional[Activation] = None
@@ -198,6 +199,7 @@ class Episode:
                                  self.net_tick * DT, *active.sensing)
         self._fill(active, frame_signals=moving)
         if code:
+            self.fired = None  # a limit, not a stop condition, ended it
             self._end("failure", describe(self.bounds, code, value, world.robot.tcp_p))
             return None
         s = active.signals
@@ -340,6 +342,7 @@ class Episode:
         self._fill(self.active, frame_signals=True)
 
     def _fire(self, active: Activation, t) -> None:
+        self.fired = t
         if t.target == "failure":
             self._leave_skill("failure", t.reason or f"`{active.name}`: {t.text} (line {t.line})")
         elif t.target == "success":

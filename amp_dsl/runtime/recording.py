@@ -20,6 +20,12 @@ class RecordingError(Exception):
     """The video cannot be written (exit 2)."""
 
 
+def close_up(world):
+    """The frame `run --record` films (and an environment's `render`): the camera CLOSE_UP_M from the TCP,
+    following it, SIZE pixels."""
+    return world.physics.camera_image(world.robot.tcp_p, distance=CLOSE_UP_M, size=SIZE)
+
+
 def record_episode(skill: m.Skill, seed: int, policy: str, path: Path) -> int:
     """Run one episode (seed `seed`) and write every 40th tick as a frame, the camera close on the TCP and
     each frame captioned with the time, the state and the wrist force; returns the frame count."""
@@ -31,8 +37,7 @@ def record_episode(skill: m.Skill, seed: int, policy: str, path: Path) -> int:
     try:
         def capture(episode: Episode) -> None:
             if episode.net_tick % every == 0:
-                image = world.physics.camera_image(world.robot.tcp_p, distance=CLOSE_UP_M, size=SIZE)
-                frames.append(_captioned(image, f"{skill.name}, seed {seed}", episode))
+                frames.append(_captioned(close_up(world), f"{skill.name}, seed {seed}", episode))
 
         Episode(compile_skill(skill), world, choose_policies(skill, policy), observer=capture).run(seed)
     finally:

@@ -552,6 +552,59 @@ def sweep(
     return EXIT_INTERRUPTED if interrupted else EXIT_OK
 
 
+policy_app = typer.Typer(no_args_is_help=True, rich_markup_mode=None,
+                         help="Bring an SB3 model in as a policy file, or export a policy file for deployment.")
+app.add_typer(policy_app, name="policy")
+
+
+@policy_app.command("import")
+def policy_import(
+    model_zip: Path = typer.Argument(..., help="An SB3 model (model.save) trained on the skill's environment."),
+    file: Path = typer.Argument(..., help="The skill file."),
+    primitive: Optional[str] = typer.Option(None, "--primitive", help="The adaptive primitive (if several)."),
+    vecnormalize: Optional[Path] = typer.Option(None, "--vecnormalize", help="VecNormalize statistics (SB3's file)."),
+) -> int:
+    """Write the primitive's policy file from an SB3 model, fingerprinted like a trained one."""
+    from amp_dsl import reporting
+    from amp_dsl.files import WriteError
+    from amp_dsl.rl.interop import InteropError, import_model
+
+    from amp_dsl.runtime.policy import choose_primitive
+
+    model = _runnable(file, {})
+    try:
+        target = import_model(model_zip, file, primitive, vecnormalize)
+    except (InteropError, WriteError) as error:
+        raise Fail(str(error))
+    if vecnormalize is None and choose_primitive(model, primitive).primitive.learn.normalize:
+        reporting.note(f"{file} trains with normalised observations (hyper `normalize`); the policy is taken as "
+                       "not normalising: if the model was trained under VecNormalize, import it again with "
+                       "--vecnormalize STATS.pkl")
+    reporting.console.print(f"wrote {target} (from {model_zip})", soft_wrap=True)
+    return EXIT_OK
+
+
+@policy_app.command("export")
+def policy_export(
+    policy: Path = typer.Argument(..., help="A policy file."),
+    out: Path = typer.Option(..., "-o", "--out", help="OUT.zip (stable-baselines3) or OUT.onnx."),
+) -> int:
+    """Export a policy: an SB3 zip (its VecNormalize statistics beside it) or ONNX of the deterministic actor."""
+    from amp_dsl import reporting
+    from amp_dsl.files import WriteError
+    from amp_dsl.rl.interop import InteropError, export
+
+    if not policy.is_file():
+        raise Fail(f"{policy}: no such policy file")
+    _writable(out, "-o")
+    try:
+        written = export(policy, out)
+    except (InteropError, WriteError) as error:
+        raise Fail(str(error))
+    reporting.console.print("wrote " + ", ".join(str(p) for p in written), soft_wrap=True)
+    return EXIT_OK
+
+
 @app.command()
 def lsp() -> int:
     """The language server for editors, over stdin and stdout: diagnostics while typing, hover,

@@ -6,7 +6,8 @@ SB3's activations (Tanh in the on-policy ActorCriticPolicy, ReLU in the
 SAC, TD3, DDPG and TQC actors) and its deterministic output (the Gaussian
 mean clipped to [-1, 1]; tanh of the mean for SAC and TQC; the TD3/DDPG
 actor's own tanh). It equals SB3's `predict(obs, deterministic=True)`
-within float32 rounding (a test compares them for every algorithm).
+within float32 rounding (a test compares them for every algorithm). An
+ONNX export of a policy (`amp-run policy export`) runs in onnxruntime.
 """
 
 from __future__ import annotations
@@ -100,3 +101,31 @@ class TrainedPolicy:
         if self.mean is not None:  # VecNormalize's observation transform, in its float64 then float32
             obs = np.clip((obs - self.mean) / self.std, -10.0, 10.0).astype(np.float32)
         return self.actor(obs).astype(float)
+
+
+class OnnxPolicy:
+    """An exported actor (`amp-run policy export P -o OUT.onnx`) in onnxruntime: the normalisation is inside
+    the model, the header (with the fingerprint) in its metadata, refused unless it fits the primitive."""
+
+    def __init__(self, path: Path, skill: m.Skill, prim: m.Primitive):
+        import json
+
+        try:
+            import onnxruntime
+        except ImportError:
+            raise policy_file.PolicyFileError(f"{path}: an ONNX policy runs in onnxruntime, which is not installed: "
+                                              "pip install onnxruntime")
+        try:
+            self.session = onnxruntime.InferenceSession(str(path), providers=["CPUExecutionProvider"])
+            header = json.loads(self.session.get_modelmeta().custom_metadata_map["amp_dsl_header"])
+        except Exception as error:  # onnxruntime's own errors for a file that is not a model
+            raise policy_file.PolicyFileError(f"{path}: not an ONNX policy exported by amp-run policy export "
+                                              f"({type(error).__name__})")
+        policy_file.compare(path, header["fingerprint"], policy_file.fingerprint(skill, prim))
+        self.algorithm: str = header["fingerprint"]["algorithm"]
+
+    def reset(self) -> None:
+        pass
+
+    def act(self, observation: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+        return self.session.run(None, {"observation": observation.astype(np.float32)[None]})[0][0].astype(float)

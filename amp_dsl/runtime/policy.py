@@ -138,10 +138,11 @@ def algorithm_notes(skill: m.Skill, policies: dict[str, Policy]) -> list[str]:
 
 
 def trained_policy(path: Path, instance: AdaptiveInstance) -> Policy:
-    from amp_dsl.runtime.inference import TrainedPolicy
+    from amp_dsl.runtime.inference import OnnxPolicy, TrainedPolicy
     from amp_dsl.runtime.policy_file import PolicyFileError
 
+    kind = OnnxPolicy if path.suffix.lower() == ".onnx" else TrainedPolicy
     try:
-        return TrainedPolicy(path, instance.owner, instance.primitive)
+        return kind(path, instance.owner, instance.primitive)
     except PolicyFileError as error:
         raise PolicyError(str(error))

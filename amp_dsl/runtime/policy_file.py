@@ -129,7 +129,7 @@ def load(path: Path, expected: Optional[dict] = None) -> tuple[dict, dict]:
     head = _header(path, metadata)
     _check_tensors(path, head, tensors)
     if expected is not None:
-        _compare(path, head["fingerprint"], expected)
+        compare(path, head["fingerprint"], expected)
     return tensors, head
 
 
@@ -223,8 +223,14 @@ def _check_tensors(path: Path, head: dict, tensors: dict) -> None:
         raise _refuse(path, "tensor normalize.var has negative variances")
 
 
-def _compare(path: Path, found: dict, expected: dict) -> None:
-    changed = [key for key in expected if found.get(key) != expected[key]]
+#: what a policy must share with the primitive to act in it; its `net`, `normalize` and algorithm describe the
+#: policy itself (its tensors are checked against them), so a policy trained with other settings still fits
+INTERFACE = ("primitive", "learned_axes", "observe", "rate_hz")
+
+
+def compare(path: Path, found: dict, expected: dict) -> None:
+    """Refuse a fingerprint whose interface differs from the skill's `expected`, saying what changed."""
+    changed = [key for key in INTERFACE if found.get(key) != expected[key]]
     if changed:
         described = "; ".join(f"{key}: trained for {found.get(key)!r}, the skill has {expected[key]!r}"
                               for key in changed)

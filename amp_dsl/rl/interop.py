@@ -1,0 +1,286 @@
+"""Policies in and out of the project.
+
+In: an SB3 model trained on a skill's environment in plain Python (`model.save("m.zip")`) becomes a
+fingerprinted policy file, read without unpickling it (the zip's `data` is JSON, its weights a
+`torch.load(weights_only=True)`); VecNormalize statistics are read from the pickle SB3 writes only
+when the user names the file, through an unpickler that builds nothing but the classes such a file
+holds. Out: a policy file as an SB3 zip (plus `OUT.vecnormalize.pkl` when it normalises), or as ONNX:
+the deterministic actor with the normalisation folded in, its header (fingerprint included) in the
+model's metadata, so that `run --policy OUT.onnx` checks it as it checks policy files.
+"""
+
+from __future__ import annotations
+
+import io
+import json
+import pickle
+import re
+import warnings
+import zipfile
+from pathlib import Path
+from typing import Optional
+
+import numpy as np
+
+from amp_dsl import files
+from amp_dsl.lang.algorithms import ALGORITHMS, ON_POLICY
+from amp_dsl.runtime import policy_file
+from amp_dsl.runtime.policy import choose_primitive, policy_path
+
+#: the SB3 policy class each algorithm family trains (the zip names it in `policy_class`)
+_POLICY_CLASSES = {"ppo": "ActorCriticPolicy", "a2c": "ActorCriticPolicy", "sac": "SACPolicy", "td3": "TD3Policy",
+                   "ddpg": "TD3Policy", "tqc": "TQCPolicy", "recurrent_ppo": "RecurrentActorCriticPolicy"}
+#: what a VecNormalize pickle may build: numpy arrays and dtypes, SB3's statistics, gymnasium's spaces
+_UNPICKLABLE = {("numpy", "dtype"), ("numpy", "ndarray"), ("numpy.core.multiarray", "_reconstruct"),
+                ("numpy._core.multiarray", "_reconstruct"), ("numpy.core.multiarray", "scalar"),
+                ("numpy._core.multiarray", "scalar"), ("numpy.random._pickle", "__generator_ctor"),
+                ("numpy.random._pickle", "__bit_generator_ctor"), ("numpy.random._pcg64", "PCG64"),
+                ("numpy.random._generator", "Generator"), ("numpy.random.bit_generator", "SeedSequence"),
+                ("numpy.random.bit_generator", "__pyx_unpickle_SeedSequence"),
+                ("stable_baselines3.common.vec_env.vec_normalize", "VecNormalize"),
+                ("stable_baselines3.common.running_mean_std", "RunningMeanStd"),
+                ("gymnasium.spaces.box", "Box"), ("collections", "OrderedDict"), ("builtins", "slice")}
+
+
+class InteropError(Exception):
+    """A model or policy that cannot be brought in or out (one line, exit 2)."""
+
+
+# ---- in ------------------------------------------------------------------------------------------
+
+
+def _zip_parts(model_zip: Path) -> tuple[dict, dict]:
+    """(the model's `data` as JSON, its policy's state_dict) without unpickling anything."""
+    import torch
+
+    try:
+        with zipfile.ZipFile(model_zip) as archive:
+            data = json.loads(archive.read("data"))
+            weights = archive.read("policy.pth")
+    except FileNotFoundError:
+        raise InteropError(f"{model_zip}: no such file")
+    except (zipfile.BadZipFile, KeyError, json.JSONDecodeError, IsADirectoryError) as error:
+        raise InteropError(f"{model_zip}: not a model saved by stable-baselines3 ({type(error).__name__}: {error})")
+    try:
+        state = torch.load(io.BytesIO(weights), map_location="cpu", weights_only=True)
+    except Exception as error:  # torch refuses anything but tensors with its own error types
+        raise InteropError(f"{model_zip}: its policy.pth holds more than weights ({' '.join(str(error).split())[:200]})")
+    return data, state
+
+
+def _shape(space: dict) -> Optional[tuple[int, ...]]:
+    shape = space.get("_shape") if isinstance(space, dict) else None
+    return tuple(int(v) for v in shape) if isinstance(shape, list) else None
+
+
+def _policy_class(data: dict) -> str:
+    found = re.search(r"<function (\w+)\.__init__", str(data.get("policy_class", {}).get("__init__", "")))
+    return found.group(1) if found else "an unknown policy"
+
+
+def _statistics(path: Path) -> tuple[np.ndarray, np.ndarray]:
+    """The observation mean and variance of a VecNormalize file (SB3's pickle), building only what such a
+    file holds."""
+
+    class Restricted(pickle.Unpickler):
+        def find_class(self, module: str, name: str):
+            if (module, name) not in _UNPICKLABLE:
+                raise InteropError(f"--vecnormalize {path}: it holds `{module}.{name}`, which a VecNormalize "
+                                   "file does not; refused")
+            return super().find_class(module, name)
+
+    try:
+        with path.open("rb") as handle:
+            normalizer = Restricted(handle).load()
+        rms = normalizer.obs_rms
+        return np.asarray(rms.mean, dtype=np.float64), np.asarray(rms.var, dtype=np.float64)
+    except InteropError:
+        raise
+    except FileNotFoundError:
+        raise InteropError(f"--vecnormalize {path}: no such file")
+    except Exception as error:
+        raise InteropError(f"--vecnormalize {path}: not a VecNormalize file ({type(error).__name__}: {error})")
+
+
+def import_model(model_zip: Path, skill_path: Path, primitive: Optional[str] = None,
+                 vecnormalize: Optional[Path] = None) -> Path:
+    """Write the policy file of `skill_path`'s adaptive primitive from an SB3 model trained on its
+    environment; returns its path (where `train` would write it)."""
+    import torch
+
+    from amp_dsl.rl.env import load_skill
+
+    skill = load_skill(skill_path)
+    try:
+        instance = choose_primitive(skill, primitive)
+    except ValueError as error:
+        raise InteropError(f"{skill_path}: {error}")
+    prim = instance.primitive
+    algorithm, learn = prim.learn.algorithm, prim.learn  # the learn block names the algorithm: a zip does not
+    data, state = _zip_parts(model_zip)
+    n_obs, n_act = len(learn.observe), len(prim.learned_axes)
+    shapes = _shape(data.get("observation_space")), _shape(data.get("action_space"))
+    if shapes != ((n_obs,), (n_act,)):
+        raise InteropError(f"{model_zip}: trained on observations of shape {shapes[0]} and actions of shape "
+                           f"{shapes[1]}, but `{instance.name}` has {n_obs} observations and {n_act} learned axes")
+    found = _policy_class(data)
+    if found != _POLICY_CLASSES[algorithm]:
+        raise InteropError(f"{model_zip}: a {found}, but `{instance.name}` learns with {algorithm} "
+                           f"({_POLICY_CLASSES[algorithm]}); train it with {algorithm} or change the learn block")
+    net = (data.get("policy_kwargs") or {}).get("net_arch", [64, 64])
+    if not (isinstance(net, list) and net and all(isinstance(v, int) for v in net)):
+        raise InteropError(f"{model_zip}: its net_arch {net!r} is not one list of layer sizes shared by actor and "
+                           "critic, the network a policy file holds")
+    tensors = {name: value.to(torch.float32) for name, value in state.items() if torch.is_tensor(value)}
+    if vecnormalize is not None:
+        mean, var = _statistics(vecnormalize)
+        tensors["normalize.mean"], tensors["normalize.var"] = torch.as_tensor(mean), torch.as_tensor(var)
+    header = policy_file.header(skill, prim, algorithm, bool(data.get("use_sde", False)), 0, int(data.get("seed") or 0))
+    header["fingerprint"] |= {"net": net, "normalize": vecnormalize is not None}  # the model's, not the skill's
+    header["imported_from"] = model_zip.name
+    target = policy_path(skill, instance)
+    try:
+        target.parent.mkdir(parents=True, exist_ok=True)
+    except OSError as error:
+        raise InteropError(f"{target.parent}: cannot create the policy folder ({error.strerror})")
+    with files.replacing(target, suffix=".safetensors") as temporary:
+        policy_file.save(temporary, tensors, header)
+        try:
+            policy_file.load(temporary, policy_file.fingerprint(skill, prim))
+        except policy_file.PolicyFileError as error:  # tensors that are not the network the zip describes
+            raise InteropError(f"{model_zip}: {str(error).split(': ', 1)[1].rsplit(';', 1)[0]}")
+    return target
+
+
+# ---- out -----------------------------------------------------------------------------------------
+
+
+def _read_policy(path: Path) -> tuple[dict, dict]:
+    try:
+        return policy_file.load(path)
+    except policy_file.PolicyFileError as error:
+        raise InteropError(str(error))
+
+
+def export(policy: Path, out: Path) -> list[Path]:
+    """Write `policy` as `out` (an SB3 `.zip`, with `OUT.vecnormalize.pkl` beside it when it normalises, or
+    an `.onnx`); returns the files written."""
+    suffix = out.suffix.lower()
+    if suffix not in (".zip", ".onnx"):
+        raise InteropError(f"-o {out}: write OUT.zip (stable-baselines3) or OUT.onnx")
+    tensors, header = _read_policy(policy)
+    if suffix == ".onnx":
+        return [_onnx(tensors, header, out)]
+    return _sb3_zip(tensors, header, out)
+
+
+def _spaces(fp: dict):
+    import gymnasium
+
+    observations = gymnasium.spaces.Box(-np.inf, np.inf, (len(fp["observe"]),), dtype=np.float32)
+    actions = gymnasium.spaces.Box(-1.0, 1.0, (len(fp["learned_axes"]),), dtype=np.float32)
+    return observations, actions
+
+
+def sb3_model(tensors: dict, header: dict):
+    """The policy as an SB3 model over an environment of its spaces (nothing to step: for saving and
+    predicting)."""
+    import gymnasium
+    import torch
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    from amp_dsl.rl.train import algorithm_class
+
+    fp = header["fingerprint"]
+    observations, actions = _spaces(fp)
+
+    class Spaces(gymnasium.Env):
+        observation_space, action_space = observations, actions
+
+    algorithm = fp["algorithm"]
+    kwargs: dict = {"policy_kwargs": {"net_arch": list(fp["net"])}, "use_sde": header["use_sde"], "device": "cpu"}
+    if ALGORITHMS[algorithm].family == ON_POLICY:
+        kwargs |= {"n_steps": 8, "batch_size": 8}
+    model = algorithm_class(algorithm)(policy_file.policy_class(algorithm), DummyVecEnv([Spaces]), **kwargs)
+    state = {name: torch.as_tensor(value) for name, value in tensors.items() if not name.startswith("normalize.")}
+    model.policy.load_state_dict(state, strict=True)
+    return model
+
+
+def _sb3_zip(tensors: dict, header: dict, out: Path) -> list[Path]:
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    model = sb3_model(tensors, header)
+    written = [out]
+    with files.replacing(out, suffix=".zip") as temporary:
+        model.save(temporary)
+    if "normalize.mean" in tensors:
+        statistics = out.with_suffix(".vecnormalize.pkl")
+        normalizer = VecNormalize(model.get_env(), norm_obs=True, norm_reward=False, training=False)
+        normalizer.obs_rms.mean, normalizer.obs_rms.var = tensors["normalize.mean"], tensors["normalize.var"]
+        with files.replacing(statistics, suffix=".pkl") as temporary:
+            normalizer.save(str(temporary))
+        written.append(statistics)
+    return written
+
+
+def deployed_actor(tensors: dict, header: dict):
+    """The deterministic actor as a torch module: raw observation in, action in [-1, 1] out, the
+    normalisation and the output squashing of `runtime.inference.Actor` included."""
+    import torch
+
+    from amp_dsl.runtime.inference import SDE_CLIP_MEAN
+
+    fp = header["fingerprint"]
+    algorithm = fp["algorithm"]
+    if algorithm == "recurrent_ppo":
+        raise InteropError("a recurrent policy's memory does not export to ONNX here; export it as .zip")
+    hidden, head = policy_file.actor_layers(algorithm, len(fp["net"]), header["use_sde"])
+    on_policy = ALGORITHMS[algorithm].family == ON_POLICY
+    t = {name: torch.as_tensor(np.asarray(value)) for name, value in tensors.items()}
+
+    class Actor(torch.nn.Module):
+        def __init__(self):
+            super().__init__()
+            self.hidden = torch.nn.ModuleList()
+            for name in hidden + [head]:
+                layer = torch.nn.Linear(t[f"{name}.weight"].shape[1], t[f"{name}.weight"].shape[0])
+                layer.weight.data, layer.bias.data = t[f"{name}.weight"].float(), t[f"{name}.bias"].float()
+                self.hidden.append(layer)
+            normalize = "normalize.mean" in t
+            self.register_buffer("mean", t["normalize.mean"].float() if normalize else torch.zeros(0))
+            self.register_buffer("std", torch.sqrt(t["normalize.var"] + 1e-8).float() if normalize else torch.zeros(0))
+
+        def forward(self, observation):
+            x = observation
+            if self.mean.numel():
+                x = torch.clamp((x - self.mean) / self.std, -10.0, 10.0)
+            for layer in self.hidden[:-1]:
+                x = torch.tanh(layer(x)) if on_policy else torch.relu(layer(x))
+            y = self.hidden[-1](x)
+            if on_policy:
+                return torch.clamp(y, -1.0, 1.0)
+            if algorithm in ("sac", "tqc") and header["use_sde"]:
+                y = torch.clamp(y, -SDE_CLIP_MEAN, SDE_CLIP_MEAN)
+            return torch.tanh(y)
+
+    return Actor().eval()
+
+
+def _onnx(tensors: dict, header: dict, out: Path) -> Path:
+    import torch
+
+    actor = deployed_actor(tensors, header)
+    example = torch.zeros(1, len(header["fingerprint"]["observe"]))
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        program = torch.onnx.export(actor, (example,), input_names=["observation"], output_names=["action"],
+                                    dynamic_shapes=({0: torch.export.Dim("batch", min=1)},), dynamo=True,
+                                    verbose=False)
+    model = program.model_proto
+    del model.metadata_props[:]
+    entry = model.metadata_props.add()
+    entry.key, entry.value = "amp_dsl_header", json.dumps(header, sort_keys=True)
+    with files.replacing(out, suffix=".onnx") as temporary:
+        Path(temporary).write_bytes(model.SerializeToString())
+    return out

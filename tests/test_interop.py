@@ -1,0 +1,178 @@
+"""Policies in and out: an SB3 model trained on the environment in plain Python, imported as a policy
+file, run by `amp-run eval` as in Python; exported as an SB3 zip and as ONNX (onnxruntime against the
+torch actor, within 1e-5), the ONNX actor running an episode through the interpreter."""
+
+from __future__ import annotations
+
+import json
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from amp_dsl.cli import run
+from amp_dsl.rl import AdaptivePrimitiveEnv
+
+ROOT = Path(__file__).parents[1]
+TUTORIAL = ROOT / "docs" / "tutorials" / "first_learned.mpnet"
+EPISODES = 6
+
+
+class Predicting:
+    """An SB3 model as the interpreter's policy: deterministic `predict`, as a user's own Python would."""
+
+    def __init__(self, model, normalizer=None):
+        self.model, self.normalizer = model, normalizer
+
+    def reset(self) -> None:
+        pass
+
+    def act(self, observation, rng):
+        obs = observation.astype(np.float32)
+        if self.normalizer is not None:
+            obs = self.normalizer.normalize_obs(obs)
+        return self.model.predict(obs, deterministic=True)[0].astype(float)
+
+
+@pytest.fixture(scope="module")
+def trained(tmp_path_factory):
+    """A PPO model trained for two rollouts on the tutorial's environment, outside amp-run."""
+    from stable_baselines3 import PPO
+
+    folder = tmp_path_factory.mktemp("interop")
+    skill = folder / "first_learned.mpnet"
+    shutil.copy(TUTORIAL, skill)
+    env = AdaptivePrimitiveEnv(skill)
+    model = PPO("MlpPolicy", env, n_steps=200, batch_size=100, policy_kwargs={"net_arch": [64, 64]}, seed=1,
+                verbose=0, device="cpu")
+    model.learn(400)
+    env.close()
+    model.save(folder / "model.zip")
+    return folder, skill, model
+
+
+def _eval_json(skill: Path, policy: str, capsys) -> dict:
+    capsys.readouterr()
+    assert run(["eval", str(skill), "--policy", policy, "--episodes", str(EPISODES), "--json"]) == 0
+    return json.loads(capsys.readouterr().out)
+
+
+def test_an_imported_model_evaluates_as_it_does_in_python(trained, capsys):
+    from amp_dsl.rl.env import load_skill
+    from amp_dsl.runtime.session import run_episodes
+
+    folder, skill, model = trained
+    assert run(["policy", "import", str(folder / "model.zip"), str(skill)]) == 0
+    policy = folder / "policies" / "first_learned.search.safetensors"
+    assert policy.is_file()
+    in_python = run_episodes(load_skill(skill), EPISODES, 0, policy={"search": Predicting(model)})
+    imported = _eval_json(skill, str(policy), capsys)
+    assert imported["success_rate"] == in_python.success_rate
+    evaluated = run_episodes(load_skill(skill), EPISODES, 0, policy="auto")
+    # the same outcome episode by episode (durations may part by milliseconds: numpy's float32 rounding is
+    # not torch's, and contact amplifies the difference)
+    assert [e.outcome for e in evaluated.episodes] == [e.outcome for e in in_python.episodes]
+
+
+def test_the_onnx_export_matches_the_torch_actor_and_runs_an_episode(trained, capsys):
+    import onnxruntime
+
+    folder, skill, model = trained
+    run(["policy", "import", str(folder / "model.zip"), str(skill)])
+    onnx = folder / "search.onnx"
+    assert run(["policy", "export", str(folder / "policies" / "first_learned.search.safetensors"), "-o", str(onnx)]) == 0
+    session = onnxruntime.InferenceSession(str(onnx))
+    observations = np.random.default_rng(0).normal(0.0, 3.0, (100, 8)).astype(np.float32)
+    exported = session.run(None, {"observation": observations})[0]
+    torch_actions = model.predict(observations, deterministic=True)[0]
+    assert np.abs(exported - torch_actions).max() < 1e-5
+    capsys.readouterr()
+    assert run(["run", str(skill), "--policy", str(onnx), "--episodes", "1", "--json"]) == 0
+    episode = json.loads(capsys.readouterr().out)["episodes"][0]
+    assert episode["path"][:2] == ["approach", "search"]
+
+
+def test_the_zip_export_loads_in_sb3_and_predicts_the_same(trained, tmp_path):
+    from stable_baselines3 import PPO
+
+    folder, skill, model = trained
+    run(["policy", "import", str(folder / "model.zip"), str(skill)])
+    out = tmp_path / "exported.zip"
+    assert run(["policy", "export", str(folder / "policies" / "first_learned.search.safetensors"), "-o", str(out)]) == 0
+    again = PPO.load(out, device="cpu")
+    observations = np.random.default_rng(1).normal(0.0, 3.0, (50, 8)).astype(np.float32)
+    np.testing.assert_allclose(again.predict(observations, deterministic=True)[0],
+                               model.predict(observations, deterministic=True)[0], atol=1e-6)
+
+
+def test_normalisation_statistics_come_from_the_named_vecnormalize_file(tmp_path, capsys):
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
+
+    skill = tmp_path / "first_learned.mpnet"
+    skill.write_text(TUTORIAL.read_text().replace("net = [64, 64]", "net = [64, 64],\n                normalize = true"))
+    venv = VecNormalize(DummyVecEnv([lambda: AdaptivePrimitiveEnv(skill)]))
+    model = PPO("MlpPolicy", venv, n_steps=200, batch_size=100, policy_kwargs={"net_arch": [64, 64]}, seed=2,
+                verbose=0, device="cpu")
+    model.learn(200)
+    model.save(tmp_path / "model.zip")
+    venv.save(str(tmp_path / "stats.pkl"))
+    venv.close()
+    assert run(["policy", "import", str(tmp_path / "model.zip"), str(skill)]) == 0  # taken as not normalising
+    assert "--vecnormalize" in capsys.readouterr().err  # with a word on the skill's `normalize`
+    assert run(["policy", "import", str(tmp_path / "model.zip"), str(skill), "--vecnormalize",
+                str(tmp_path / "stats.pkl")]) == 0
+    onnx = tmp_path / "search.onnx"
+    assert run(["policy", "export", str(tmp_path / "policies" / "first_learned.search.safetensors"), "-o",
+                str(onnx)]) == 0
+    import onnxruntime
+
+    venv.training = False
+    observations = np.random.default_rng(3).normal(0.0, 3.0, (100, 8)).astype(np.float32)
+    expected = model.predict(venv.normalize_obs(observations), deterministic=True)[0]
+    exported = onnxruntime.InferenceSession(str(onnx)).run(None, {"observation": observations})[0]
+    assert np.abs(exported - expected).max() < 1e-5
+
+
+@pytest.mark.parametrize("problem, words", [
+    ("not a zip", "not a model saved by stable-baselines3"),
+    ("other spaces", "trained on observations of shape (3,)"),
+])
+def test_a_model_that_does_not_fit_is_refused_in_one_line(tmp_path, capsys, problem, words):
+    skill = tmp_path / "first_learned.mpnet"
+    shutil.copy(TUTORIAL, skill)
+    model = tmp_path / "model.zip"
+    if problem == "not a zip":
+        model.write_text("hello")
+    else:
+        import gymnasium
+        from stable_baselines3 import PPO
+
+        class Small(gymnasium.Env):
+            observation_space = gymnasium.spaces.Box(-1, 1, (3,))
+            action_space = gymnasium.spaces.Box(-1, 1, (2,))
+
+            def reset(self, seed=None, options=None):
+                return np.zeros(3, dtype=np.float32), {}
+
+        PPO("MlpPolicy", Small(), n_steps=8, device="cpu").save(model)
+    capsys.readouterr()
+    assert run(["policy", "import", str(model), str(skill)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and words in err[0], err
+
+
+def test_a_pickle_that_is_not_statistics_is_refused_unopened(tmp_path, capsys):
+    import pickle
+
+    class Evil:
+        def __reduce__(self):
+            return (print, ("ran code from a pickle",))
+
+    (tmp_path / "stats.pkl").write_bytes(pickle.dumps(Evil()))
+    from amp_dsl.rl.interop import InteropError, _statistics
+
+    with pytest.raises(InteropError, match="builtins.print"):
+        _statistics(tmp_path / "stats.pkl")
+    assert "ran code" not in capsys.readouterr().out

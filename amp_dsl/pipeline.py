@@ -44,7 +44,7 @@ def read_source(path: Path, display: str) -> tuple[Optional[str], list[Diagnosti
     except files.FileProblem as problem:
         return None, [Diagnostic(display, _WHOLE_FILE, "E002", f"cannot read `{display}`: it {problem}")]
     try:
-        return data.decode("utf-8"), []
+        return data.decode("utf-8").removeprefix("\ufeff"), []  # a byte-order mark, as some editors write
     except UnicodeDecodeError as error:
         line = data[: error.start].count(b"\n") + 1
         column = error.start - (data.rfind(b"\n", 0, error.start) + 1) + 1

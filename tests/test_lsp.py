@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import shutil
 from pathlib import Path
 
 import pytest
@@ -141,3 +142,113 @@ def test_go_to_definition_on_a_demonstration_path_opens_the_file(client):
     client.open(skill, text)
     found = client.at("textDocument/definition", skill, *_position(text, '"demos/gear_demo.csv"', 3))
     assert found["uri"] == (skill.parent / "demos" / "gear_demo.csv").absolute().as_uri()
+
+
+# ---- what a new user ran into -----------------------------------------------------------------------------
+
+GEAR = HERE.parent / "docs" / "tutorials" / "first_demonstration.mpnet"
+
+
+def _labels(client, path, line, character) -> set[str]:
+    return {item["label"] for item in client.at("textDocument/completion", path, line, character)["items"]}
+
+
+def test_completion_in_a_world_with_a_boolean_parameter(client):
+    text = "skill s {\n    world gear_shaft(\n}\n"
+    path = HERE / "lsp" / "scratch.mpnet"
+    client.open(path, text, version=30)
+    assert _labels(client, path, 1, len("    world gear_shaft(")) == {"clearance", "key"}
+
+
+def test_completion_past_the_end_or_in_a_comment_offers_nothing(client):
+    text = PLUS.read_text()
+    client.open(PLUS, text, version=31)
+    assert _labels(client, PLUS, len(text.splitlines()) + 5, 0) == set()
+    assert _labels(client, PLUS, *_position(text, "# distance between", 5)) == set()
+
+
+def test_completion_after_an_arrow_offers_states_and_after_object_the_worlds_objects(client):
+    text = PLUS.read_text().replace("until force.z > contact -> search", "until force.z > contact -> ")
+    client.open(PLUS, text, version=32)
+    states = _labels(client, PLUS, *_position(text, "until force.z > contact -> ", len("until force.z > contact -> ")))
+    assert {"search", "insert", "success", "failure"} <= states and not {"contact", "pi", "abs"} & states
+    text = PLUS.read_text().replace("frame slot = object frame.slot", "frame slot = object ")
+    client.open(PLUS, text, version=33)
+    assert _labels(client, PLUS, *_position(text, "frame slot = object ", len("frame slot = object "))) == {"frame"}
+
+
+def test_a_keyword_is_not_hovered_as_the_object_or_signal_of_its_name(client):
+    text = PLUS.read_text()
+    client.open(PLUS, text, version=34)
+    hover = client.at("textDocument/hover", PLUS, *_position(text, "frame slot = object", 1))
+    assert hover is None or "object of world" not in hover["contents"]["value"]
+    hover = client.at("textDocument/hover", PLUS, *_position(text, "velocity 50 mm/s", 1))
+    assert hover is None or "TCP twist" not in hover["contents"]["value"]
+
+
+def test_a_broken_used_file_is_reported_at_its_use(client, tmp_path):
+    (tmp_path / "lib").mkdir()
+    retract = (HERE.parent / "skills" / "lib" / "retract.mpnet").read_text()
+    (tmp_path / "lib" / "retract.mpnet").write_text(retract.replace("= 20 mm/s", "= 20 N", 1))
+    shutil.copy(HERE.parent / "skills" / "lib" / "touch_down.mpnet", tmp_path / "lib")
+    skill = tmp_path / "peg.mpnet"
+    text = (HERE.parent / "skills" / "peg_guarded_insert.mpnet").read_text()
+    skill.write_text(text)
+    found = client.open(skill, text)["diagnostics"]
+    line, _ = _position(text, 'use lift from "lib/retract.mpnet"')
+    assert found and all(d["range"]["start"]["line"] == line for d in found)
+    assert "retract.mpnet, line" in found[0]["message"]
+
+
+def test_columns_are_counted_in_utf16_as_announced(client):
+    """An emoji is one character but two UTF-16 code units: ranges and positions are in code units."""
+    path = HERE / "lsp" / "emoji.mpnet"
+    text = PLUS.read_text().replace('"move down until contact" {\n', '"move down 😀😀😀" { until force.z > contcat -> search\n')
+    (found,) = client.open(path, text, version=1)["diagnostics"]
+    line, _ = _position(text, "contcat")
+    before = text.splitlines()[line].split("contcat")[0]
+    units = len(before.encode("utf-16-le")) // 2
+    assert found["code"] == "E011" and found["range"]["start"] == {"line": line, "character": units}
+    assert found["range"]["end"]["character"] == units + len("contcat")
+    hover = client.at("textDocument/hover", path, line, units + len("contcat") + len(" -> s"))
+    assert "primitive search" in hover["contents"]["value"]
+
+
+def test_while_a_file_does_not_parse_definitions_point_at_its_lines_as_they_are(client):
+    text = PLUS.read_text()
+    client.open(PLUS, text, version=40)
+    broken = text.replace("    param approach_speed = 10 mm/s\n", "    param x = \n    param y = \n    param approach_speed = 10 mm/s\n")
+    client.change(PLUS, broken, 41)
+    found = client.at("textDocument/definition", PLUS, *_position(broken, "-> search", 3))
+    assert found["range"]["start"]["line"] == _position(broken, "adaptive primitive search")[0]
+    (skill,) = client.request("textDocument/documentSymbol", {"textDocument": {"uri": PLUS.absolute().as_uri()}})
+    assert skill["range"]["end"]["line"] == len(broken.splitlines()) - 1
+
+
+def test_the_outline_keeps_uses_and_calls_of_one_name_in_source_order(client):
+    skill = HERE.parent / "skills" / "peg_guarded_insert.mpnet"
+    client.open(skill, skill.read_text(), version=50)
+    (root,) = client.request("textDocument/documentSymbol", {"textDocument": {"uri": skill.absolute().as_uri()}})
+    lines = [child["range"]["start"]["line"] for child in root["children"]]
+    assert lines == sorted(lines) and [c["name"] for c in root["children"]].count("touch") == 2
+
+
+def test_a_path_with_a_space_is_a_proper_uri(client, tmp_path):
+    folder = tmp_path / "my skills"
+    shutil.copytree(HERE.parent / "skills" / "lib", folder / "lib")
+    skill = folder / "peg.mpnet"
+    text = (HERE.parent / "skills" / "peg_guarded_insert.mpnet").read_text()
+    skill.write_text(text)
+    client.open(skill, text)
+    found = client.at("textDocument/definition", skill, *_position(text, '"lib/retract.mpnet"', 3))
+    assert found["uri"] == (folder / "lib" / "retract.mpnet").as_uri() and "%20" in found["uri"]
+
+
+def test_formatting_keeps_windows_line_endings(client):
+    messy = PLUS.read_text().replace("    param contact = 2 N", "param   contact=2 N").replace("\n", "\r\n")
+    path = HERE / "lsp" / "crlf.mpnet"
+    client.open(path, messy, version=1)
+    (edit,) = client.request("textDocument/formatting", {"textDocument": {"uri": path.absolute().as_uri()},
+                                                         "options": {"tabSize": 4, "insertSpaces": True}})
+    assert edit["newText"] == PLUS.read_text().replace("\n", "\r\n")
+    assert edit["range"]["end"]["line"] == len(messy.split("\n")) - 1

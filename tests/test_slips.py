@@ -59,3 +59,14 @@ def test_a_param_read_both_ways_is_reported_at_the_wrong_reads():
 
 def test_a_correct_skill_is_untouched():
     assert check_text(SKILL).diagnostics == []
+
+
+def test_a_byte_order_mark_is_not_a_syntax_error(tmp_path):
+    path = tmp_path / "bom.mpnet"
+    path.write_bytes(b"\xef\xbb\xbf" + SKILL.encode())
+    assert check_file(path).diagnostics == []
+
+
+def test_a_brace_after_words_that_open_no_block_is_named_the_block():
+    (d,) = check_text("skill s {\n    world surface\n    y s K rQ {\n").diagnostics
+    assert d.code == "E001" and "y s K" not in d.message

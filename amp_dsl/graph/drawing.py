@@ -64,7 +64,7 @@ class Layout:
     def extent(self) -> tuple[float, float, float, float]:
         boxes = list(self.boxes.values()) + [b for b, _ in self.badges] + [e.label_box for e in self.edges
                                                                              if e.label_box is not None]
-        back = any(e.bend < 0 and e.target is not None for e in self.edges)  # arcs round the left side
+        back = any(e.bend and e.target is not None for e in self.edges)  # arcs round the left side
         return (min(b.x - b.w / 2 for b in boxes) - (1.0 if back else 0.3), max(b.x + b.w / 2 for b in boxes) + 0.3,
                 min(b.y - b.h / 2 for b in boxes) - 0.3, max(b.y + b.h / 2 for b in boxes) + 0.6)
 
@@ -84,16 +84,28 @@ def _detail(name: str, data: dict) -> str:
 
 
 def _layers(g: nx.MultiDiGraph, states: list[str]) -> dict[str, int]:
-    depth = {g.graph["start"]: 0}
-    frontier = [g.graph["start"]]
-    while frontier:
-        nxt = []
-        for node in frontier:
-            for succ in sorted(g.successors(node)):
-                if succ in states and succ not in depth:
-                    depth[succ] = depth[node] + 1
-                    nxt.append(succ)
-        frontier = nxt
+    """Longest-path layers from `start` once the edges that close a loop (to a state on the depth-first
+    path) are set aside: every forward transition goes at least one layer down."""
+    wanted = set(states)
+    back, seen, on_path = set(), set(), []
+
+    def visit(node: str) -> None:
+        seen.add(node)
+        on_path.append(node)
+        for succ in sorted(set(g.successors(node)) & wanted, key=lambda m: g.nodes[m]["line"]):
+            if succ in on_path:
+                back.add((node, succ))
+            elif succ not in seen:
+                visit(succ)
+        on_path.pop()
+
+    visit(g.graph["start"])
+    forward = nx.DiGraph((u, v) for u, v in g.edges() if u in seen and v in seen and u != v and (u, v) not in back)
+    forward.add_nodes_from(seen)
+    depth = {node: 0 for node in seen}
+    for node in nx.topological_sort(forward):
+        for succ in forward.successors(node):
+            depth[succ] = max(depth[succ], depth[node] + 1)
     last = max(depth.values(), default=0)
     for node in states:
         depth.setdefault(node, last + 1)   # unreachable states (W100) below the rest
@@ -177,10 +189,14 @@ def _edge(out: Layout, source: str, target: str, key: int, data: dict) -> Edge:
     if source == target:
         right = (a.x + a.w / 2, a.y)
         return Edge(source, target, label, ((right[0], a.y + 0.15), (right[0], a.y - 0.15)), bend=-1.6)
-    if b.y < a.y:   # downwards: bottom of the source to the top of the target
-        bend = 0.0 if round((a.y - b.y) / ROW) == 1 else 0.25
-        return Edge(source, target, label, ((a.x + 0.12 * key, a.y - a.h / 2), (b.x, b.y + b.h / 2)), bend)
-    # back (or sideways) to an earlier state: from the source's left side round to the target's left side
+    if b.y < a.y and round((a.y - b.y) / ROW) == 1:   # one layer down: bottom of the source to the target's top
+        return Edge(source, target, label, ((a.x + 0.12 * key, a.y - a.h / 2), (b.x, b.y + b.h / 2)))
+    if b.y < a.y:  # down past other layers: from the left sides, bowed out to the left round the states between
+        return Edge(source, target, label, ((a.x - a.w / 2, a.y - 0.1), (b.x - b.w / 2, b.y + 0.1)), bend=0.4)
+    if abs(b.y - a.y) < 1e-9:  # sideways in one layer: bottom to bottom, bowed down under the badges
+        side = 1 if b.x > a.x else -1
+        return Edge(source, target, label, ((a.x, a.y - a.h / 2), (b.x, b.y - b.h / 2)), bend=0.3 * side)
+    # back to an earlier state: from the source's left side round to the target's left side
     return Edge(source, target, label, ((a.x - a.w / 2, a.y), (b.x - b.w / 2, b.y - 0.1)), bend=-0.45)
 
 
@@ -189,12 +205,18 @@ def _place_label(edge: Edge, placed: list[Box]) -> Box:
     dx, dy = x2 - x1, y2 - y1
     candidates = []
     for t in (0.5, 0.35, 0.65, 0.25, 0.75):
-        # the point at t on the edge, arcs included (arc3: control point off the chord's middle)
-        cx, cy = (x1 + x2) / 2 - edge.bend * dy, (y1 + y2) / 2 + edge.bend * dx
+        # the point at t on the edge, arcs included (matplotlib's arc3: the quadratic Bezier curve whose
+        # control point lies `bend` chord lengths off the chord's middle, to its right)
+        cx, cy = (x1 + x2) / 2 + edge.bend * dy, (y1 + y2) / 2 - edge.bend * dx
         px = (1 - t) ** 2 * x1 + 2 * t * (1 - t) * cx + t ** 2 * x2
         py = (1 - t) ** 2 * y1 + 2 * t * (1 - t) * cy + t ** 2 * y2
-        for shift in (0.0, 0.35, -0.35, 0.7, -0.7):
+        for shift in (0.0, 0.35, -0.35, 0.7, -0.7, 1.05, -1.05):
             candidates.append(_text_box(px + shift, py, edge.label))
+    for t in (0.5, 0.35, 0.65):  # then off the edge's line, above or below it
+        px = (1 - t) * x1 + t * x2
+        py = (1 - t) * y1 + t * y2
+        for lift in (0.25, -0.25, 0.45, -0.45):
+            candidates.append(_text_box(px, py + lift, edge.label))
     for box in candidates:
         if not any(box.overlaps(other) for other in placed):
             return box

@@ -17,6 +17,11 @@ from amp_dsl.lang.diagnostics import Diagnostic
 from amp_dsl.lang.lexer import scan
 
 
+#: the words that open a block: a `{` after anything else is named "the block"
+_BLOCKS = {"skill", "primitive", "adaptive", "call", "limits", "randomize", "defaults", "verify", "learn", "hyper",
+           "trajectory"}
+
+
 @dataclass(frozen=True)
 class _Brace:
     line: int
@@ -77,7 +82,7 @@ def _unbalanced(text: str, path: str) -> Optional[Diagnostic]:
         stack.pop()
     if opened > closed:
         block = left_open[0] if left_open else stack[-1]
-        what = f"`{block.opens} {{`" if block.opens else "the block"
+        what = f"`{block.opens} {{`" if block.opens.split(" ")[0] in _BLOCKS else "the block"
         return Diagnostic(path, block.span, "E001", f"missing `}}`: {what} opened on line {block.line} is never "
                           "closed; add a `}` where it should end")
     brace = stray[0] if stray else braces[-1][1]

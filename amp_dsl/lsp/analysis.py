@@ -66,7 +66,8 @@ class Analysis:
     diagnostics: list[Diagnostic]
     source: Optional[n.SourceFile] = None
     checker: Optional[SkillChecker] = None
-    declarations: dict[str, Declaration] = field(default_factory=dict)
+    declarations: dict[str, Declaration] = field(default_factory=dict)   # by name: the first of each
+    ordered: list[Declaration] = field(default_factory=list)              # all, in source order
 
     @property
     def parsed(self) -> bool:
@@ -76,16 +77,33 @@ class Analysis:
 def analyse(text: str, path: str) -> Analysis:
     """Parse and check `text` as the file `path` (its `use`, world and trajectory files are read from
     beside it)."""
-    source, diagnostics = parse(text, path)
+    source, diagnostics = parse(text.removeprefix("\ufeff"), path)
     if source is None:
         return Analysis(text, path, diagnostics)
     checker = SkillChecker(source.skill, path, {}, UsedSkills(), (Path(path).absolute(),))
     _, diagnostics = checker.run()
-    mine = [d for d in unique_sorted(diagnostics) if d.file == path]
-    return Analysis(text, path, mine, source, checker, dict(_declarations(source.skill, text)))
+    ordered = sorted(_declarations(source.skill, text), key=lambda d: (d.span.line, d.span.column))
+    named: dict[str, Declaration] = {}
+    for declared in ordered:
+        named.setdefault(declared.name, declared)
+    return Analysis(text, path, _here(unique_sorted(diagnostics), path, source.skill), source, checker, named, ordered)
 
 
-def _declarations(skill: n.Skill, text: str) -> Iterator[tuple[str, Declaration]]:
+def _here(diagnostics: list[Diagnostic], path: str, skill: n.Skill) -> list[Diagnostic]:
+    """This file's findings, and each used file's at the `use` that names it (an editor shows one file)."""
+    uses = [item for item in skill.items if isinstance(item, n.Use)]
+    out = []
+    for d in diagnostics:
+        if d.file == path:
+            out.append(d)
+            continue
+        use = next((u for u in uses if Path(d.file).name == Path(u.path).name), uses[0] if uses else None)
+        if use is not None:
+            out.append(Diagnostic(path, use.path_span, d.code, f"in {d.file}, line {d.span.line}: {d.message}"))
+    return out
+
+
+def _declarations(skill: n.Skill, text: str) -> Iterator[Declaration]:
     lines = text.splitlines()
     kinds = {n.Param: "param", n.Signal: "signal", n.FrameDecl: "frame", n.Trajectory: "trajectory",
              n.Use: "use", n.Primitive: "primitive", n.CallState: "call"}
@@ -96,7 +114,28 @@ def _declarations(skill: n.Skill, text: str) -> Iterator[tuple[str, Declaration]
         if kind == "primitive" and item.adaptive:
             kind = "adaptive primitive"
         detail = lines[item.span.line - 1].strip() if item.span.line <= len(lines) else ""
-        yield item.name.name, Declaration(kind, item.name.name, item.name.span, item.span, detail)
+        yield Declaration(kind, item.name.name, item.name.span, item.span, detail)
+
+
+def written_declarations(text: str) -> list[Declaration]:
+    """The declarations as written in a text that may not parse (while a line is half typed): found by
+    their leading words, so that their lines are the text's own."""
+    lexemes = _lexemes(text)
+    lines = text.splitlines()
+    out = []
+    for i, (kind, value, line, column) in enumerate(lexemes[:-1]):
+        name = lexemes[i + 1]
+        follows = lexemes[i + 2][1] if i + 2 < len(lexemes) else ""
+        starts = i == 0 or lexemes[i - 1][2] != line or lexemes[i - 1][1] in ("adaptive", "{", "}")
+        wanted = {"param": "=", "signal": "=", "frame": "=", "trajectory": "=", "use": "from"}.get(value)
+        if kind != "word" or name[0] != "word" or not starts:
+            continue
+        if (wanted is not None and follows == wanted) or value in ("primitive", "call"):
+            declared = "adaptive primitive" if value == "primitive" and i and lexemes[i - 1][1] == "adaptive" else value
+            span = n.Span(name[2], name[3], name[2], name[3] + len(name[1]))
+            detail = lines[line - 1].strip() if line <= len(lines) else ""
+            out.append(Declaration(declared, name[1], span, n.Span(line, column, line, column + len(value)), detail))
+    return out
 
 
 # ---- the word under the cursor -------------------------------------------------------------------
@@ -192,11 +231,19 @@ def _describe(analysis: Analysis, word: Word) -> Optional[str]:
     checker = analysis.checker
     if declared is not None and word.index == 0:
         return _declared(analysis, declared)
-    if head in SIGNALS and head not in analysis.declarations:
+    lexemes = _lexemes(analysis.text)
+    after = next((lexemes[i + 1][1] for i, lex in enumerate(lexemes)
+                  if lex[2] == word.span.line and lex[3] == word.span.column and i + 1 < len(lexemes)), "")
+    before = next((lexemes[i - 1][1] for i, lex in enumerate(lexemes)
+                   if lex[2] == word.span.line and lex[3] == word.span.column and i > 0), "")
+    read = len(parts) > 1 or after == "("   # `force.z`, `pose(F)`: a signal read, not the keyword `force`
+    if head in SIGNALS and head not in analysis.declarations and read:
         meaning, unit, _ = SIGNALS[head]
         name = ".".join(parts)
         return f"**{name}**: {meaning} ({unit})"
-    if head in WORDS and len(parts) == 1:
+    # `world han_modular` and `limits { time 20 s }` are keywords, not the frame and the clock
+    keyword = (head == "world" and before not in ("(", ",")) or (head == "time" and after[:1].isdigit())
+    if head in WORDS and len(parts) == 1 and not keyword:
         return f"**{head}**: {WORDS[head]}"
     if head in BUILTIN_FRAMES:
         return f"**{'.'.join(parts)}**: " + (f"coordinate {parts[1]} of {WORDS[head]}, in world coordinates"
@@ -206,7 +253,8 @@ def _describe(analysis: Analysis, word: Word) -> Optional[str]:
     if head in UNITS:
         _, dim = UNITS[head]
         return f"**{head}**: unit of {_noun(dim)}"
-    if checker is not None and checker.world_spec is not None and head in checker.world_spec.objects:
+    if (checker is not None and checker.world_spec is not None and head in checker.world_spec.objects
+            and (len(parts) > 1 or before in ("object", "truth"))):
         sites = checker.world_spec.objects[head]
         return f"**{head}**: an object of world `{checker.world_spec.name}`; sites: {', '.join(sites)}"
     if head in WORLDS:
@@ -269,8 +317,11 @@ class Completion:
     detail: str = ""
 
 
-def _offset(text: str, line: int, column: int) -> int:
+def _offset(text: str, line: int, column: int) -> Optional[int]:
+    """The index of a position in `text`, or None for one outside it."""
     lines = text.split("\n")
+    if not 1 <= line <= len(lines) or not 1 <= column <= len(lines[line - 1]) + 1:
+        return None
     return sum(len(x) + 1 for x in lines[:line - 1]) + column - 1
 
 
@@ -279,17 +330,37 @@ def completions(analysis: Analysis, line: int, column: int) -> list[Completion]:
     the grammar accepts there and the names in scope."""
     text = analysis.text
     offset = _offset(text, line, column)
+    if offset is None or _inside_comment_or_string(text, line, column):
+        return []
     start = offset
     while start > 0 and (text[start - 1].isalnum() or text[start - 1] == "_"):
         start -= 1
     before = text[:start]
+    if text[start:offset][:1].isdigit():  # right after a number: its unit
+        return [Completion(unit, "unit", _noun(dim)) for unit, (_, dim) in UNITS.items()]
     stripped = before.rstrip(" \t")
     if stripped.endswith("."):
         return _members(analysis, stripped[:-1])
+    previous = _lexemes(before)[-1][1] if _lexemes(before) else ""
+    checker = analysis.checker
+    if previous in ("object", "truth"):
+        objects = checker.world_spec.objects if checker is not None and checker.world_spec is not None else {}
+        return [Completion(obj, "object", f"sites: {', '.join(sites)}") for obj, sites in objects.items()]
+    if previous == "->":
+        return [Completion(d.name, d.kind.split()[-1], d.detail) for d in analysis.declarations.values()
+                if d.kind in ("primitive", "adaptive primitive", "call")] + [
+            Completion("success", "keyword"), Completion("failure", "keyword", 'failure "reason"')]
+    if previous == "algorithm":
+        from amp_dsl.lang.algorithms import ALGORITHMS
+
+        return [Completion(name, "keyword", spec.class_name) for name, spec in ALGORITHMS.items()]
     world = re.search(r"\bworld\s+(\w+)\s*\(([^)]*)$", before)
     if world and world.group(1) in WORLDS and re.search(r"(^|,)\s*$", world.group(2)):
         spec = WORLDS[world.group(1)]
-        return [Completion(name, "param", f"world parameter, {param.range_text}") for name, param in spec.params.items()]
+        given = set(re.findall(r"(\w+)\s*=", world.group(2)))
+        return [Completion(name, "param", "world parameter, true or false" if param.is_bool else
+                           f"world parameter, {param.range_text}")
+                for name, param in spec.params.items() if name not in given]
     accepted = _accepted(before)
     out: list[Completion] = []
     keywords = _keywords()
@@ -306,6 +377,14 @@ def completions(analysis: Analysis, line: int, column: int) -> list[Completion]:
             seen.add(c.label)
             unique.append(c)
     return unique
+
+
+def _inside_comment_or_string(text: str, line: int, column: int) -> bool:
+    for kind, value, at_line, at_column in scan(text):
+        if at_line == line and kind in ("comment", "string") and at_column < column <= at_column + len(value) - (
+                kind == "string"):
+            return True
+    return False
 
 
 def _members(analysis: Analysis, before: str) -> list[Completion]:
@@ -377,10 +456,13 @@ def _accepted(before: str) -> Optional[set[str]]:
 
 def outline(analysis: Analysis) -> Optional[tuple[str, n.Span, n.Span, list[Declaration]]]:
     """The skill (name, its span, its name's span) and its declarations in source order."""
-    if analysis.source is None:
+    lexemes = _lexemes(analysis.text)
+    if len(lexemes) < 2 or lexemes[0][1] != "skill" or lexemes[1][0] != "word":
         return None
-    skill = analysis.source.skill
-    return skill.name.name, skill.span, skill.name.span, list(analysis.declarations.values())
+    _, name, line, column = lexemes[1]
+    lines = analysis.text.splitlines() or [""]
+    whole = n.Span(1, 1, len(lines), len(lines[-1]) + 1)  # the skill is the file, as it is now
+    return name, whole, n.Span(line, column, line, column + len(name)), analysis.ordered
 
 
 __all__ = ["Analysis", "Completion", "Declaration", "analyse", "completions", "definition", "hover", "outline",

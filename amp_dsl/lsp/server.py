@@ -8,6 +8,7 @@ Formatting is `amp-run fmt`'s, offered only for a file that parses.
 
 from __future__ import annotations
 
+from pathlib import Path
 from typing import Optional
 
 from lsprotocol import types as t
@@ -34,15 +35,26 @@ _SYMBOL_KINDS = {
 }
 
 
-def _range(span: n.Span) -> t.Range:
-    """A checker span (from 1, end exclusive) as a protocol range (from 0)."""
-    return t.Range(t.Position(span.line - 1, max(span.column - 1, 0)),
-                   t.Position(span.end_line - 1, max(span.end_column - 1, 0)))
+def _range(span: n.Span, document) -> t.Range:
+    """A checker span (from 1, in characters, end exclusive) as a protocol range (from 0, in the client's
+    code units: UTF-16 unless it asked for another)."""
+    codec, lines = document.position_codec, document.lines
+    start = t.Position(span.line - 1, max(span.column - 1, 0))
+    end = t.Position(span.end_line - 1, max(span.end_column - 1, 0))
+    return t.Range(codec.position_to_client_units(lines, start), codec.position_to_client_units(lines, end))
 
 
-def _diagnostic(d) -> t.Diagnostic:
+def _at(ls: "SkillServer", params) -> tuple[int, int]:
+    """A request's position as the checker counts: line and character from 1."""
+    document = ls.workspace.get_text_document(params.text_document.uri)
+    position = document.position_codec.position_from_client_units(document.lines, params.position)
+    return position.line + 1, position.character + 1
+
+
+def _diagnostic(d, document) -> t.Diagnostic:
     severity = t.DiagnosticSeverity.Error if d.is_error else t.DiagnosticSeverity.Warning
-    return t.Diagnostic(range=_range(d.span), message=d.message, severity=severity, code=d.code, source="amp-run")
+    return t.Diagnostic(range=_range(d.span, document), message=d.message, severity=severity, code=d.code,
+                        source="amp-run")
 
 
 class SkillServer(LanguageServer):
@@ -60,7 +72,7 @@ class SkillServer(LanguageServer):
         if analysis.parsed:
             self.parsed[uri] = analysis
         self.text_document_publish_diagnostics(t.PublishDiagnosticsParams(
-            uri=uri, version=document.version, diagnostics=[_diagnostic(d) for d in analysis.diagnostics]))
+            uri=uri, version=document.version, diagnostics=[_diagnostic(d, document) for d in analysis.diagnostics]))
 
     def known(self, uri: str) -> Optional[a.Analysis]:
         """The analysis of the file's current text if it parsed, else of its last text that did."""
@@ -94,24 +106,28 @@ def _current(ls: SkillServer, uri: str) -> Optional[a.Analysis]:
     latest = ls.latest.get(uri)
     if known is None or latest is None or known is latest:
         return known
-    return a.Analysis(latest.text, latest.path, latest.diagnostics, known.source, known.checker, known.declarations)
+    written = a.written_declarations(latest.text)  # the lines of the text as it is now
+    named: dict[str, a.Declaration] = {}
+    for declared in written:
+        named.setdefault(declared.name, declared)
+    return a.Analysis(latest.text, latest.path, latest.diagnostics, known.source, known.checker, named, written)
 
 
 @server.feature(t.TEXT_DOCUMENT_HOVER)
 def _hover(ls: SkillServer, params: t.HoverParams) -> Optional[t.Hover]:
     analysis = _current(ls, params.text_document.uri)
-    found = analysis and a.hover(analysis, params.position.line + 1, params.position.character + 1)
+    found = analysis and a.hover(analysis, *_at(ls, params))
     if not found:
         return None
     text, span = found
-    return t.Hover(contents=t.MarkupContent(kind=t.MarkupKind.Markdown, value=text), range=_range(span))
+    document = ls.workspace.get_text_document(params.text_document.uri)
+    return t.Hover(contents=t.MarkupContent(kind=t.MarkupKind.Markdown, value=text), range=_range(span, document))
 
 
 @server.feature(t.TEXT_DOCUMENT_COMPLETION, t.CompletionOptions(trigger_characters=["."]))
 def _complete(ls: SkillServer, params: t.CompletionParams) -> t.CompletionList:
     analysis = _current(ls, params.text_document.uri)
-    items = [] if analysis is None else a.completions(analysis, params.position.line + 1,
-                                                          params.position.character + 1)
+    items = [] if analysis is None else a.completions(analysis, *_at(ls, params))
     return t.CompletionList(is_incomplete=False, items=[
         t.CompletionItem(label=c.label, kind=_COMPLETION_KINDS.get(c.kind), detail=c.detail or None) for c in items])
 
@@ -119,25 +135,28 @@ def _complete(ls: SkillServer, params: t.CompletionParams) -> t.CompletionList:
 @server.feature(t.TEXT_DOCUMENT_DEFINITION)
 def _definition(ls: SkillServer, params: t.DefinitionParams) -> Optional[t.Location]:
     analysis = _current(ls, params.text_document.uri)
-    found = analysis and a.definition(analysis, params.position.line + 1, params.position.character + 1)
+    found = analysis and a.definition(analysis, *_at(ls, params))
     if not found:
         return None
     path, span = found
-    uri = params.text_document.uri if path == analysis.path else f"file://{path}"
-    return t.Location(uri=uri, range=_range(span))
+    if path != analysis.path:  # a used, world or demonstration file: its start
+        return t.Location(uri=Path(path).absolute().as_uri(), range=t.Range(t.Position(0, 0), t.Position(0, 0)))
+    document = ls.workspace.get_text_document(params.text_document.uri)
+    return t.Location(uri=params.text_document.uri, range=_range(span, document))
 
 
 @server.feature(t.TEXT_DOCUMENT_DOCUMENT_SYMBOL)
 def _outline(ls: SkillServer, params: t.DocumentSymbolParams) -> list[t.DocumentSymbol]:
-    analysis = ls.known(params.text_document.uri)
+    analysis = _current(ls, params.text_document.uri)
     found = analysis and a.outline(analysis)
     if not found:
         return []
     name, span, name_span, declarations = found
-    children = [t.DocumentSymbol(name=d.name, kind=_SYMBOL_KINDS[d.kind], range=_range(d.whole),
-                                 selection_range=_range(d.span), detail=d.kind) for d in declarations]
-    return [t.DocumentSymbol(name=name, kind=t.SymbolKind.Module, range=_range(span),
-                             selection_range=_range(name_span), detail="skill", children=children)]
+    document = ls.workspace.get_text_document(params.text_document.uri)
+    children = [t.DocumentSymbol(name=d.name, kind=_SYMBOL_KINDS[d.kind], range=_range(d.whole, document),
+                                 selection_range=_range(d.span, document), detail=d.kind) for d in declarations]
+    return [t.DocumentSymbol(name=name, kind=t.SymbolKind.Module, range=_range(span, document),
+                             selection_range=_range(name_span, document), detail="skill", children=children)]
 
 
 @server.feature(t.TEXT_DOCUMENT_FORMATTING)
@@ -146,15 +165,19 @@ def _format(ls: SkillServer, params: t.DocumentFormattingParams) -> list[t.TextE
     from amp_dsl.lang.parser import parse
 
     document = ls.workspace.get_text_document(params.text_document.uri)
-    source, _ = parse(document.source, comments=True)
+    text = document.source
+    crlf = "\r\n" in text
+    source, _ = parse(text.replace("\r\n", "\n") if crlf else text, comments=True)
     if source is None:
         return []
-    formatted = format_source(source, document.source)
-    if formatted == document.source:
+    formatted = format_source(source, text.replace("\r\n", "\n") if crlf else text)
+    if crlf:  # the file's line endings stay as they are
+        formatted = formatted.replace("\n", "\r\n")
+    if formatted == text:
         return []
-    lines = document.source.split("\n")
-    whole = t.Range(t.Position(0, 0), t.Position(len(lines), 0))
-    return [t.TextEdit(range=whole, new_text=formatted)]
+    lines = text.split("\n")
+    end = document.position_codec.position_to_client_units(document.lines, t.Position(len(lines) - 1, len(lines[-1])))
+    return [t.TextEdit(range=t.Range(t.Position(0, 0), end), new_text=formatted)]
 
 
 def main() -> None:

@@ -219,6 +219,9 @@ def train(skill_path: Path, primitive: Optional[str] = None, algorithm: Optional
             raise
         wall = time.perf_counter() - start
         interrupted = state["episodes"] < budget and not out_of_steps()
+        untrained = never_updated(model, algorithm)
+        if untrained is not None and note is not None and left is None:
+            note(untrained)
         with stop.holding():  # a Ctrl-C or SIGTERM now waits until the checkpoint and the policy are whole
             try:
                 save_checkpoint()
@@ -239,22 +242,33 @@ def train(skill_path: Path, primitive: Optional[str] = None, algorithm: Optional
                        interrupted, state["curve"], None if previous is None else str(previous))
 
 
-def first_update_missed(model, most_steps: int, algorithm: str, budget: int) -> Optional[str]:
-    """Why a budget of at most `most_steps` environment steps trains nothing, or None if it updates.
-
-    On-policy algorithms update after each rollout of `n_steps` per environment; off-policy ones
-    start after `learning_starts` steps (SB3's rules)."""
+def _first_update(model, algorithm: str) -> tuple[int, str, str]:
+    """(environment steps before the first update, why, the hyperparameter that sets it), by SB3's rules:
+    on-policy algorithms update after each rollout of `n_steps` per environment, off-policy ones start
+    after `learning_starts` steps."""
     if ALGORITHMS[algorithm].family == ON_POLICY:
-        first, what = model.n_steps * model.n_envs, f"a rollout of n_steps = {model.n_steps}"
-        if model.n_envs > 1:
-            what += f" x {model.n_envs} environments"
-    else:
-        first, what = model.learning_starts + 1, f"learning_starts = {model.learning_starts}"
+        what = f"a rollout of n_steps = {model.n_steps}" + (f" x {model.n_envs} environments" if model.n_envs > 1 else "")
+        return model.n_steps * model.n_envs, what, "n_steps"
+    return model.learning_starts + 1, f"learning_starts = {model.learning_starts}", "learning_starts"
+
+
+def first_update_missed(model, most_steps: int, algorithm: str, budget: int) -> Optional[str]:
+    """Why a budget of at most `most_steps` environment steps trains nothing, or None if it may update."""
+    first, what, knob = _first_update(model, algorithm)
     if most_steps >= first:
         return None
     return (f"{budget} episodes are at most {most_steps} environment steps, but {algorithm} first updates its policy "
-            f"after {what} steps: this run will not learn; give more episodes or a smaller "
-            f"{'n_steps' if ALGORITHMS[algorithm].family == ON_POLICY else 'learning_starts'} in `hyper`")
+            f"after {what} steps: this run will not learn; give more episodes or a smaller {knob} in `hyper`")
+
+
+def never_updated(model, algorithm: str) -> Optional[str]:
+    """After training: that the policy written is the untrained one, if no update ever ran."""
+    if getattr(model, "_n_updates", 1) > 0:
+        return None
+    first, what, knob = _first_update(model, algorithm)
+    return (f"the policy was never updated: the episodes took {model.num_timesteps} environment steps, and "
+            f"{algorithm} first updates after {what}; the policy written is the untrained one (give more "
+            f"episodes or a smaller {knob})")
 
 
 def _episode_stream(seed: int, done: int) -> int:

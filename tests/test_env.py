@@ -163,3 +163,12 @@ def test_an_environment_pickles_as_the_arguments_it_was_made_with(han):
         assert repr(copy) == repr(han)
     finally:
         copy.close()
+
+
+def test_max_episode_steps_is_the_horizon(han):
+    assert han.spec.max_episode_steps == 30
+    made = gymnasium.make("amp_dsl/Skill-v0", skill=str(HAN), primitive="insert")
+    try:
+        assert made.spec.max_episode_steps == 30 and made.unwrapped.spec.max_episode_steps == 30
+    finally:
+        made.close()

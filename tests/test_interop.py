@@ -156,7 +156,7 @@ def test_a_model_that_does_not_fit_is_refused_in_one_line(tmp_path, capsys, prob
             def reset(self, seed=None, options=None):
                 return np.zeros(3, dtype=np.float32), {}
 
-        PPO("MlpPolicy", Small(), n_steps=8, device="cpu").save(model)
+        PPO("MlpPolicy", Small(), n_steps=8, batch_size=8, device="cpu").save(model)
     capsys.readouterr()
     assert run(["policy", "import", str(model), str(skill)]) == 2
     err = capsys.readouterr().err.strip().splitlines()
@@ -176,3 +176,19 @@ def test_a_pickle_that_is_not_statistics_is_refused_unopened(tmp_path, capsys):
     with pytest.raises(InteropError, match="builtins.print"):
         _statistics(tmp_path / "stats.pkl")
     assert "ran code" not in capsys.readouterr().out
+
+
+def test_a_model_with_another_network_size_than_the_learn_block_acts(tmp_path, capsys):
+    """The learn block says net [64, 64]; a model trained with [16] in Python still fits the primitive."""
+    from stable_baselines3 import PPO
+
+    skill = tmp_path / "first_learned.mpnet"
+    shutil.copy(TUTORIAL, skill)
+    env = AdaptivePrimitiveEnv(skill)
+    PPO("MlpPolicy", env, n_steps=40, batch_size=40, policy_kwargs={"net_arch": [16]}, seed=3, device="cpu").save(
+        tmp_path / "model.zip")
+    env.close()
+    assert run(["policy", "import", str(tmp_path / "model.zip"), str(skill)]) == 0
+    capsys.readouterr()
+    assert run(["run", str(skill), "--episodes", "1", "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["episodes"][0]["path"][:2] == ["approach", "search"]

@@ -20,6 +20,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Optional, Union
 
+import dataclasses
 import re
 
 import gymnasium
@@ -94,6 +95,20 @@ class AdaptivePrimitiveEnv(gymnasium.Env):
                                                       np.array(high, dtype=np.float32), dtype=np.float32)
         self.metadata = {**self.metadata, "render_fps": learn.rate}
         self.decisions = 0
+
+    @property
+    def spec(self):
+        """The registered spec (or one made here for a direct construction), with `max_episode_steps` from
+        the learn block's `horizon` unless `gymnasium.make` was given another."""
+        from gymnasium.envs.registration import EnvSpec
+
+        spec = getattr(self, "_spec", None) or EnvSpec("amp_dsl/Skill-v0", "amp_dsl.rl.env:AdaptivePrimitiveEnv",
+                                                        kwargs=self._made_with)
+        return spec if spec.max_episode_steps is not None else dataclasses.replace(spec, max_episode_steps=self.horizon)
+
+    @spec.setter
+    def spec(self, value) -> None:
+        self._spec = value
 
     def __repr__(self) -> str:
         semantics = ("training: stop conditions ignored for `horizon N fixed`" if self.ignore_stops else

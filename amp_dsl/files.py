@@ -116,6 +116,15 @@ def write_text(path: Path, text: str, together: Optional[list] = None) -> None:
         handle.write(text)
 
 
+def save_png(figure, target) -> None:
+    """A matplotlib figure as PNG into `target`: a file (replaced whole) or an open binary stream."""
+    if isinstance(target, (str, Path)):
+        with open_replacing(Path(target), "wb") as handle:
+            figure.savefig(handle, format="png")
+    else:
+        figure.savefig(target, format="png")
+
+
 def copy(source: Path, target: Path) -> None:
     """Copy `source` to `target` through `replacing`."""
     with replacing(target) as temporary:

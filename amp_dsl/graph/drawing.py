@@ -271,10 +271,6 @@ def draw(g: nx.MultiDiGraph, target: Union[Path, BinaryIO], visited: Sequence[st
             ax.text(edge.label_box.x, edge.label_box.y, edge.label, ha="center", va="center", fontsize=7,
                     color="#222222", zorder=5,
                     bbox={"boxstyle": "round,pad=0.15", "fc": "white", "ec": "none", "alpha": 0.9})
-    if isinstance(target, Path):
-        with files.open_replacing(target, "wb") as handle:
-            fig.savefig(handle, format="png")
-    else:
-        fig.savefig(target, format="png")
+    files.save_png(fig, target)
     plt.close(fig)
     return out

@@ -115,11 +115,7 @@ class Trace:
         fig.legend(handles=handles, loc="lower center", ncol=min(len(handles), 6), fontsize=8, frameon=False,
                    title="states (shading in the time plots, colour of the path)", title_fontsize=8)
         fig.subplots_adjust(left=0.08, right=0.98, top=0.94, bottom=0.15 + 0.03 * ((len(handles) - 1) // 6))
-        if isinstance(target, Path):
-            with files.open_replacing(target, "wb") as handle:
-                fig.savefig(handle, format="png")
-        else:
-            fig.savefig(target, format="png")
+        files.save_png(fig, target)
         plt.close(fig)
 
 

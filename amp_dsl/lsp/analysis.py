@@ -341,7 +341,8 @@ def completions(analysis: Analysis, line: int, column: int) -> list[Completion]:
     stripped = before.rstrip(" \t")
     if stripped.endswith("."):
         return _members(analysis, stripped[:-1])
-    previous = _lexemes(before)[-1][1] if _lexemes(before) else ""
+    written = _lexemes(before)
+    previous = written[-1][1] if written else ""
     checker = analysis.checker
     if previous in ("object", "truth"):
         objects = checker.world_spec.objects if checker is not None and checker.world_spec is not None else {}

@@ -594,6 +594,8 @@ def policy_export(
     from amp_dsl.files import WriteError
     from amp_dsl.rl.interop import InteropError, export
 
+    if policy.is_dir():
+        raise Fail(f"{policy}: is a folder; name a policy file (.safetensors)")
     if not policy.is_file():
         raise Fail(f"{policy}: no such policy file")
     _writable(out, "-o")

@@ -172,3 +172,113 @@ def test_max_episode_steps_is_the_horizon(han):
         assert made.spec.max_episode_steps == 30 and made.unwrapped.spec.max_episode_steps == 30
     finally:
         made.close()
+
+
+# ---- what an RL researcher ran into --------------------------------------------------------------------
+
+TUTORIAL = ROOT / "docs" / "tutorials" / "first_learned.mpnet"
+
+
+def _variant(tmp_path, old: str, new: str):
+    text = TUTORIAL.read_text()
+    assert old in text
+    path = tmp_path / "first_learned.mpnet"
+    path.write_text(text.replace(old, new))
+    return path
+
+
+def test_a_limit_violation_is_never_a_success(tmp_path):
+    skill = _variant(tmp_path, "        force 30 N\n", "        force 6 N\n")
+    skill.write_text(skill.read_text().replace("success depth < 1 mm", "success depth < 30 mm"))
+    env = AdaptivePrimitiveEnv(skill, training=False)
+    try:
+        env.reset(seed=0)
+        done = False
+        while not done:
+            _, _, terminated, truncated, info = env.step(np.ones(2))
+            done = terminated or truncated
+        assert info["reason"].startswith("limit: force") and info["outcome"] == "failure"
+        assert not info["is_success"] and info["terminal_reward"] == "failure" and info["condition"] is None
+    finally:
+        env.close()
+
+
+def test_step_before_reset_or_after_the_end_says_to_reset(tmp_path):
+    env = AdaptivePrimitiveEnv(TUTORIAL, training=False)
+    try:
+        with pytest.raises(RuntimeError, match=r"call reset\(\)"):
+            env.step(np.zeros(2))
+        env.reset(seed=1)
+        done = False
+        while not done:
+            _, _, terminated, truncated, _ = env.step(np.zeros(2))
+            done = terminated or truncated
+        with pytest.raises(RuntimeError, match=r"call reset\(\)"):
+            env.step(np.zeros(2))
+    finally:
+        env.close()
+
+
+def test_an_observation_that_is_not_finite_is_a_clear_error(tmp_path):
+    skill = _variant(tmp_path, "time / 4 s,", "time / 4 s, 1 mm / (pose.x - pose.x),")
+    env = AdaptivePrimitiveEnv(skill)
+    try:
+        env.reset(seed=0)
+        with pytest.raises(ValueError, match=r"not finite \(1 mm / \(pose.x - pose.x\) = "):
+            env.step(np.zeros(2))
+    finally:
+        env.close()
+
+
+@pytest.mark.parametrize("keywords, words", [
+    ({"others": "bogus"}, "zero, random, auto"), ({"training": "no"}, "True (training semantics)"),
+    ({"primitive": "nope"}, "no adaptive primitive of that name")])
+def test_bad_keywords_are_refused_in_words(keywords, words):
+    with pytest.raises(ValueError, match=re.escape(words)):
+        AdaptivePrimitiveEnv(TUTORIAL, **keywords)
+
+
+def test_others_auto_does_not_ask_for_the_environments_own_policy(tmp_path):
+    skill = _variant(tmp_path, "force 30 N", "force 30 N")   # a copy with no policies beside it
+    env = AdaptivePrimitiveEnv(skill, others="auto")
+    try:
+        assert env.reset(seed=0)[1]["state"] == "search"
+    finally:
+        env.close()
+
+
+def test_strings_and_booleans_are_not_actions(han):
+    han.reset(seed=2)
+    for action in (["0.1", "0.2"], [True, False]):
+        with pytest.raises(ValueError, match="2 numbers"):
+            han.step(action)
+
+
+@pytest.mark.filterwarnings("ignore:.*Box observation space")  # unbounded where the language knows no bound
+def test_gymnasiums_own_checker_passes_without_a_display(monkeypatch):
+    from gymnasium.utils.env_checker import check_env as gymnasium_check_env
+
+    monkeypatch.delenv("DISPLAY", raising=False)
+    env = AdaptivePrimitiveEnv(TUTORIAL, render_mode="rgb_array")
+    try:
+        assert env.metadata["render_modes"] == ["rgb_array"]
+        gymnasium_check_env(env)
+    finally:
+        env.close()
+    with pytest.raises(ValueError, match="needs a display"):
+        AdaptivePrimitiveEnv(TUTORIAL, render_mode="human")
+
+
+def test_an_unpickled_environment_finds_its_skill_from_another_folder(tmp_path, monkeypatch):
+    import pickle
+
+    monkeypatch.chdir(TUTORIAL.parent)
+    env = AdaptivePrimitiveEnv("first_learned.mpnet")
+    data = pickle.dumps(env)
+    env.close()
+    monkeypatch.chdir(tmp_path)
+    again = pickle.loads(data)
+    try:
+        assert again.reset(seed=0)[1]["state"] == "search"
+    finally:
+        again.close()

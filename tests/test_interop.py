@@ -192,3 +192,84 @@ def test_a_model_with_another_network_size_than_the_learn_block_acts(tmp_path, c
     capsys.readouterr()
     assert run(["run", str(skill), "--episodes", "1", "--json"]) == 0
     assert json.loads(capsys.readouterr().out)["episodes"][0]["path"][:2] == ["approach", "search"]
+
+
+def _ppo(env, path: Path, **policy_kwargs) -> None:
+    from stable_baselines3 import PPO
+
+    PPO("MlpPolicy", env, n_steps=8, batch_size=8, policy_kwargs=policy_kwargs or None, device="cpu").save(path)
+
+
+def test_a_model_whose_actor_the_runtime_would_not_reproduce_is_refused(tmp_path, capsys):
+    import torch
+
+    skill = tmp_path / "first_learned.mpnet"
+    shutil.copy(TUTORIAL, skill)
+    env = AdaptivePrimitiveEnv(skill)
+    _ppo(env, tmp_path / "relu.zip", net_arch=[64, 64], activation_fn=torch.nn.ReLU)
+    env.close()
+    capsys.readouterr()
+    assert run(["policy", "import", str(tmp_path / "relu.zip"), str(skill)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "activation function" in err[0]
+
+
+def test_sb3s_default_network_of_an_off_policy_algorithm_imports(tmp_path, capsys):
+    from stable_baselines3 import SAC
+
+    skill = tmp_path / "first_learned.mpnet"
+    skill.write_text(TUTORIAL.read_text().replace("algorithm ppo", "algorithm sac").replace(
+        "                n_steps = 200,\n                batch_size = 100,\n", "                batch_size = 100,\n"))
+    env = AdaptivePrimitiveEnv(skill)
+    SAC("MlpPolicy", env, device="cpu", learning_starts=10).save(tmp_path / "sac.zip")   # net [256, 256]
+    env.close()
+    assert run(["policy", "import", str(tmp_path / "sac.zip"), str(skill)]) == 0
+    capsys.readouterr()
+    assert run(["run", str(skill), "--episodes", "1", "--json"]) == 0
+
+
+def test_statistics_saved_with_other_settings_are_refused(tmp_path, capsys):
+    from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
+
+    skill = tmp_path / "first_learned.mpnet"
+    shutil.copy(TUTORIAL, skill)
+    venv = VecNormalize(DummyVecEnv([lambda: AdaptivePrimitiveEnv(skill)]), clip_obs=1.0)
+    _ppo(venv, tmp_path / "model.zip")
+    venv.save(str(tmp_path / "stats.pkl"))
+    venv.close()
+    capsys.readouterr()
+    assert run(["policy", "import", str(tmp_path / "model.zip"), str(skill), "--vecnormalize",
+                str(tmp_path / "stats.pkl")]) == 2
+    assert "clip_obs=1" in capsys.readouterr().err
+
+
+def test_an_onnx_file_that_does_not_fit_its_header_or_is_broken_is_refused(trained, tmp_path, capsys):
+    import onnx
+
+    folder, skill, _ = trained
+    run(["policy", "import", str(folder / "model.zip"), str(skill)])
+    good = tmp_path / "good.onnx"
+    assert run(["policy", "export", str(folder / "policies" / "first_learned.search.safetensors"), "-o", str(good)]) == 0
+    for name, change in (("no-fingerprint", lambda m: _set_header(m, "{}")),
+                         ("renamed-input", lambda m: setattr(m.graph.input[0], "name", "obs"))):
+        model = onnx.load(str(good))
+        change(model)
+        broken = tmp_path / f"{name}.onnx"
+        onnx.save(model, str(broken))
+        capsys.readouterr()
+        assert run(["run", str(skill), "--policy", str(broken)]) == 2, name
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and err[0].startswith("amp-run: error: "), (name, err)
+
+
+def _set_header(model, text: str) -> None:
+    for entry in model.metadata_props:
+        if entry.key == "amp_dsl_header":
+            entry.value = text
+
+
+def test_an_sb3_zip_given_as_a_policy_points_to_import(trained, capsys):
+    folder, skill, _ = trained
+    capsys.readouterr()
+    assert run(["run", str(skill), "--policy", str(folder / "model.zip")]) == 2
+    assert "amp-run policy import" in capsys.readouterr().err

@@ -228,16 +228,16 @@ def test_a_failed_fmt_write_leaves_the_skill_intact(tmp_path, limit, monkeypatch
 
 @pytest.mark.skipif(shutil.which("Xvfb") is None, reason="needs Xvfb")
 def test_a_display_with_opengl_is_accepted(monkeypatch):
-    from amp_dsl.sim.physics import _display_problem
+    from amp_dsl.sim.physics import display_problem
 
     server = subprocess.Popen(["Xvfb", ":93", "-screen", "0", "640x480x24"], stderr=subprocess.DEVNULL)
     try:
         monkeypatch.setenv("DISPLAY", ":93")
         for _ in range(50):
-            if _display_problem() is None:
+            if display_problem() is None:
                 break
             time.sleep(0.1)
-        assert _display_problem() is None
+        assert display_problem() is None
     finally:
         server.terminate()
         server.wait()

@@ -29,11 +29,14 @@ import numpy as np
 from amp_dsl.lang import model as m
 from amp_dsl.runtime.episode import Episode, Event
 from amp_dsl.runtime.policy import (
+    RandomPolicy,
     ZeroPolicy,
     adaptive_instances,
-    choose_policies,
     choose_primitive,
+    policy_path,
+    trained_policy,
 )
+from amp_dsl.sim.physics import display_problem
 from amp_dsl.runtime.program import compile_skill
 from amp_dsl.runtime.session import open_world
 
@@ -68,6 +71,15 @@ class AdaptivePrimitiveEnv(gymnasium.Env):
                  render_mode: Optional[str] = None):
         if render_mode not in (None, *self.metadata["render_modes"]):
             raise ValueError(f"render_mode {render_mode!r}: choose one of {self.metadata['render_modes']} or None")
+        if render_mode == "human" and display_problem() is not None:
+            raise ValueError(f"render_mode 'human' opens PyBullet's window, which needs a display: "
+                             f"{display_problem()}; use render_mode='rgb_array'")
+        if not isinstance(training, bool):
+            raise ValueError(f"training={training!r}: True (training semantics) or False (evaluation)")
+        if others not in ("zero", "random", "auto") and not Path(others).is_file():
+            raise ValueError(f"others={others!r}: zero, random, auto (their policy files) or a policy file")
+        if isinstance(skill, (str, Path)):
+            skill = Path(skill).absolute()  # an unpickled copy finds it from any working folder
         self._made_with = {"skill": skill, "primitive": primitive, "others": others, "training": training,
                            "overrides": overrides, "render_mode": render_mode}
         self.render_mode = render_mode
@@ -79,9 +91,16 @@ class AdaptivePrimitiveEnv(gymnasium.Env):
         learn = self.primitive.learn
         self.horizon = learn.horizon
         self.ignore_stops = training and learn.horizon_fixed
-        policies = choose_policies(self.model, others) if others != "zero" else {}
-        for other in adaptive_instances(self.model):
-            policies.setdefault(other.name, ZeroPolicy(len(other.primitive.learned_axes)))
+        policies = {}
+        for other in adaptive_instances(self.model):  # this primitive's decisions are the caller's
+            size = len(other.primitive.learned_axes)
+            if other.name == instance.name or others == "zero":
+                policies[other.name] = ZeroPolicy(size)
+            elif others == "random":
+                policies[other.name] = RandomPolicy(size)
+            else:
+                policies[other.name] = trained_policy(Path(others) if others != "auto" else
+                                                      policy_path(self.model, other), other)
         program = compile_skill(self.model)
         self.learning = program.find(self.name).learning
         self.world = open_world(self.model, gui=render_mode == "human")
@@ -93,8 +112,11 @@ class AdaptivePrimitiveEnv(gymnasium.Env):
         self.action_space = gymnasium.spaces.Box(-1.0, 1.0, (len(self.primitive.learned_axes),), dtype=np.float32)
         self.observation_space = gymnasium.spaces.Box(np.array(low, dtype=np.float32),
                                                       np.array(high, dtype=np.float32), dtype=np.float32)
-        self.metadata = {**self.metadata, "render_fps": learn.rate}
+        # `human` only where a window can open (gymnasium's checker tries every mode listed)
+        modes = [mode for mode in self.metadata["render_modes"] if mode != "human" or display_problem() is None]
+        self.metadata = {**self.metadata, "render_modes": modes, "render_fps": learn.rate}
         self.decisions = 0
+        self.pending = False  # a decision awaits `step`: after `reset`, until the episode ends
 
     @property
     def spec(self):
@@ -142,7 +164,7 @@ class AdaptivePrimitiveEnv(gymnasium.Env):
         for _ in range(MAX_RESETS):
             self.episode.reset(int(self.np_random.integers(2**31 - 1)), self.spreads or None)
             if self._advance() is Event.DECISION:
-                self.decisions = 0
+                self.decisions, self.pending = 0, True
                 return self._observation(self.episode.active), {"state": self.episode.active.name,
                                                                 "observation_names": self.observation_names}
         raise RuntimeError(f"{self.model.name}: {MAX_RESETS} episodes in a row ended before primitive "
@@ -154,9 +176,15 @@ class AdaptivePrimitiveEnv(gymnasium.Env):
 
     def _checked(self, action) -> np.ndarray:
         """The action as the primitive takes it, or ValueError saying what is wrong with it."""
+        if not self.pending:
+            raise RuntimeError(f"{self.name}: no decision is pending; call reset() (first, or after the end of "
+                               "an episode)")
         try:
-            values = np.asarray(action, dtype=float)
+            written = np.asarray(action)
+            values = written.astype(float)
         except (TypeError, ValueError):
+            written = None
+        if written is None or written.dtype.kind not in "iuf":
             raise ValueError(f"{self.name}: an action is {self.action_space.shape[0]} numbers, not {action!r}")
         if values.shape != self.action_space.shape:
             axes = ", ".join(self.primitive.learned_axes)
@@ -179,14 +207,12 @@ class AdaptivePrimitiveEnv(gymnasium.Env):
         truncated = not terminated and self.decisions >= self.horizon
         info: dict = {"state": episode.active.name if episode.outcome is None else episode.outcome}
         if terminated or truncated:
-            success = bool(learning.success(s)) if learning.success is not None else episode.outcome == "success"
+            self.pending = False
+            failed = episode.outcome == "failure"  # a stop condition to failure, or a limit
+            success = not failed and (bool(learning.success(s)) if learning.success is not None
+                                      else episode.outcome == "success")
             info["is_success"] = success
-            if terminated and success:
-                terminal = "success"
-            elif terminated and episode.outcome == "failure":
-                terminal = "failure"
-            else:
-                terminal = "end"
+            terminal = "failure" if terminated and failed else "success" if terminated and success else "end"
             if terminal in learning.terminal:
                 reward += float(learning.terminal[terminal](s))
             info["terminal_reward"] = terminal
@@ -194,7 +220,13 @@ class AdaptivePrimitiveEnv(gymnasium.Env):
             info["reason"] = episode.reason
             fired = episode.fired if terminated else None
             info["condition"], info["line"] = (fired.text, fired.line) if fired is not None else (None, None)
-        return self._observation(activation), reward, terminated, truncated, info
+        observation = self._observation(activation)
+        if not np.all(np.isfinite(observation)):
+            bad = [f"{name} = {value}" for name, value in zip(self.observation_names, observation)
+                   if not np.isfinite(value)]
+            raise ValueError(f"{self.name}: the observation is not finite ({', '.join(bad)}); change the `observe` "
+                             "expression so that it is finite wherever the primitive can be")
+        return observation, reward, terminated, truncated, info
 
     def close(self) -> None:
         self.world.close()

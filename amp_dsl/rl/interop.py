@@ -11,8 +11,10 @@ model's metadata, so that `run --policy OUT.onnx` checks it as it checks policy 
 
 from __future__ import annotations
 
+import contextlib
 import io
 import json
+import logging
 import pickle
 import re
 import warnings
@@ -42,6 +44,14 @@ _UNPICKLABLE = {("numpy", "dtype"), ("numpy", "ndarray"), ("numpy.core.multiarra
                 ("gymnasium.spaces.box", "Box"), ("collections", "OrderedDict"), ("builtins", "slice")}
 
 
+#: policy_kwargs that leave the deterministic actor as the runtime computes it (the rest of the network is
+#: checked tensor by tensor); an activation function or feature extractor is serialized, and refused
+_KWARGS = {"net_arch", "log_std_init", "use_sde", "n_critics", "ortho_init", "use_expln", "full_std",
+           "share_features_extractor"}
+#: VecNormalize's observation clip, which the runtime applies (runtime/inference.py)
+CLIP_OBS = 10.0
+
+
 class InteropError(Exception):
     """A model or policy that cannot be brought in or out (one line, exit 2)."""
 
@@ -61,10 +71,17 @@ def _zip_parts(model_zip: Path) -> tuple[dict, dict]:
         raise InteropError(f"{model_zip}: no such file")
     except (zipfile.BadZipFile, KeyError, json.JSONDecodeError, IsADirectoryError) as error:
         raise InteropError(f"{model_zip}: not a model saved by stable-baselines3 ({type(error).__name__}: {error})")
+    if not isinstance(data, dict):
+        raise InteropError(f"{model_zip}: its `data` is not the JSON object stable-baselines3 writes")
     try:
-        state = torch.load(io.BytesIO(weights), map_location="cpu", weights_only=True)
-    except Exception as error:  # torch refuses anything but tensors with its own error types
-        raise InteropError(f"{model_zip}: its policy.pth holds more than weights ({' '.join(str(error).split())[:200]})")
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            state = torch.load(io.BytesIO(weights), map_location="cpu", weights_only=True)
+    except Exception:  # torch refuses anything but tensors with its own error types
+        raise InteropError(f"{model_zip}: its policy.pth holds more than weights (Python objects), so it is not "
+                           "loaded; save the model with stable-baselines3's model.save")
+    if not isinstance(state, dict):
+        raise InteropError(f"{model_zip}: its policy.pth is not a state_dict")
     return data, state
 
 
@@ -74,8 +91,20 @@ def _shape(space: dict) -> Optional[tuple[int, ...]]:
 
 
 def _policy_class(data: dict) -> str:
-    found = re.search(r"<function (\w+)\.__init__", str(data.get("policy_class", {}).get("__init__", "")))
-    return found.group(1) if found else "an unknown policy"
+    written = data.get("policy_class")
+    found = re.search(r"<function (\w+)\.__init__", str(written.get("__init__", ""))) if isinstance(written, dict) else None
+    return found.group(1) if found else "an unknown policy class"
+
+
+def _net(state: dict, algorithm: str, use_sde: bool) -> Optional[list[int]]:
+    """The hidden layer sizes of the actor in `state`, as SB3 names its layers for `algorithm`: the deepest
+    layout whose layers are all there (TD3's output layer is named like a deeper hidden one)."""
+    found = None
+    for depth in range(1, 9):
+        hidden, head = policy_file.actor_layers(algorithm, depth, use_sde)
+        if all(f"{name}.weight" in state for name in hidden + [head]):
+            found = [int(state[f"{name}.weight"].shape[0]) for name in hidden]
+    return found
 
 
 def _statistics(path: Path) -> tuple[np.ndarray, np.ndarray]:
@@ -93,13 +122,22 @@ def _statistics(path: Path) -> tuple[np.ndarray, np.ndarray]:
         with path.open("rb") as handle:
             normalizer = Restricted(handle).load()
         rms = normalizer.obs_rms
-        return np.asarray(rms.mean, dtype=np.float64), np.asarray(rms.var, dtype=np.float64)
+        mean, var = np.asarray(rms.mean, dtype=np.float64), np.asarray(rms.var, dtype=np.float64)
+        clip, normalises = float(normalizer.clip_obs), bool(normalizer.norm_obs)
     except InteropError:
         raise
     except FileNotFoundError:
         raise InteropError(f"--vecnormalize {path}: no such file")
     except Exception as error:
-        raise InteropError(f"--vecnormalize {path}: not a VecNormalize file ({type(error).__name__}: {error})")
+        reason = " ".join(f"{type(error).__name__}: {error}".split())
+        raise InteropError(f"--vecnormalize {path}: not a VecNormalize file ({reason})")
+    if not normalises or clip != CLIP_OBS:
+        raise InteropError(f"--vecnormalize {path}: saved with norm_obs={normalises}, clip_obs={clip:g}; a policy "
+                           f"file normalises as VecNormalize's defaults do (norm_obs=True, clip_obs={CLIP_OBS:g})")
+    if mean.ndim != 1 or not np.all(np.isfinite(mean)) or not np.all(np.isfinite(var)) or np.any(var < 0):
+        raise InteropError(f"--vecnormalize {path}: its statistics are not finite, non-negative variances of one "
+                           "observation vector")
+    return mean, var
 
 
 def import_model(model_zip: Path, skill_path: Path, primitive: Optional[str] = None,
@@ -125,17 +163,30 @@ def import_model(model_zip: Path, skill_path: Path, primitive: Optional[str] = N
                            f"{shapes[1]}, but `{instance.name}` has {n_obs} observations and {n_act} learned axes")
     found = _policy_class(data)
     if found != _POLICY_CLASSES[algorithm]:
-        raise InteropError(f"{model_zip}: a {found}, but `{instance.name}` learns with {algorithm} "
+        raise InteropError(f"{model_zip}: its policy is {found}, but `{instance.name}` learns with {algorithm} "
                            f"({_POLICY_CLASSES[algorithm]}); train it with {algorithm} or change the learn block")
-    net = (data.get("policy_kwargs") or {}).get("net_arch", [64, 64])
-    if not (isinstance(net, list) and net and all(isinstance(v, int) for v in net)):
-        raise InteropError(f"{model_zip}: its net_arch {net!r} is not one list of layer sizes shared by actor and "
-                           "critic, the network a policy file holds")
+    kwargs = data.get("policy_kwargs") or {}
+    if not isinstance(kwargs, dict) or ":serialized:" in kwargs or set(kwargs) - _KWARGS:
+        raise InteropError(f"{model_zip}: its policy_kwargs hold more than `net_arch` (an activation function, a "
+                           "feature extractor, ...), which the policy file's actor does not reproduce; train with "
+                           "net_arch only")
+    if "net_arch" in kwargs and not (isinstance(kwargs["net_arch"], list) and kwargs["net_arch"]
+                                     and all(isinstance(v, int) for v in kwargs["net_arch"])):
+        raise InteropError(f"{model_zip}: its net_arch {kwargs['net_arch']!r} is not one list of layer sizes shared "
+                           "by actor and critic, the network a policy file holds")
+    use_sde = data.get("use_sde", False) is True
+    net = _net(state, algorithm, use_sde)
+    if net is None:
+        raise InteropError(f"{model_zip}: its weights are not those of a {algorithm} policy ({found})")
     tensors = {name: value.to(torch.float32) for name, value in state.items() if torch.is_tensor(value)}
     if vecnormalize is not None:
         mean, var = _statistics(vecnormalize)
+        if mean.shape != (n_obs,):
+            raise InteropError(f"--vecnormalize {vecnormalize}: statistics of {mean.shape[0]} observations, but "
+                               f"`{instance.name}` has {n_obs}")
         tensors["normalize.mean"], tensors["normalize.var"] = torch.as_tensor(mean), torch.as_tensor(var)
-    header = policy_file.header(skill, prim, algorithm, bool(data.get("use_sde", False)), 0, int(data.get("seed") or 0))
+    seed = data.get("seed") if isinstance(data.get("seed"), int) else 0
+    header = policy_file.header(skill, prim, algorithm, use_sde, 0, seed)
     header["fingerprint"] |= {"net": net, "normalize": vecnormalize is not None}  # the model's, not the skill's
     header["imported_from"] = model_zip.name
     target = policy_path(skill, instance)
@@ -267,12 +318,22 @@ def deployed_actor(tensors: dict, header: dict):
     return Actor().eval()
 
 
+@contextlib.contextmanager
+def _quiet_logging():
+    """torch's exporter logs its progress (and absent optional packages) as warnings: not the user's concern."""
+    logging.disable(logging.WARNING)
+    try:
+        yield
+    finally:
+        logging.disable(logging.NOTSET)
+
+
 def _onnx(tensors: dict, header: dict, out: Path) -> Path:
     import torch
 
     actor = deployed_actor(tensors, header)
     example = torch.zeros(1, len(header["fingerprint"]["observe"]))
-    with warnings.catch_warnings():
+    with warnings.catch_warnings(), _quiet_logging():
         warnings.simplefilter("ignore")
         program = torch.onnx.export(actor, (example,), input_names=["observation"], output_names=["action"],
                                     dynamic_shapes=({0: torch.export.Dim("batch", min=1)},), dynamo=True,

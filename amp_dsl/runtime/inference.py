@@ -117,12 +117,23 @@ class OnnxPolicy:
                                               "pip install onnxruntime")
         try:
             self.session = onnxruntime.InferenceSession(str(path), providers=["CPUExecutionProvider"])
-            header = json.loads(self.session.get_modelmeta().custom_metadata_map["amp_dsl_header"])
+            raw = self.session.get_modelmeta().custom_metadata_map["amp_dsl_header"]
         except Exception as error:  # onnxruntime's own errors for a file that is not a model
             raise policy_file.PolicyFileError(f"{path}: not an ONNX policy exported by amp-run policy export "
                                               f"({type(error).__name__})")
-        policy_file.compare(path, header["fingerprint"], policy_file.fingerprint(skill, prim))
-        self.algorithm: str = header["fingerprint"]["algorithm"]
+        header = policy_file.validated_header(path, {"header": raw})
+        fp = header["fingerprint"]
+        policy_file.compare(path, fp, policy_file.fingerprint(skill, prim))
+        self.algorithm: str = fp["algorithm"]
+        inputs, outputs = self.session.get_inputs(), self.session.get_outputs()
+        shapes = [tuple(i.shape) for i in inputs], [tuple(o.shape) for o in outputs]
+        if ([i.name for i in inputs] != ["observation"] or len(outputs) != 1 or shapes[0][0][1:] != (len(fp["observe"]),)
+                or shapes[1][0][1:] != (len(fp["learned_axes"]),)):
+            raise policy_file.PolicyFileError(f"{path}: its graph takes {shapes[0]} and gives {shapes[1]}, not the "
+                                              f"`observation` of {len(fp['observe'])} and one action of "
+                                              f"{len(fp['learned_axes'])} its header describes; export it again")
+        if not np.all(np.isfinite(self.act(np.zeros(len(fp["observe"])), None))):
+            raise policy_file.PolicyFileError(f"{path}: its actor gives actions that are not finite; export it again")
 
     def reset(self) -> None:
         pass

@@ -13,6 +13,7 @@ refused, one trained with another algorithm is not.
 from __future__ import annotations
 
 import json
+import zipfile
 from pathlib import Path
 from typing import Optional
 
@@ -126,7 +127,7 @@ def load(path: Path, expected: Optional[dict] = None) -> tuple[dict, dict]:
     metadata, tensors = _read(path)
     if metadata.get("format") != FORMAT:
         raise PolicyFileError(f"{path}: not an amp_dsl policy file (no `format` {FORMAT!r}); {RETRAIN}")
-    head = _header(path, metadata)
+    head = validated_header(path, metadata)
     _check_tensors(path, head, tensors)
     if expected is not None:
         compare(path, head["fingerprint"], expected)
@@ -142,7 +143,12 @@ def _read(path: Path) -> tuple[dict, dict]:
             tensors = {name: handle.get_tensor(name) for name in handle.keys()}
     except FileNotFoundError:
         raise PolicyFileError(f"{path}: no such policy file; train one with `amp-run train` or name another")
+    except IsADirectoryError:
+        raise PolicyFileError(f"{path}: is a folder, not a policy file")
     except Exception as error:  # safetensors raises its own error types for malformed files
+        if zipfile.is_zipfile(path):
+            raise PolicyFileError(f"{path}: a stable-baselines3 model, not a policy file; bring it in with "
+                                  "`amp-run policy import MODEL.zip SKILL`")
         reason = " ".join(f"{type(error).__name__}: {error}".split())
         raise PolicyFileError(f"{path}: not a policy file ({reason}); {RETRAIN}")
     return metadata, tensors
@@ -152,7 +158,7 @@ def _refuse(path: Path, problem: str) -> PolicyFileError:
     return PolicyFileError(f"{path}: {problem}; {RETRAIN}")
 
 
-def _header(path: Path, metadata: dict) -> dict:
+def validated_header(path: Path, metadata: dict) -> dict:
     """The JSON header, refused unless it has every key the network is built from, well typed."""
     if "header" not in metadata:
         raise _refuse(path, "the policy file has no `header`")

@@ -70,7 +70,7 @@ class GuiUnavailable(RuntimeError):
     """No display for PyBullet's window."""
 
 
-def _display_problem() -> str | None:
+def display_problem() -> str | None:
     """Why no X display with OpenGL can be opened here, asked of Xlib as PyBullet's window would; or None."""
     import ctypes
     import ctypes.util
@@ -99,7 +99,7 @@ class Physics:
     """A private PyBullet client (DIRECT unless `gui`) with the project's settings."""
 
     def __init__(self, gui: bool = False):
-        problem = _display_problem() if gui and sys.platform.startswith("linux") else None
+        problem = display_problem() if gui and sys.platform.startswith("linux") else None
         if problem:  # PyBullet's GUI would end the process without a word
             raise GuiUnavailable(f"--gui needs a display, and {problem} (run without --gui, or use --record)")
         mode = pybullet.GUI if gui else pybullet.DIRECT

@@ -165,3 +165,10 @@ def test_the_trace_has_the_tcp_in_each_primitives_task_frame(tmp_path: Path):
     pressed = [float(r["task_z"]) for r in rows if r["state"] == "press"]
     assert -2e-3 < min(pressed) <= max(pressed) < 1e-3    # at the surface while pressing
     assert (tmp_path / "episode_0.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_a_gif_onto_a_full_device_is_one_line(tmp_path: Path, capsys):
+    (tmp_path / "full.gif").symlink_to("/dev/full")
+    assert run(["run", str(SIM / "press.mpnet"), "--record", str(tmp_path / "full.gif")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err == [f"amp-run: error: --record {tmp_path / 'full.gif'}: cannot write: No space left on device"]

@@ -43,10 +43,13 @@ def record_episode(skill: m.Skill, seed: int, policy: str, path: Path) -> int:
     finally:
         world.close()
     try:
-        with files.replacing(path, suffix=path.suffix) as temporary:  # imageio picks the format by the suffix
-            if path.suffix.lower() == ".gif":
-                imageio.mimsave(temporary, frames, duration=1.0 / FRAMES_PER_S, loop=0)
-            else:  # blocks of 8 pixels: the frames (640 x 480) need no resizing for the codec
+        if path.suffix.lower() == ".gif":  # encoded in memory, so that only our own write can fail
+            data = imageio.mimwrite("<bytes>", frames, format="GIF", duration=1.0 / FRAMES_PER_S, loop=0)
+            with files.open_replacing(path, "wb") as handle:
+                handle.write(data)
+        else:
+            with files.replacing(path, suffix=path.suffix) as temporary:  # imageio picks the codec by the suffix
+                # blocks of 8 pixels: the frames (640 x 480) need no resizing for the codec
                 imageio.mimsave(temporary, frames, fps=FRAMES_PER_S, macro_block_size=8)
     except files.WriteError as error:
         raise RecordingError(f"--record {error}")

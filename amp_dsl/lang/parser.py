@@ -584,7 +584,8 @@ def parse(text: str, path: str = "<string>", comments: bool = False) -> tuple[Op
     try:
         skill = _lark().parse(text)
     except UnexpectedInput as error:
-        return None, [explain(text, path) or _syntax_diagnostic(path, error, text)]
+        found = _syntax_diagnostic(path, error, text)
+        return None, [explain(text, path, found.span.line) or found]
     except NonFiniteNumber as error:
         tok = error.token
         return None, [Diagnostic(path, _span_of_token(tok), "E001", f"number `{tok}` is too large to represent")]

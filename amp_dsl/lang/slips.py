@@ -103,6 +103,31 @@ def _arrow_without_target(text: str, path: str) -> Optional[Diagnostic]:
     return None
 
 
-def explain(text: str, path: str) -> Optional[Diagnostic]:
-    """The slip behind a syntax error in `text`, if it is one of the common ones."""
-    return _unbalanced(text, path) or _arrow_without_target(text, path)
+#: the words a line of a skill, a primitive or a block starts with: a close misspelling of one at the start of
+#: the line where the parser stopped is the likely slip
+_LINE_STARTS = ("skill", "world", "param", "signal", "frame", "trajectory", "use", "limits", "randomize", "defaults",
+                "verify", "start", "primitive", "adaptive", "call", "until", "timeout", "stiffness", "speed", "tool",
+                "learn", "algorithm", "observe", "reward", "rate", "horizon", "episodes", "success", "noise",
+                "curriculum", "hyper", "policy", "force", "torque", "velocity", "time", "workspace", "runs",
+                "duration", "peak_force")
+
+
+def _misspelt_keyword(text: str, path: str, line: int) -> Optional[Diagnostic]:
+    """A misspelt keyword opening the line where the parser stopped (`untill`, `timout`, `primitve`)."""
+    import difflib
+
+    for kind, value, at_line, column in scan(text):
+        if at_line == line:
+            if kind != "word" or value in _LINE_STARTS:
+                return None
+            close = difflib.get_close_matches(value, _LINE_STARTS, n=1, cutoff=0.8)
+            if not close:
+                return None
+            return Diagnostic(path, n.Span(line, column, line, column + len(value)), "E001",
+                              f"`{value}` does not start a line here; did you mean `{close[0]}`?")
+    return None
+
+
+def explain(text: str, path: str, line: int) -> Optional[Diagnostic]:
+    """The slip behind a syntax error in `text` that the parser noticed on `line`, if it is a common one."""
+    return _unbalanced(text, path) or _arrow_without_target(text, path) or _misspelt_keyword(text, path, line)

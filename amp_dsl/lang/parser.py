@@ -536,7 +536,7 @@ def _expected(names) -> str:
     """The terminals a parser state accepts, in words (rule names are left out)."""
     words = sorted({_describe_terminal(t) for t in names if t.isupper() or t == "$END"})
     if len(words) > 14:
-        return ", ".join(words[:14]) + " or another"
+        return ", ".join(words[:14]) + f" or one of {len(words) - 14} more"
     return one_of(words, quote=False)
 
 

@@ -81,13 +81,49 @@ def _unbalanced(text: str, path: str) -> Optional[Diagnostic]:
                 continue
         stack.pop()
     if opened > closed:
-        block = left_open[0] if left_open else stack[-1]
+        block = left_open[0] if left_open else _closed_by_repair(text, braces) or stack[-1]
         what = f"`{block.opens} {{`" if block.opens.split(" ")[0] in _BLOCKS else "the block"
         return Diagnostic(path, block.span, "E001", f"missing `}}`: {what} opened on line {block.line} is never "
                           "closed; add a `}` where it should end")
     brace = stray[0] if stray else braces[-1][1]
     return Diagnostic(path, brace.span, "E001", f"unmatched `}}`: one `}}` too many on line {brace.line}; remove it "
                       "or add the `{` it was meant to close")
+
+
+#: a file this long is not repaired by trial (each trial is a parse)
+_REPAIR_LINES = 2000
+
+
+def _closed_by_repair(text: str, braces: list[tuple[str, _Brace]]) -> Optional[_Brace]:
+    """In a file without indentation: the block that, closed by one `}` inserted before a line that starts
+    with `}` or opens a block, makes the whole file parse (the first such line), or None. (An indented file
+    has its indentation to go by, and a half-typed block in it costs no parses.)"""
+    from lark.exceptions import LarkError
+
+    from amp_dsl.lang.parser import _lark
+
+    lines = text.splitlines(keepends=True)
+    if len(lines) > _REPAIR_LINES or any(brace.indent for _, brace in braces):  # indented: its hint is enough
+        return None
+    starts = {brace.line for kind, brace in braces if brace.leads_line or kind == "{"}
+    for line in sorted(starts):
+        repaired = "".join(lines[:line - 1]) + "}\n" + "".join(lines[line - 1:])
+        try:
+            _lark().parse(repaired)
+        except LarkError:
+            continue
+        except Exception:  # the parser's own refusals (a number too large): not this slip
+            continue
+        stack = []
+        for kind, brace in braces:
+            if brace.line >= line:
+                break
+            if kind == "{":
+                stack.append(brace)
+            elif stack:
+                stack.pop()
+        return stack[-1] if stack else None
+    return None
 
 
 def _arrow_without_target(text: str, path: str) -> Optional[Diagnostic]:

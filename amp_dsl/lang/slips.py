@@ -164,6 +164,19 @@ def _misspelt_keyword(text: str, path: str, line: int) -> Optional[Diagnostic]:
     return None
 
 
+def _declaration_without_value(text: str, path: str) -> Optional[Diagnostic]:
+    """The first `param NAME =` (or `signal`, `frame`) with nothing after the `=` on its line."""
+    lexemes = [lexeme for lexeme in scan(text) if lexeme[0] != "comment"]
+    for i, (kind, value, line, column) in enumerate(lexemes[:-2]):
+        name, equals = lexemes[i + 1], lexemes[i + 2]
+        after = lexemes[i + 3] if i + 3 < len(lexemes) else ("end", "", 0, 0)
+        if value in ("param", "signal", "frame") and name[0] == "word" and equals[1] == "=" and after[2] != line:
+            return Diagnostic(path, n.Span(line, column, line, equals[3] + 1), "E001",
+                              f"`{value} {name[1]} =` has no value: write it after the `=`, on the same line")
+    return None
+
+
 def explain(text: str, path: str, line: int) -> Optional[Diagnostic]:
     """The slip behind a syntax error in `text` that the parser noticed on `line`, if it is a common one."""
-    return _unbalanced(text, path) or _arrow_without_target(text, path) or _misspelt_keyword(text, path, line)
+    return (_unbalanced(text, path) or _arrow_without_target(text, path) or _declaration_without_value(text, path)
+            or _misspelt_keyword(text, path, line))

@@ -573,7 +573,7 @@ def policy_import(
 
     model = _runnable(file, {})
     try:
-        target = import_model(model_zip, file, primitive, vecnormalize)
+        target = import_model(model_zip, model, primitive, vecnormalize)
     except (InteropError, WriteError) as error:
         raise Fail(str(error))
     if vecnormalize is None and choose_primitive(model, primitive).primitive.learn.normalize:

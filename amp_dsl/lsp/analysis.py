@@ -9,6 +9,7 @@ typed.
 
 from __future__ import annotations
 
+import functools
 import re
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -66,12 +67,19 @@ class Analysis:
     diagnostics: list[Diagnostic]
     source: Optional[n.SourceFile] = None
     checker: Optional[SkillChecker] = None
-    declarations: dict[str, Declaration] = field(default_factory=dict)   # by name: the first of each
-    ordered: list[Declaration] = field(default_factory=list)              # all, in source order
+    ordered: list[Declaration] = field(default_factory=list)   # all declarations, in source order
 
     @property
     def parsed(self) -> bool:
         return self.source is not None
+
+    @functools.cached_property
+    def declarations(self) -> dict[str, Declaration]:
+        """The declarations by name: the first of each (a `use` and its `call` share one)."""
+        named: dict[str, Declaration] = {}
+        for declared in self.ordered:
+            named.setdefault(declared.name, declared)
+        return named
 
 
 def analyse(text: str, path: str) -> Analysis:
@@ -83,10 +91,7 @@ def analyse(text: str, path: str) -> Analysis:
     checker = SkillChecker(source.skill, path, {}, UsedSkills(), (Path(path).absolute(),))
     _, diagnostics = checker.run()
     ordered = sorted(_declarations(source.skill, text), key=lambda d: (d.span.line, d.span.column))
-    named: dict[str, Declaration] = {}
-    for declared in ordered:
-        named.setdefault(declared.name, declared)
-    return Analysis(text, path, _here(unique_sorted(diagnostics), path, source.skill), source, checker, named, ordered)
+    return Analysis(text, path, _here(unique_sorted(diagnostics), path, source.skill), source, checker, ordered)
 
 
 def _here(diagnostics: list[Diagnostic], path: str, skill: n.Skill) -> list[Diagnostic]:
@@ -232,10 +237,9 @@ def _describe(analysis: Analysis, word: Word) -> Optional[str]:
     if declared is not None and word.index == 0:
         return _declared(analysis, declared)
     lexemes = _lexemes(analysis.text)
-    after = next((lexemes[i + 1][1] for i, lex in enumerate(lexemes)
-                  if lex[2] == word.span.line and lex[3] == word.span.column and i + 1 < len(lexemes)), "")
-    before = next((lexemes[i - 1][1] for i, lex in enumerate(lexemes)
-                   if lex[2] == word.span.line and lex[3] == word.span.column and i > 0), "")
+    at = next(i for i, lex in enumerate(lexemes) if (lex[2], lex[3]) == (word.span.line, word.span.column))
+    after = lexemes[at + 1][1] if at + 1 < len(lexemes) else ""
+    before = lexemes[at - 1][1] if at > 0 else ""
     read = len(parts) > 1 or after == "("   # `force.z`, `pose(F)`: a signal read, not the keyword `force`
     if head in SIGNALS and head not in analysis.declarations and read:
         meaning, unit, _ = SIGNALS[head]

@@ -107,10 +107,7 @@ def _current(ls: SkillServer, uri: str) -> Optional[a.Analysis]:
     if known is None or latest is None or known is latest:
         return known
     written = a.written_declarations(latest.text)  # the lines of the text as it is now
-    named: dict[str, a.Declaration] = {}
-    for declared in written:
-        named.setdefault(declared.name, declared)
-    return a.Analysis(latest.text, latest.path, latest.diagnostics, known.source, known.checker, named, written)
+    return a.Analysis(latest.text, latest.path, latest.diagnostics, known.source, known.checker, written)
 
 
 @server.feature(t.TEXT_DOCUMENT_HOVER)

@@ -20,7 +20,7 @@ import re
 import warnings
 import zipfile
 from pathlib import Path
-from typing import Optional
+from typing import TYPE_CHECKING, Optional, Union
 
 import numpy as np
 
@@ -28,6 +28,9 @@ from amp_dsl import files
 from amp_dsl.lang.algorithms import ALGORITHMS, ON_POLICY
 from amp_dsl.runtime import policy_file
 from amp_dsl.runtime.policy import choose_primitive, policy_path
+
+if TYPE_CHECKING:
+    from amp_dsl.lang import model as m
 
 #: the SB3 policy class each algorithm family trains (the zip names it in `policy_class`)
 _POLICY_CLASSES = {"ppo": "ActorCriticPolicy", "a2c": "ActorCriticPolicy", "sac": "SACPolicy", "td3": "TD3Policy",
@@ -140,19 +143,19 @@ def _statistics(path: Path) -> tuple[np.ndarray, np.ndarray]:
     return mean, var
 
 
-def import_model(model_zip: Path, skill_path: Path, primitive: Optional[str] = None,
+def import_model(model_zip: Path, skill: Union[Path, "m.Skill"], primitive: Optional[str] = None,
                  vecnormalize: Optional[Path] = None) -> Path:
-    """Write the policy file of `skill_path`'s adaptive primitive from an SB3 model trained on its
-    environment; returns its path (where `train` would write it)."""
+    """Write the policy file of an adaptive primitive of `skill` (a file, or its checked model) from an SB3
+    model trained on its environment; returns its path (where `train` would write it)."""
     import torch
 
     from amp_dsl.rl.env import load_skill
 
-    skill = load_skill(skill_path)
+    skill = load_skill(skill)
     try:
         instance = choose_primitive(skill, primitive)
     except ValueError as error:
-        raise InteropError(f"{skill_path}: {error}")
+        raise InteropError(f"{skill.file}: {error}")
     prim = instance.primitive
     algorithm, learn = prim.learn.algorithm, prim.learn  # the learn block names the algorithm: a zip does not
     data, state = _zip_parts(model_zip)

@@ -6,6 +6,7 @@ path of `amp-run sweep`:
 
   ray           a sweep on a local Ray, as many trials at once as the machine has cores
   ray_serial    the same sweep one trial at a time (Ray's cost without its parallelism)
+  ray_tasks     the same trials as plain Ray tasks, all at once (Ray without Tune: Tune's cost)
   sequential    in this process, one after the other (no Ray)
   processes     one plain process per trial, all at once (no Ray: what the cores give)
 
@@ -30,7 +31,7 @@ from amp_dsl.pipeline import check_file
 from amp_dsl.rl import on_ray
 from amp_dsl.rl import sweep as sweeps
 
-WAYS = ("ray", "ray_serial", "sequential", "processes")
+WAYS = ("ray", "ray_serial", "ray_tasks", "sequential", "processes")
 
 
 def on_ray_trials(plan: sweeps.Plan, folder: Path, at_once) -> tuple[float, float]:
@@ -38,6 +39,17 @@ def on_ray_trials(plan: sweeps.Plan, folder: Path, at_once) -> tuple[float, floa
     with on_ray.connected(None):
         started = time.perf_counter()
         on_ray.run(plan, folder, lambda trial, kind, data: None, at_once)
+        return time.perf_counter() - started, started - start
+
+
+def as_ray_tasks(plan: sweeps.Plan, folder: Path) -> tuple[float, float]:
+    start = time.perf_counter()
+    with on_ray.connected(None):
+        import ray
+
+        started = time.perf_counter()
+        task = ray.remote(num_cpus=plan.cpus_per_trial, max_retries=0)(sweeps.run_trial)
+        ray.get([task.remote(plan, trial, folder / sweeps.TRIALS / trial.name) for trial in plan.trials()])
         return time.perf_counter() - started, started - start
 
 
@@ -69,6 +81,7 @@ def main() -> None:
     parser.add_argument("--episodes", type=int, default=None)
     parser.add_argument("--eval-episodes", type=int, default=100)
     parser.add_argument("--trial", type=int, help=argparse.SUPPRESS)  # one trial of `processes`
+    parser.add_argument("--ways", nargs="+", choices=WAYS, default=list(WAYS), help="the ways to run, in this order")
     parser.add_argument("--out", type=Path, required=True)
     args = parser.parse_args()
     if args.trial is not None:
@@ -76,36 +89,42 @@ def main() -> None:
         sweeps.run_trial(plan, plan.trials()[0], args.out / sweeps.TRIALS / plan.trials()[0].name)
         return
     plan = make_plan(args, args.seeds)
+    ways = args.ways
+    if "sequential" not in ways:
+        parser.error("--ways: the speed-ups are over `sequential`; include it")
     walls, ray_start = {}, []
-    for way in WAYS:
+    for way in ways:
         folder = args.out / way
-        if way.startswith("ray"):
+        if way == "ray_tasks":
+            wall, started = as_ray_tasks(plan, folder)
+            ray_start.append(started)
+        elif way.startswith("ray"):
             wall, started = on_ray_trials(plan, folder, 1 if way == "ray_serial" else None)
             ray_start.append(started)
         else:
             wall = one_after_the_other(plan, folder) if way == "sequential" else all_at_once(args, folder)
         walls[way] = wall
-    records = {way: {r["seed"]: r for r in sweeps.records(args.out / way, plan)} for way in WAYS}
-    trials = [{"seed": seed, **{f"{way}_success": records[way][seed]["success_rate"] for way in WAYS},
-               **{f"{way}_wall_s": records[way][seed]["wall_s"] for way in WAYS},
-               "same_curve": all(records[way][seed]["curve"] == records["sequential"][seed]["curve"] for way in WAYS)}
+    records = {way: {r["seed"]: r for r in sweeps.records(args.out / way, plan)} for way in ways}
+    trials = [{"seed": seed, **{f"{way}_success": records[way][seed]["success_rate"] for way in ways},
+               **{f"{way}_wall_s": records[way][seed]["wall_s"] for way in ways},
+               "same_curve": all(records[way][seed]["curve"] == records["sequential"][seed]["curve"] for way in ways)}
               for seed in args.seeds]
-    speedup = {way: walls["sequential"] / walls[way] for way in WAYS}
+    speedup = {way: walls["sequential"] / walls[way] for way in ways}
     result = {"skill": args.skill.name, "seeds": args.seeds, "episodes": args.episodes,
               "eval_episodes": args.eval_episodes, "trials": trials, "wall_s": walls, "ray_start_s": ray_start,
               "speedup_over_sequential": speedup}
     args.out.mkdir(parents=True, exist_ok=True)
     (args.out / "scaling.json").write_text(json.dumps(result, indent=1) + "\n")
-    lines = [f"{args.skill.name}, {len(args.seeds)} trials of {args.episodes or 'the learn block'} episodes, "
-             f"{args.eval_episodes} fresh episodes each, one CPU each", "",
-             "| seed | " + " | ".join(f"success, {way}" for way in WAYS) + " | same training curve | "
-             + " | ".join(f"trial wall, {way}" for way in WAYS) + " |",
-             "|---:|" + "---:|" * len(WAYS) + "---|" + "---:|" * len(WAYS)]
-    lines += [f"| {t['seed']} | " + " | ".join(f"{t[f'{way}_success']:.0%}" for way in WAYS)
+    lines = [(f"{args.skill.name}, {len(args.seeds)} trials of {args.episodes or 'the learn block'} episodes, "
+              f"{args.eval_episodes} fresh episodes each, one CPU each"), "",
+             "| seed | " + " | ".join(f"success, {way}" for way in ways) + " | same training curve | "
+             + " | ".join(f"trial wall, {way}" for way in ways) + " |",
+             "|---:|" + "---:|" * len(ways) + "---|" + "---:|" * len(ways)]
+    lines += [f"| {t['seed']} | " + " | ".join(f"{t[f'{way}_success']:.0%}" for way in ways)
               + f" | {'yes' if t['same_curve'] else 'no'} | "
-              + " | ".join(f"{t[f'{way}_wall_s']:.1f} s" for way in WAYS) + " |" for t in trials]
+              + " | ".join(f"{t[f'{way}_wall_s']:.1f} s" for way in ways) + " |" for t in trials]
     lines += ["", "| way | wall, first start to last end | speed-up over sequential |", "|---|---:|---:|"]
-    lines += [f"| {way} | {walls[way]:.1f} s | {speedup[way]:.2f}x |" for way in WAYS]
+    lines += [f"| {way} | {walls[way]:.1f} s | {speedup[way]:.2f}x |" for way in ways]
     lines += ["", f"Ray's start-up (not counted): {', '.join(f'{s:.1f} s' for s in ray_start)}"]
     (args.out / "scaling.md").write_text("\n".join(lines) + "\n")
     print("\n".join(lines))

@@ -23,6 +23,7 @@ app = typer.Typer(
 
 EXIT_OK, EXIT_SKILL, EXIT_USAGE, EXIT_INTERRUPTED = 0, 1, 2, 130
 SEEDS = 2**32  #: seeds are 0 to 2**32 - 1 (numpy's and PyBullet's range)
+MAX_SEEDS = 10_000  #: seeds of one sweep (each a trial per grid combination)
 
 
 class Fail(Exception):
@@ -143,6 +144,9 @@ def fmt(
     check_only: bool = typer.Option(False, "--check", help="Change nothing; exit 1 if a file would change."),
 ) -> int:
     """Rewrite skills in canonical layout (comments kept)."""
+    missing = [str(p) for p in files if not p.exists()]
+    if missing:  # a mistyped name: nothing is rewritten before the command line is right
+        raise Fail(f"{', '.join(missing)}: no such file or folder; nothing was formatted")
     status = EXIT_OK
     for path in _skill_files(files):
         try:
@@ -156,20 +160,18 @@ def fmt(
 def _format_file(path: Path, check_only: bool) -> int:
     from amp_dsl.files import WriteError, check_writable, write_text
     from amp_dsl.lang import report
-    from amp_dsl.lang.formatter import format_source
-    from amp_dsl.lang.parser import parse
+    from amp_dsl.lang.formatter import reformat
     from amp_dsl.pipeline import read_source
 
     if not path.is_file():
         raise Fail(f"{path}: no such file")
     text, diagnostics = read_source(path, str(path))
-    source = None
+    formatted = None
     if text is not None:
-        source, diagnostics = parse(text, str(path), comments=True)
-    if source is None:
+        formatted, diagnostics = reformat(text, str(path))
+    if formatted is None:
         typer.echo(report.format_text(diagnostics, {str(path): text}))
         return EXIT_SKILL
-    formatted = format_source(source, text)
     if formatted == text:
         return EXIT_OK
     if check_only:
@@ -198,7 +200,11 @@ def graph(
     target = out or (Path(f"{file.stem}.png") if format == GraphFormat.png else None)
     if format == GraphFormat.png and target.suffix.lower() != ".png":
         raise Fail(f"-o {target}: a PNG file must end in .png")
+    if format != GraphFormat.png and target is not None and target.suffix.lower() == ".png":
+        raise Fail(f"-o {target}: --format {format.value} writes text; give --format png for a picture")
     if target is not None:
+        if target.exists() and file.exists() and target.samefile(file):
+            raise Fail(f"-o {target}: that is the skill file being drawn; choose another name")
         _writable(target, "-o")
     result = _checked_one(file, _sets(set_))
     if not result.ok:
@@ -461,15 +467,15 @@ def _seed_range(text: str) -> tuple[int, ...]:
     try:
         if "-" in text.strip("-"):
             first, last = (int(v) for v in text.split("-", 1))
-            seeds = tuple(range(first, last + 1))
+            seeds = range(first, last + 1) if 0 <= first <= last < SEEDS and last - first < MAX_SEEDS else ()
         else:
             seeds = tuple(int(v) for v in text.split(","))
     except ValueError:
         seeds = ()
-    if not seeds or len(set(seeds)) != len(seeds) or not all(0 <= s < SEEDS for s in seeds):
-        raise Fail(f"--seeds {text}: write A-B (e.g. 0-2), one seed or a list (0,3,7) of distinct seeds "
-                   f"from 0 to {SEEDS - 1}")
-    return seeds
+    if not 0 < len(seeds) <= MAX_SEEDS or len(set(seeds)) != len(seeds) or not all(0 <= s < SEEDS for s in seeds):
+        raise Fail(f"--seeds {text}: write A-B (e.g. 0-2), one seed or a list (0,3,7) of at most {MAX_SEEDS} "
+                   f"distinct seeds from 0 to {SEEDS - 1}")
+    return tuple(seeds)
 
 
 def _grid(items: Optional[List[str]]) -> dict[str, tuple[str, ...]]:
@@ -481,6 +487,8 @@ def _grid(items: Optional[List[str]]) -> dict[str, tuple[str, ...]]:
             raise Fail(f"--grid {item}: write NAME=V1,V2,..., e.g. --grid learning_rate=1e-4,3e-4")
         if name.strip() in grid:
             raise Fail(f"--grid {name.strip()}: given twice; list all its values in one --grid")
+        if len(set(texts)) != len(texts):
+            raise Fail(f"--grid {item}: a value is listed twice; each value makes its own trials")
         grid[name.strip()] = texts
     return grid
 
@@ -511,7 +519,7 @@ def sweep(
 
     if not on_ray.available():
         raise Fail(on_ray.INSTALL)
-    seed_list = _seed_range(seeds or "0-2")
+    seed_list = _seed_range("0-2" if seeds is None else seeds)
     sets = _sets(set_)
     model = _runnable(file, sets)
     interrupted = False

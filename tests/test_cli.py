@@ -80,6 +80,18 @@ def test_graph_formats(tmp_path: Path, capsys):
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 
+def test_graph_never_writes_over_its_skill_nor_text_into_a_png(tmp_path: Path, capsys):
+    skill = tmp_path / "han.mpnet"
+    shutil.copy(HAN, skill)
+    original = skill.read_bytes()
+    for argv in (["-o", str(skill)], ["--format", "dot", "-o", str(tmp_path / "." / "han.mpnet")],
+                 ["-o", str(tmp_path / "han.png")]):
+        assert run(["graph", str(skill), *argv]) == 2
+        err = capsys.readouterr().err
+        assert err.count("\n") == 1 and err.startswith("amp-run: error: -o ")
+    assert skill.read_bytes() == original and not (tmp_path / "han.png").exists()
+
+
 def test_graph_of_a_broken_skill_exits_1(capsys):
     assert run(["graph", str(DIAG / "E021_axis_missing.mpnet")]) == 1
     assert "E021" in capsys.readouterr().err
@@ -96,6 +108,25 @@ def test_fmt_check_and_rewrite(tmp_path: Path, capsys):
     assert "    frame hole = object block.hole  # the hole" in messy.read_text()
     assert run(["fmt", "--check", str(messy)]) == 0
     assert run(["fmt", "--check", str(ROOT / "skills"), str(ROOT / "examples")]) == 0
+
+
+def test_fmt_keeps_a_files_crlf_line_endings_throughout(tmp_path: Path):
+    canonical = (ROOT / "skills" / "surface_press.mpnet").read_text()
+    skill = tmp_path / "crlf.mpnet"
+    skill.write_bytes(canonical.replace("\n", "\r\n").encode())
+    assert run(["fmt", "--check", str(skill)]) == 0  # canonical already, in its own line endings
+    skill.write_bytes(canonical.replace("    ", "  ").replace("\n", "\r\n").encode())
+    assert run(["fmt", str(skill)]) == 0
+    assert skill.read_bytes() == canonical.replace("\n", "\r\n").encode()
+
+
+def test_fmt_with_a_missing_file_rewrites_nothing(tmp_path: Path, capsys):
+    messy = tmp_path / "messy.mpnet"
+    messy.write_text((ROOT / "skills" / "peg_spiral.mpnet").read_text().replace("    ", "  "))
+    before = messy.read_bytes()
+    assert run(["fmt", str(messy), str(tmp_path / "nope.mpnet")]) == 2
+    assert "nope.mpnet: no such file or folder; nothing was formatted" in capsys.readouterr().err
+    assert messy.read_bytes() == before
 
 
 def test_fmt_of_a_file_with_a_syntax_error_exits_1(capsys):

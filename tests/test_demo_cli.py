@@ -71,6 +71,8 @@ def test_a_wobble_moves_the_path_smoothly_by_at_most_its_amplitude(recorded, tmp
     (["show", "{t}/bad.csv"], "bad.csv:2"),
     (["show", "{t}/good.csv", "--via", "1.5"], "--via 1.5"),
     (["show", "{t}/good.csv", "--kernels", "0"], "--kernels 0"),
+    (["show", "{t}/good.csv", "--kernels", "100000"], "--kernels 100000"),
+    (["record", str(TEACH), "-o", "{t}/d.csv", "--rate", "1"], "fewer than the 10"),
     (["show", "{t}/good.csv", "-o", "{t}/plot.jpg"], "must end in .png"),
 ])
 def test_demo_mistakes_are_one_line_and_exit_2(tmp_path, capsys, argv, message):

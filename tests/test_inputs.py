@@ -293,3 +293,36 @@ def test_a_demonstration_relative_to_an_object_frame_needs_that_objects_pose(tmp
     assert sorted(d.code for d in found) == codes
     for d in (d for d in found if d.code == "E070"):  # on the frame it names, with the object it lacks
         assert d.span.line == 6 and "`# object table ...`" in d.message and "relative to above" in d.message
+
+
+@pytest.mark.parametrize("kernels, codes", [("200", ["W105"]), ("201", ["E023", "W105"]), ("100000", ["E023", "W105"])])
+def test_kernels_are_bounded_so_that_a_fit_never_exhausts_memory(tmp_path: Path, kernels, codes):
+    (tmp_path / "demo.csv").write_text(demonstration(12))
+    trajectory = f'trajectory demo = demonstration "demo.csv" {{ kernels {kernels} }}'
+    (tmp_path / "main.mpnet").write_text(skill(declarations=trajectory))
+    found = check_file(tmp_path / "main.mpnet").diagnostics
+    assert sorted(d.code for d in found) == codes
+    assert all("from 1 to 200" in d.message and d.span.line == 4 for d in found if d.code == "E023")
+
+
+@pytest.mark.parametrize("reason, message", [('"a \\\\ b \\" c"', None), ('"line\\nbreak"', "`\\n`"),
+                                             ('"C:\\temp"', "`\\t`"), ('"\\u0000"', "`\\u`")])
+def test_a_string_knows_two_escapes_and_names_any_other(reason: str, message):
+    text = skill().replace("timeout 2 s -> failure", f"timeout 2 s -> failure {reason}")
+    source, found = parse(text, "s.mpnet", comments=True)
+    if message is None:
+        assert source is not None and reason in format_source(source, text)  # kept as written
+        return
+    (diagnostic,) = found
+    assert diagnostic.code == "E001" and message in diagnostic.message and diagnostic.span.line == 12
+
+
+def test_a_param_may_read_one_declared_after_it_and_a_circle_is_one_e011():
+    forward = skill(declarations="param press = twice\n    param twice = 2 * base\n    param base = 1 N",
+                    condition="force.z > press")
+    result = check_text(forward, "s.mpnet")
+    assert result.ok and result.model.params["press"].value == 2.0
+    assert list(result.model.params) == ["press", "twice", "base"]  # in the order written
+    circle = skill(declarations="param press = twice\n    param twice = press", condition="force.z > press")
+    (found,) = check_text(circle, "s.mpnet").diagnostics
+    assert found.code == "E011" and found.message == "param `press` is defined through itself (press -> twice -> press)"

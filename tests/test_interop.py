@@ -273,3 +273,15 @@ def test_an_sb3_zip_given_as_a_policy_points_to_import(trained, capsys):
     capsys.readouterr()
     assert run(["run", str(skill), "--policy", str(folder / "model.zip")]) == 2
     assert "amp-run policy import" in capsys.readouterr().err
+
+
+def test_an_export_whose_statistics_cannot_be_written_leaves_the_earlier_model(tmp_path, capsys):
+    policy = ROOT / "skills" / "policies" / "han_modular_insert.insert.safetensors"  # it normalises
+    out = tmp_path / "insert.zip"
+    out.write_bytes(b"the earlier export")
+    (tmp_path / "insert.vecnormalize.pkl").mkdir()
+    assert run(["policy", "export", str(policy), "-o", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "insert.vecnormalize.pkl" in err
+    assert out.read_bytes() == b"the earlier export" and sorted(p.name for p in tmp_path.iterdir()) == [
+        "insert.vecnormalize.pkl", "insert.zip"]

@@ -105,3 +105,15 @@ def test_the_tables_show_an_error_as_written(tmp_path, capsys, monkeypatch):
     reporting.sweep_tables(document, sweeps.describe, tmp_path)
     err = capsys.readouterr().err
     assert error in err and "1 failed" in err  # brackets are not taken for markup
+
+
+@pytest.mark.parametrize("seeds", ["", "0-99999999999", "0-10000", "5-3", "1,1", "-1", "a-b"])
+def test_seeds_beyond_reason_are_refused_in_one_line_before_anything_runs(seeds, capsys):
+    assert run(["sweep", str(HAN), f"--seeds={seeds}", "-o", "/nonexistent/never"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith(f"amp-run: error: --seeds {seeds}: ") and "\n" not in err
+
+
+def test_a_grid_value_listed_twice_is_refused(capsys):
+    assert run(["sweep", str(HAN), "--seeds", "0", "--grid", "clip_range=0.1,0.1", "-o", "/nonexistent/never"]) == 2
+    assert "a value is listed twice" in capsys.readouterr().err

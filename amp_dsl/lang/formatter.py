@@ -323,6 +323,20 @@ class _Layout:
                 run.append(index)
 
 
+def reformat(text: str, path: str = "<input>") -> tuple[Optional[str], list]:
+    """The canonical text of a file in its own line endings (a file with CRLF gets CRLF throughout), or
+    None when it does not parse; and the parser's diagnostics."""
+    from amp_dsl.lang.parser import parse
+
+    crlf = "\r\n" in text
+    plain = text.replace("\r\n", "\n") if crlf else text
+    source, diagnostics = parse(plain, path, comments=True)
+    if source is None:
+        return None, diagnostics
+    formatted = format_source(source, plain)
+    return (formatted.replace("\n", "\r\n") if crlf else formatted), diagnostics
+
+
 def format_source(source: n.SourceFile, text: str) -> str:
     """The canonical text of a parsed file; formatting twice gives the same text."""
     layout = _Layout(text, source.comments)

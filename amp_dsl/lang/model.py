@@ -169,6 +169,11 @@ class Signal(Model):
     value: Expression
 
 
+#: the most shape-modulation kernels a trajectory takes: more than a demonstration's assembly samples make
+#: the least-squares fit underdetermined, and the kernels' matrices grow with their square
+MAX_KERNELS = 200
+
+
 class Trajectory(Model):
     name: str
     path: str

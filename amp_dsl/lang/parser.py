@@ -117,12 +117,21 @@ def _unquote(tok: Token) -> str:
     while i < len(body):
         ch = body[i]
         if ch == "\\" and i + 1 < len(body):
+            if body[i + 1] not in '"\\':
+                raise UnknownEscape(tok, body[i:i + 2])
             out.append(body[i + 1])
             i += 2
         else:
             out.append(ch)
             i += 1
     return "".join(out)
+
+
+class UnknownEscape(Exception):
+    """A backslash before anything but `"` or another backslash, the only escapes a string has."""
+
+    def __init__(self, token: Token, escape: str):
+        self.token, self.escape = token, escape
 
 
 class NonFiniteNumber(Exception):
@@ -589,6 +598,10 @@ def parse(text: str, path: str = "<string>", comments: bool = False) -> tuple[Op
     except NonFiniteNumber as error:
         tok = error.token
         return None, [Diagnostic(path, _span_of_token(tok), "E001", f"number `{tok}` is too large to represent")]
+    except UnknownEscape as error:
+        message = (f"`{error.escape}` in {error.token}: a string knows only the escapes `\\\"` and `\\\\` "
+                   f"(write `\\\\` for a backslash)")
+        return None, [Diagnostic(path, _span_of_token(error.token), "E001", message)]
     except PrefixRunTooLong as error:
         return None, [Diagnostic(path, _span_of_token(error.token), "E001", nesting_message(MAX_WRITTEN_DEPTH))]
     for root in expression_roots(skill):

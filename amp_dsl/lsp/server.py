@@ -158,19 +158,12 @@ def _outline(ls: SkillServer, params: t.DocumentSymbolParams) -> list[t.Document
 
 @server.feature(t.TEXT_DOCUMENT_FORMATTING)
 def _format(ls: SkillServer, params: t.DocumentFormattingParams) -> list[t.TextEdit]:
-    from amp_dsl.lang.formatter import format_source
-    from amp_dsl.lang.parser import parse
+    from amp_dsl.lang.formatter import reformat
 
     document = ls.workspace.get_text_document(params.text_document.uri)
     text = document.source
-    crlf = "\r\n" in text
-    source, _ = parse(text.replace("\r\n", "\n") if crlf else text, comments=True)
-    if source is None:
-        return []
-    formatted = format_source(source, text.replace("\r\n", "\n") if crlf else text)
-    if crlf:  # the file's line endings stay as they are
-        formatted = formatted.replace("\n", "\r\n")
-    if formatted == text:
+    formatted, _ = reformat(text)
+    if formatted is None or formatted == text:
         return []
     lines = text.split("\n")
     end = document.position_codec.position_to_client_units(document.lines, t.Position(len(lines) - 1, len(lines[-1])))

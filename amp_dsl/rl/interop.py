@@ -264,17 +264,20 @@ def sb3_model(tensors: dict, header: dict):
 def _sb3_zip(tensors: dict, header: dict, out: Path) -> list[Path]:
     from stable_baselines3.common.vec_env import VecNormalize
 
+    statistics = out.with_suffix(".vecnormalize.pkl")
+    if "normalize.mean" in tensors:
+        files.check_writable(statistics)  # before the model is written
     model = sb3_model(tensors, header)
     written = [out]
-    with files.replacing(out, suffix=".zip") as temporary:
-        model.save(temporary)
-    if "normalize.mean" in tensors:
-        statistics = out.with_suffix(".vecnormalize.pkl")
-        normalizer = VecNormalize(model.get_env(), norm_obs=True, norm_reward=False, training=False)
-        normalizer.obs_rms.mean, normalizer.obs_rms.var = tensors["normalize.mean"], tensors["normalize.var"]
-        with files.replacing(statistics, suffix=".pkl") as temporary:
-            normalizer.save(str(temporary))
-        written.append(statistics)
+    with files.writing_together() as staged:  # the model and its statistics, both or neither
+        with files.replacing(out, suffix=".zip", together=staged) as temporary:
+            model.save(temporary)
+        if "normalize.mean" in tensors:
+            normalizer = VecNormalize(model.get_env(), norm_obs=True, norm_reward=False, training=False)
+            normalizer.obs_rms.mean, normalizer.obs_rms.var = tensors["normalize.mean"], tensors["normalize.var"]
+            with files.replacing(statistics, suffix=".pkl", together=staged) as temporary:
+                normalizer.save(str(temporary))
+            written.append(statistics)
     return written
 
 

@@ -20,7 +20,7 @@ import numpy as np
 from amp_dsl import files
 from amp_dsl.lang import model as m
 from amp_dsl.lang.checker.trajectories import DemonstrationError as Malformed
-from amp_dsl.lang.checker.trajectories import read_demonstration
+from amp_dsl.lang.checker.trajectories import MIN_SAMPLES, read_demonstration
 from amp_dsl.runtime.episode import Episode
 from amp_dsl.runtime.movement import Demonstration, MovementPrimitive, smoothed_speed
 from amp_dsl.runtime.policy import choose_policies
@@ -64,6 +64,9 @@ def record(skill: m.Skill, path: Path, seed: int = 0, rate_hz: float = 100.0, no
         world.close()
     if result.outcome != "success":
         raise DemonstrationError(f"{skill.name} ended in failure ({result.reason}): no demonstration written", 1)
+    if len(samples) < MIN_SAMPLES:
+        raise DemonstrationError(f"--rate {rate_hz:g}: {result.duration_s:.2f} s of {skill.name} give {len(samples)} "
+                                 f"samples, fewer than the {MIN_SAMPLES} of a demonstration; no demonstration written")
     rows = np.array(samples)
     if noise_mm:
         rows[:, 1:4] += wobble(rows[:, 0], noise_mm * 1e-3, np.random.default_rng(seed))
@@ -177,8 +180,8 @@ def parse_via(text: str) -> Union[str, float]:
 
 
 def parse_kernels(value: int) -> int:
-    if value < 1:
-        raise DemonstrationError(f"--kernels {value}: at least 1")
+    if not 1 <= value <= m.MAX_KERNELS:
+        raise DemonstrationError(f"--kernels {value}: a whole number from 1 to {m.MAX_KERNELS}")
     return value
 
 

@@ -162,9 +162,19 @@ def _world_file_params(ck, item: n.WorldFile, spec: WorldSpec, params: dict) -> 
 
 
 def check_params(ck: "SkillChecker") -> None:
-    """Params are constants; later params may use earlier ones; `--set` overrides apply."""
+    """Params are constants that may read other params, declared before or after them (each is checked
+    after those it reads; one defined through itself is E011); `--set` overrides apply."""
+    decls: dict[str, n.Param] = {}
     for item in ck.skill.items:
-        if not isinstance(item, n.Param) or item.name.name in ck.scope.params:
+        if isinstance(item, n.Param):
+            decls.setdefault(item.name.name, item)  # a second one of a name is E010, elsewhere
+    circular: dict[str, Info] = {}
+    order = _dependency_order(ck, decls, circular, "param")
+    ck.scope.params.update(dict.fromkeys(circular, ERR))  # reported once, where the cycle closes
+    for name in order:
+        item = decls[name]
+        if name in circular:
+            ck.expr.check(item.value, Context())  # marks what it reads as used
             continue
         override = ck.overrides.get(item.name.name)
         info = ck.expr.check(item.value, Context())
@@ -181,6 +191,7 @@ def check_params(ck: "SkillChecker") -> None:
             value = override.apply(ck, item, dim, value)
         ck.scope.params[item.name.name] = Info(NUM, m.Const.make(value=value), dim, const=value)
         ck.params[item.name.name] = m.Param.make(name=item.name.name, value=value, unit=dim.si_unit(), span=item.span)
+    ck.params = {name: ck.params[name] for name in decls if name in ck.params}  # as written
     for name, override in ck.overrides.items():
         if name not in ck.params:
             override.unknown(ck, name, list(ck.params))
@@ -308,7 +319,7 @@ def prepare_signals(ck: "SkillChecker") -> None:
         return done.get(name)  # every signal a signal reads is checked before it
 
     ck.scope.signal_resolver = resolve
-    for name in _signal_order(ck, decls, done):
+    for name in _dependency_order(ck, decls, done, "signal"):
         info = ck.expr.check(decls[name].value, Context(privileged_ok=True))  # also marks what it reads as used
         if name in done:
             continue  # defined through itself, already reported
@@ -317,11 +328,9 @@ def prepare_signals(ck: "SkillChecker") -> None:
             ck.signals[name] = m.Signal.make(name=name, value=ck.expr.checked(decls[name].value, info))
 
 
-def _signal_order(ck: "SkillChecker", decls: dict[str, n.Signal], done: dict[str, Info]) -> list[str]:
-    """Signals in an order where each comes after those it reads (depth-first, iterative); cycles get E011.
-
-    A signal where a cycle closes is entered in `done` as an error before it is checked.
-    """
+def _dependency_order(ck: "SkillChecker", decls: dict, done: dict[str, Info], what: str) -> list[str]:
+    """Declarations (signals or params) in an order where each comes after those it reads (depth-first,
+    iterative); cycles get E011. One where a cycle closes is entered in `done` as an error."""
     reads = {name: [r for r in dict.fromkeys(nesting.names(d.value)) if r in decls] for name, d in decls.items()}
     order: list[str] = []
     state: dict[str, str] = {}  # "active" while on the path, "done" once placed
@@ -339,7 +348,7 @@ def _signal_order(ck: "SkillChecker", decls: dict[str, n.Signal], done: dict[str
                 order.append(name)
             elif state.get(nxt) == "active":
                 chain = path[path.index(nxt):] + [nxt]
-                ck.r.report("E011", decls[nxt].name.span, f"signal `{nxt}` is defined through itself ("
+                ck.r.report("E011", decls[nxt].name.span, f"{what} `{nxt}` is defined through itself ("
                             + " -> ".join(chain) + ")")
                 done[nxt] = Info(ERROR)
             elif nxt not in state:

@@ -129,8 +129,8 @@ def _trajectory(ck: "SkillChecker", item: n.Trajectory) -> Optional[m.Trajectory
                 elif option.kind == "via_at" and not 0 < value < 1:
                     ck.r.report("E023", node.span, "`via at` takes a phase strictly between 0 and 1")
                     ok = False
-                elif option.kind == "kernels" and (value < 1 or value != int(value)):
-                    ck.r.report("E023", node.span, "`kernels` is a whole number of at least 1")
+                elif option.kind == "kernels" and not (1 <= value <= m.MAX_KERNELS and value == int(value)):
+                    ck.r.report("E023", node.span, f"`kernels` is a whole number from 1 to {m.MAX_KERNELS}")
                     ok = False
                 else:
                     numbers.append(value)

@@ -69,6 +69,7 @@ def test_a_wobble_moves_the_path_smoothly_by_at_most_its_amplitude(recorded, tmp
     (["record", str(TEACH), "-o", "{t}/missing/d.csv"], "d.csv"),
     (["show", "{t}/missing.csv"], "missing.csv"),
     (["show", "{t}/bad.csv"], "bad.csv:2"),
+    (["show", "{t}/binary.csv"], "is not UTF-8 text (byte 1 is 0x9e)"),
     (["show", "{t}/good.csv", "--via", "1.5"], "--via 1.5"),
     (["show", "{t}/good.csv", "--kernels", "0"], "--kernels 0"),
     (["show", "{t}/good.csv", "--kernels", "100000"], "--kernels 100000"),
@@ -77,6 +78,7 @@ def test_a_wobble_moves_the_path_smoothly_by_at_most_its_amplitude(recorded, tmp
 ])
 def test_demo_mistakes_are_one_line_and_exit_2(tmp_path, capsys, argv, message):
     (tmp_path / "bad.csv").write_text("time_s,x,y,z,qx,qy,qz,qw\n0,0,0,oops,1,0,0,0\n")
+    (tmp_path / "binary.csv").write_bytes(b"t\x9e\x00junk")
     (tmp_path / "good.csv").write_text("time_s,x,y,z,qx,qy,qz,qw\n" + "".join(
         f"{0.1 * k:.1f},0.6,0,{0.3 - 0.01 * k * (k < 5) - 0.001 * k:.4f},1,0,0,0\n" for k in range(20)))
     capsys.readouterr()
@@ -92,3 +94,14 @@ def test_a_teach_skill_that_fails_writes_nothing_and_exits_1(tmp_path, capsys):
     assert check_file(tmp_path / "teach.mpnet").ok
     assert run(["demo", "record", str(tmp_path / "teach.mpnet"), "-o", str(tmp_path / "d.csv")]) == 1
     assert "gave up" in capsys.readouterr().err and not (tmp_path / "d.csv").exists()
+
+
+def test_a_demonstration_saved_with_a_byte_order_mark_reads_as_without(tmp_path, capsys):
+    text = "time_s,x,y,z,qx,qy,qz,qw\n" + "".join(f"{0.1 * k:.1f},0.6,0,{0.3 - 0.01 * k:.4f},1,0,0,0\n" for k in range(20))
+    (tmp_path / "plain.csv").write_text(text)
+    (tmp_path / "marked.csv").write_bytes(b"\xef\xbb\xbf" + text.encode())
+    shown = []
+    for name in ("plain.csv", "marked.csv"):
+        assert run(["demo", "show", str(tmp_path / name), "--json"]) == 0
+        shown.append(json.loads(capsys.readouterr().out))
+    assert shown[0] == shown[1]

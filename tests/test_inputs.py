@@ -326,3 +326,14 @@ def test_a_param_may_read_one_declared_after_it_and_a_circle_is_one_e011():
     circle = skill(declarations="param press = twice\n    param twice = press", condition="force.z > press")
     (found,) = check_text(circle, "s.mpnet").diagnostics
     assert found.code == "E011" and found.message == "param `press` is defined through itself (press -> twice -> press)"
+
+
+@pytest.mark.parametrize("block, code, message", [
+    ("runs 100000000000000000000  success >= 1%", "E023", "`runs` must be a whole number from 1 to 4294967296"),
+    ("runs 3  duration <= -1 s", "E023", "verify `duration` must be positive"),
+    ("runs 3  peak_force <= 0 N", "E023", "verify `peak_force` must be positive"),
+    ("runs 3  runs 4", "E010", "verify `runs` is given twice"),
+])
+def test_a_verify_block_that_could_never_be_met_is_reported_where_written(block: str, code: str, message: str):
+    found = check_text(skill(declarations=f"verify {{ {block} }}"), "s.mpnet").diagnostics
+    assert [(d.code, d.message, d.span.line) for d in found] == [(code, message, 4)]

@@ -285,3 +285,25 @@ def test_an_export_whose_statistics_cannot_be_written_leaves_the_earlier_model(t
     assert err.count("\n") == 1 and "insert.vecnormalize.pkl" in err
     assert out.read_bytes() == b"the earlier export" and sorted(p.name for p in tmp_path.iterdir()) == [
         "insert.vecnormalize.pkl", "insert.zip"]
+
+
+def test_files_that_are_not_what_they_claim_are_named_in_words_not_exception_classes(tmp_path, capsys):
+    import zipfile
+
+    skill = ROOT / "skills" / "han_modular.mpnet"
+    (tmp_path / "fake.safetensors").write_text("junk")
+    (tmp_path / "folder.safetensors").mkdir()
+    (tmp_path / "text.zip").write_text("text")
+    zipfile.ZipFile(tmp_path / "empty.zip", "w").close()
+    with zipfile.ZipFile(tmp_path / "junk.zip", "w") as archive:
+        archive.writestr("data", "not json")
+        archive.writestr("policy.pth", b"")
+    cases = [(["run", str(skill), "--policy", str(tmp_path / "fake.safetensors")], "does not read as safetensors"),
+             (["run", str(skill), "--policy", str(tmp_path / "folder.safetensors")], "is a folder"),
+             (["policy", "import", str(tmp_path / "text.zip"), str(skill)], "it is not a zip file"),
+             (["policy", "import", str(tmp_path / "empty.zip"), str(skill)], "lacks the `data` or `policy.pth`"),
+             (["policy", "import", str(tmp_path / "junk.zip"), str(skill)], "its `data` entry is not JSON")]
+    for argv, words in cases:
+        assert run(argv) == 2
+        err = capsys.readouterr().err
+        assert err.count("\n") == 1 and words in err and "Error:" not in err.replace("Error while", "")

@@ -72,8 +72,10 @@ def _zip_parts(model_zip: Path) -> tuple[dict, dict]:
             weights = archive.read("policy.pth")
     except FileNotFoundError:
         raise InteropError(f"{model_zip}: no such file")
-    except (zipfile.BadZipFile, KeyError, json.JSONDecodeError, IsADirectoryError) as error:
-        raise InteropError(f"{model_zip}: not a model saved by stable-baselines3 ({type(error).__name__}: {error})")
+    except (zipfile.BadZipFile, KeyError, json.JSONDecodeError, UnicodeDecodeError, IsADirectoryError) as error:
+        why = {zipfile.BadZipFile: "it is not a zip file", KeyError: "it lacks the `data` or `policy.pth` entry",
+               IsADirectoryError: "it is a folder"}.get(type(error), "its `data` entry is not JSON")
+        raise InteropError(f"{model_zip}: not a model saved by stable-baselines3 ({why})")
     if not isinstance(data, dict):
         raise InteropError(f"{model_zip}: its `data` is not the JSON object stable-baselines3 writes")
     try:
@@ -132,8 +134,8 @@ def _statistics(path: Path) -> tuple[np.ndarray, np.ndarray]:
     except FileNotFoundError:
         raise InteropError(f"--vecnormalize {path}: no such file")
     except Exception as error:
-        reason = " ".join(f"{type(error).__name__}: {error}".split())
-        raise InteropError(f"--vecnormalize {path}: not a VecNormalize file ({reason})")
+        reason = " ".join(str(error).split())
+        raise InteropError(f"--vecnormalize {path}: not a VecNormalize file saved by stable-baselines3 ({reason})")
     if not normalises or clip != CLIP_OBS:
         raise InteropError(f"--vecnormalize {path}: saved with norm_obs={normalises}, clip_obs={clip:g}; a policy "
                            f"file normalises as VecNormalize's defaults do (norm_obs=True, clip_obs={CLIP_OBS:g})")

@@ -137,6 +137,8 @@ def load(path: Path, expected: Optional[dict] = None) -> tuple[dict, dict]:
 def _read(path: Path) -> tuple[dict, dict]:
     from safetensors import safe_open
 
+    if path.is_dir():
+        raise PolicyFileError(f"{path}: is a folder, not a policy file")
     try:
         with safe_open(str(path), framework="numpy") as handle:
             metadata = handle.metadata() or {}
@@ -149,8 +151,8 @@ def _read(path: Path) -> tuple[dict, dict]:
         if zipfile.is_zipfile(path):
             raise PolicyFileError(f"{path}: a stable-baselines3 model, not a policy file; bring it in with "
                                   "`amp-run policy import MODEL.zip SKILL`")
-        reason = " ".join(f"{type(error).__name__}: {error}".split())
-        raise PolicyFileError(f"{path}: not a policy file ({reason}); {RETRAIN}")
+        reason = " ".join(str(error).split())
+        raise PolicyFileError(f"{path}: not a policy file: it does not read as safetensors ({reason}); {RETRAIN}")
     return metadata, tensors
 
 

@@ -452,20 +452,32 @@ def check_randomize(ck: "SkillChecker") -> None:
 _VERIFY_DIMS = {"runs": DIMENSIONLESS, "success": DIMENSIONLESS, "duration": TIME, "peak_force": FORCE}
 
 
+#: the most runs a verify block asks for: one episode seed each, and seeds are 0 to 2**32 - 1
+MAX_RUNS = 2**32
+
+
 def check_verify(ck: "SkillChecker") -> None:
     blocks = [i for i in ck.skill.items if isinstance(i, n.Verify)]
     if not blocks:
         return
     values: dict = {}
+    given: set[str] = set()
     for item in blocks[0].items:
+        if item.kind in given:
+            ck.r.report("E010", item.span, f"verify `{item.kind}` is given twice")
+            continue
+        given.add(item.kind)
         value = ck.expr.quantity(item.value, _VERIFY_DIMS[item.kind], f"verify `{item.kind}`")
         if value is None:
             continue
-        if item.kind == "runs" and (value < 1 or value != int(value)):
-            ck.r.report("E023", item.value.span, "`runs` must be a whole number of at least 1")
+        if item.kind == "runs" and not (1 <= value <= MAX_RUNS and value == int(value)):
+            ck.r.report("E023", item.value.span, f"`runs` must be a whole number from 1 to {MAX_RUNS}")
             continue
         if item.kind == "success" and not 0 <= value <= 1:
             ck.r.report("E023", item.value.span, "`success` is a fraction between 0% and 100%")
+            continue
+        if item.kind in ("duration", "peak_force") and value <= 0:
+            ck.r.report("E023", item.value.span, f"verify `{item.kind}` must be positive")
             continue
         values[item.kind] = int(value) if item.kind == "runs" else value
     ck.verify = m.Verify.make(span=blocks[0].span, **values)

@@ -28,11 +28,12 @@ class DemonstrationError(ValueError):
 def read_demonstration(path: Path) -> tuple[list[tuple[float, ...]], dict[str, tuple[float, ...]]]:
     """Rows (time, x, y, z, qx, qy, qz, qw) and object poses of a demonstration CSV."""
     try:
-        text = read_bytes(path).decode("utf-8")
+        text = read_bytes(path).decode("utf-8-sig")  # a byte-order mark, as spreadsheets write, is taken
     except FileProblem as problem:
         raise DemonstrationError(f"demonstration file `{path.name}` {problem}")
     except UnicodeDecodeError as error:
-        raise DemonstrationError(f"demonstration file `{path.name}` is not UTF-8 text: {error}")
+        raise DemonstrationError(f"demonstration file `{path.name}` is not UTF-8 text (byte {error.start} is "
+                                 f"0x{error.object[error.start]:02x}); save it as UTF-8 CSV")
     objects: dict[str, tuple[float, ...]] = {}
     rows: list[tuple[float, ...]] = []
     header_seen = False

@@ -138,6 +138,13 @@ def test_a_world_files_parameter_outside_its_range_is_e060(tmp_path: Path, clear
     assert diagnostic.code == "E060" and (diagnostic.span.line, diagnostic.span.column) == (2, 11)
 
 
+def test_a_misspelt_table_in_a_world_file_is_e060_with_a_suggestion(tmp_path: Path):
+    path = write_cell(tmp_path, 'extends = "peg_in_hole"\n[param]\nclearance = "0.2 mm"\n')
+    (diagnostic,) = check_file(path).diagnostics
+    assert diagnostic.code == "E060" and "unknown key `param`" in diagnostic.message
+    assert "did you mean `params`?" in diagnostic.message
+
+
 @pytest.mark.parametrize("position", ["[nan, 0.0, 0.0]", "[0.0, inf, 0.0]", "[0.0, 0.0, -inf]", "[1, 2]",
                                       '["a", 0, 0]', "[true, 0, 0]"])
 def test_a_world_file_site_that_is_not_three_finite_numbers_is_e002(tmp_path: Path, position: str):

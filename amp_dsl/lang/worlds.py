@@ -9,6 +9,7 @@ from pathlib import Path
 from typing import Optional, Union
 
 from amp_dsl.lang.files import FileProblem, read_bytes
+from amp_dsl.lang.diagnostics import did_you_mean
 from amp_dsl.lang.units import ANGLE, DIMENSIONLESS, FORCE, LENGTH, UNITS, Dim
 
 #: the control loop's rate in every world (docs/runtime.md); decisions and filters are bounded by it
@@ -139,6 +140,11 @@ def read_world_file(path: Path, shown: Optional[str] = None) -> WorldFile:
         raise WorldFileError("E002", f"world file `{shown}` is not UTF-8 text: {error}")
     except tomllib.TOMLDecodeError as error:
         raise WorldFileError("E002", f"world file `{shown}` is not valid TOML: {error}")
+    unknown = [key for key in data if key not in ("extends", "params", "sites")]
+    if unknown:  # a misspelt table would otherwise be ignored without a word
+        raise WorldFileError("E060", f"world file `{shown}` has unknown key `{unknown[0]}`"
+                             + did_you_mean(unknown[0], ["extends", "params", "sites"])
+                             + "; it takes `extends`, [params] and [sites.OBJECT]")
     base = data.get("extends")
     if not isinstance(base, str) or base not in WORLDS:
         raise WorldFileError("E060", f"world file `{shown}` must say `extends = \"<world>\"` with one of "

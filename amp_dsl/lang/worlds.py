@@ -8,8 +8,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Optional, Union
 
-from amp_dsl.lang.files import FileProblem, read_bytes
 from amp_dsl.lang.diagnostics import did_you_mean
+from amp_dsl.lang.files import FileProblem, read_bytes
 from amp_dsl.lang.units import ANGLE, DIMENSIONLESS, FORCE, LENGTH, UNITS, Dim
 
 #: the control loop's rate in every world (docs/runtime.md); decisions and filters are bounded by it

@@ -134,7 +134,7 @@ def _statistics(path: Path) -> tuple[np.ndarray, np.ndarray]:
     except FileNotFoundError:
         raise InteropError(f"--vecnormalize {path}: no such file")
     except Exception as error:
-        reason = " ".join(str(error).split())
+        reason = " ".join(str(error).split()) or "unreadable"
         raise InteropError(f"--vecnormalize {path}: not a VecNormalize file saved by stable-baselines3 ({reason})")
     if not normalises or clip != CLIP_OBS:
         raise InteropError(f"--vecnormalize {path}: saved with norm_obs={normalises}, clip_obs={clip:g}; a policy "

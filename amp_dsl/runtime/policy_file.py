@@ -151,7 +151,7 @@ def _read(path: Path) -> tuple[dict, dict]:
         if zipfile.is_zipfile(path):
             raise PolicyFileError(f"{path}: a stable-baselines3 model, not a policy file; bring it in with "
                                   "`amp-run policy import MODEL.zip SKILL`")
-        reason = " ".join(str(error).split())
+        reason = " ".join(str(error).split()) or "unreadable"
         raise PolicyFileError(f"{path}: not a policy file: it does not read as safetensors ({reason}); {RETRAIN}")
     return metadata, tensors
 

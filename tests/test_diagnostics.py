@@ -88,3 +88,15 @@ def test_a_unit_like_word_pair_is_not_a_unit(tmp_path: Path):
     path.write_text("skill a {\n    world surface\n    param speed = 20 mm/mm/s\n}\n")
     codes = {(d.span.line, d.code) for d in check_file(path).diagnostics}
     assert (3, "E011") in codes  # `mm` after the `/` is read as a name, which is unknown
+
+
+def test_the_caret_stands_under_the_span_after_wide_characters():
+    from amp_dsl.lang.diagnostics import Diagnostic
+    from amp_dsl.lang.nodes import Span
+    from amp_dsl.lang.report import format_text
+
+    text = 'until 按压 > 1 N or forse.z > 2 N -> failure "压"\n'
+    column = text.index("forse") + 1
+    found = Diagnostic("s.mpnet", Span(1, column, 1, column + len("forse.z")), "E011", "unknown name `forse.z`")
+    line, caret = format_text([found], {"s.mpnet": text}).splitlines()[1:]
+    assert caret == " " * (len("   1 | ") + column - 1 + 2) + "^~~~~~~"  # the two CJK characters take two columns each

@@ -138,6 +138,12 @@ def test_a_world_files_parameter_outside_its_range_is_e060(tmp_path: Path, clear
     assert diagnostic.code == "E060" and (diagnostic.span.line, diagnostic.span.column) == (2, 11)
 
 
+def test_a_world_file_site_far_from_its_object_is_e060(tmp_path: Path):
+    path = write_cell(tmp_path, 'extends = "surface"\n[sites.table]\ncorner = [1e300, 0.0, 0.0]\n')
+    (diagnostic,) = check_file(path).diagnostics
+    assert diagnostic.code == "E060" and "site `table.corner` lies 1e+300 m from its object" in diagnostic.message
+
+
 def test_a_misspelt_table_in_a_world_file_is_e060_with_a_suggestion(tmp_path: Path):
     path = write_cell(tmp_path, 'extends = "peg_in_hole"\n[param]\nclearance = "0.2 mm"\n')
     (diagnostic,) = check_file(path).diagnostics

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import unicodedata
 from typing import Iterable, Optional
 
 from amp_dsl.lang.diagnostics import Diagnostic
@@ -18,9 +19,14 @@ def _source_lines(diagnostic: Diagnostic, text: Optional[str]) -> list[str]:
     line = lines[line_no - 1].expandtabs(1)
     start = max(diagnostic.span.column, 1)
     end = diagnostic.span.end_column if diagnostic.span.end_line == line_no else len(line) + 1
-    width = max(1, min(end, len(line) + 1) - start)
+    span = line[start - 1:min(end, len(line) + 1) - 1]
     gutter = f"{line_no:>4} | "
-    return [gutter + line, " " * (len(gutter) + start - 1) + "^" + "~" * (width - 1)]
+    return [gutter + line, " " * (len(gutter) + _columns(line[:start - 1])) + "^" + "~" * (max(1, _columns(span)) - 1)]
+
+
+def _columns(text: str) -> int:
+    """Terminal columns of `text`: two for a wide (CJK) character, none for a combining mark."""
+    return sum(0 if unicodedata.combining(c) else 2 if unicodedata.east_asian_width(c) in "WF" else 1 for c in text)
 
 
 def format_text(diagnostics: Iterable[Diagnostic], texts: dict[str, Optional[str]]) -> str:

@@ -165,9 +165,16 @@ def read_world_file(path: Path, shown: Optional[str] = None) -> WorldFile:
     return WorldFile(base, params, sites)
 
 
+#: how far from its object's origin a site of a world file may lie (the largest object, the table, is 0.7 m across)
+MAX_SITE_OFFSET_M = 1.0
+
+
 def _position(shown: str, obj: str, site: str, value: object) -> Position:
     if not (isinstance(value, list) and len(value) == 3
             and all(isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) for v in value)):
         raise WorldFileError("E002", f"world file `{shown}`: site `{obj}.{site}` needs [x, y, z] in metres, "
                              "three finite numbers")
+    if max(abs(v) for v in value) > MAX_SITE_OFFSET_M:
+        raise WorldFileError("E060", f"world file `{shown}`: site `{obj}.{site}` lies {max(abs(v) for v in value):g} m "
+                             f"from its object; a site is on the object, within {MAX_SITE_OFFSET_M:g} m of its origin")
     return (float(value[0]), float(value[1]), float(value[2]))

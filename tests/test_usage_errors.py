@@ -341,3 +341,26 @@ def test_files_written_together_are_all_replaced_or_none(tmp_path):
         files.write_text(b, "b2", staged)
     assert (a.read_text(), b.read_text()) == ("a2", "b2")
     assert sorted(p.name for p in tmp_path.iterdir()) == ["a", "b"]
+
+
+def test_a_ctrl_c_during_the_physics_clients_finalizer_stays_there(monkeypatch):
+    """A second Ctrl-C that lands in PyBullet's client finalizer prints no "Exception ignored" traceback."""
+    import gc
+
+    import pybullet
+
+    from amp_dsl.sim.physics import Physics
+
+    ignored = []
+    monkeypatch.setattr(sys, "unraisablehook", ignored.append)
+    disconnect = pybullet.disconnect
+
+    def interrupted(**kwargs):
+        disconnect(**kwargs)
+        raise KeyboardInterrupt
+
+    physics = Physics()
+    monkeypatch.setattr(pybullet, "disconnect", interrupted)
+    del physics
+    gc.collect()
+    assert ignored == []

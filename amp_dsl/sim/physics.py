@@ -95,6 +95,21 @@ def display_problem() -> str | None:
     return None if glx else f"the X server on DISPLAY={display} has no OpenGL (GLX)"
 
 
+class _Client(bullet_client.BulletClient):
+    """PyBullet's client whose finalizer keeps a Ctrl-C to itself. BulletClient disconnects in
+    `__del__`, which Python runs wherever a collection happens; a second Ctrl-C landing there would
+    print "Exception ignored in BulletClient.__del__" and a traceback instead of the one line that
+    says the command was interrupted (the command is stopping then anyway)."""
+
+    def __del__(self):
+        try:
+            if self._client >= 0 and self._pid == os.getpid():
+                self._client, client = -1, self._client
+                pybullet.disconnect(physicsClientId=client)
+        except (pybullet.error, KeyboardInterrupt):
+            pass
+
+
 class Physics:
     """A private PyBullet client (DIRECT unless `gui`) with the project's settings."""
 
@@ -104,7 +119,7 @@ class Physics:
             raise GuiUnavailable(f"--gui needs a display, and {problem} (run without --gui, or use --record)")
         mode = pybullet.GUI if gui else pybullet.DIRECT
         with _quiet_stdout():
-            self.client = bullet_client.BulletClient(connection_mode=mode)
+            self.client = _Client(connection_mode=mode)
         self.client.setAdditionalSearchPath(pybullet_data.getDataPath())
         self.client.setPhysicsEngineParameter(fixedTimeStep=TIMESTEP_S, numSubSteps=0,
                                               numSolverIterations=SOLVER_ITERATIONS,
@@ -123,6 +138,7 @@ class Physics:
             self.client.disconnect()
         except pybullet.error:  # already gone
             pass
+        self.client._client = -1  # BulletClient's finalizer then has nothing left to do (_Client)
 
     # ---- bodies -------------------------------------------------------------
 

@@ -98,8 +98,6 @@ def _closed_by_repair(text: str, braces: list[tuple[str, _Brace]]) -> Optional[_
     """In a file without indentation: the block that, closed by one `}` inserted before a line that starts
     with `}` or opens a block, makes the whole file parse (the first such line), or None. (An indented file
     has its indentation to go by, and a half-typed block in it costs no parses.)"""
-    from lark.exceptions import LarkError
-
     from amp_dsl.lang.parser import _lark
 
     lines = text.splitlines(keepends=True)
@@ -110,9 +108,7 @@ def _closed_by_repair(text: str, braces: list[tuple[str, _Brace]]) -> Optional[_
         repaired = "".join(lines[:line - 1]) + "}\n" + "".join(lines[line - 1:])
         try:
             _lark().parse(repaired)
-        except LarkError:
-            continue
-        except Exception:  # the parser's own refusals (a number too large): not this slip
+        except Exception:  # lark's errors, and the parser's own refusals (a number too large): not this slip
             continue
         stack = []
         for kind, brace in braces:

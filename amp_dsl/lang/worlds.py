@@ -117,6 +117,10 @@ class WorldFileError(Exception):
         self.code = code
 
 
+#: the keys a world file has at its top
+_KEYS = ("extends", "params", "sites")
+
+
 def read_world_file(path: Path, shown: Optional[str] = None) -> WorldFile:
     """Read a user world file; `shown` is its name in messages, as the skill writes it.
 
@@ -140,10 +144,10 @@ def read_world_file(path: Path, shown: Optional[str] = None) -> WorldFile:
         raise WorldFileError("E002", f"world file `{shown}` is not UTF-8 text: {error}")
     except tomllib.TOMLDecodeError as error:
         raise WorldFileError("E002", f"world file `{shown}` is not valid TOML: {error}")
-    unknown = [key for key in data if key not in ("extends", "params", "sites")]
+    unknown = [key for key in data if key not in _KEYS]
     if unknown:  # a misspelt table would otherwise be ignored without a word
         raise WorldFileError("E060", f"world file `{shown}` has unknown key `{unknown[0]}`"
-                             + did_you_mean(unknown[0], ["extends", "params", "sites"])
+                             + did_you_mean(unknown[0], _KEYS)
                              + "; it takes `extends`, [params] and [sites.OBJECT]")
     base = data.get("extends")
     if not isinstance(base, str) or base not in WORLDS:
@@ -174,7 +178,8 @@ def _position(shown: str, obj: str, site: str, value: object) -> Position:
             and all(isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) for v in value)):
         raise WorldFileError("E002", f"world file `{shown}`: site `{obj}.{site}` needs [x, y, z] in metres, "
                              "three finite numbers")
-    if max(abs(v) for v in value) > MAX_SITE_OFFSET_M:
-        raise WorldFileError("E060", f"world file `{shown}`: site `{obj}.{site}` lies {max(abs(v) for v in value):g} m "
+    farthest = max(abs(v) for v in value)
+    if farthest > MAX_SITE_OFFSET_M:
+        raise WorldFileError("E060", f"world file `{shown}`: site `{obj}.{site}` lies {farthest:g} m "
                              f"from its object; a site is on the object, within {MAX_SITE_OFFSET_M:g} m of its origin")
     return (float(value[0]), float(value[1]), float(value[2]))

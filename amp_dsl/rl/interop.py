@@ -27,6 +27,7 @@ import numpy as np
 from amp_dsl import files
 from amp_dsl.lang.algorithms import ALGORITHMS, ON_POLICY
 from amp_dsl.runtime import policy_file
+from amp_dsl.runtime.inference import CLIP_OBS, NORMALIZE_EPSILON, SDE_CLIP_MEAN
 from amp_dsl.runtime.policy import choose_primitive, policy_path
 
 if TYPE_CHECKING:
@@ -51,8 +52,6 @@ _UNPICKLABLE = {("numpy", "dtype"), ("numpy", "ndarray"), ("numpy.core.multiarra
 #: checked tensor by tensor); an activation function or feature extractor is serialized, and refused
 _KWARGS = {"net_arch", "log_std_init", "use_sde", "n_critics", "ortho_init", "use_expln", "full_std",
            "share_features_extractor"}
-#: VecNormalize's observation clip, which the runtime applies (runtime/inference.py)
-CLIP_OBS = 10.0
 
 
 class InteropError(Exception):
@@ -288,8 +287,6 @@ def deployed_actor(tensors: dict, header: dict):
     normalisation and the output squashing of `runtime.inference.Actor` included."""
     import torch
 
-    from amp_dsl.runtime.inference import SDE_CLIP_MEAN
-
     fp = header["fingerprint"]
     algorithm = fp["algorithm"]
     if algorithm == "recurrent_ppo":
@@ -308,12 +305,12 @@ def deployed_actor(tensors: dict, header: dict):
                 self.hidden.append(layer)
             normalize = "normalize.mean" in t
             self.register_buffer("mean", t["normalize.mean"].float() if normalize else torch.zeros(0))
-            self.register_buffer("std", torch.sqrt(t["normalize.var"] + 1e-8).float() if normalize else torch.zeros(0))
+            self.register_buffer("std", torch.sqrt(t["normalize.var"] + NORMALIZE_EPSILON).float() if normalize else torch.zeros(0))
 
         def forward(self, observation):
             x = observation
             if self.mean.numel():
-                x = torch.clamp((x - self.mean) / self.std, -10.0, 10.0)
+                x = torch.clamp((x - self.mean) / self.std, -CLIP_OBS, CLIP_OBS)
             for layer in self.hidden[:-1]:
                 x = torch.tanh(layer(x)) if on_policy else torch.relu(layer(x))
             y = self.hidden[-1](x)

@@ -22,6 +22,10 @@ from amp_dsl.runtime import policy_file
 
 #: SB3's `clip_mean` of the SAC/TQC actor under gSDE: the mean passes an nn.Hardtanh(-2, 2)
 SDE_CLIP_MEAN = 2.0
+#: VecNormalize's defaults, which a normalising policy's observations go through: the clip of the
+#: normalised observation and the epsilon under the square root of its variance
+CLIP_OBS = 10.0
+NORMALIZE_EPSILON = 1e-8
 
 
 def _relu(x: np.ndarray) -> np.ndarray:
@@ -89,7 +93,7 @@ class TrainedPolicy:
         tensors, header = policy_file.load(path, policy_file.fingerprint(skill, prim))
         self.algorithm: str = header["fingerprint"]["algorithm"]  # what it was trained with
         self.mean = tensors.get("normalize.mean")
-        self.std = None if self.mean is None else np.sqrt(tensors["normalize.var"] + 1e-8)
+        self.std = None if self.mean is None else np.sqrt(tensors["normalize.var"] + NORMALIZE_EPSILON)
         self.actor = Actor(self.algorithm, header["fingerprint"]["net"], tensors, header["use_sde"])
 
     def reset(self) -> None:
@@ -99,7 +103,7 @@ class TrainedPolicy:
     def act(self, observation: np.ndarray, rng: np.random.Generator) -> np.ndarray:
         obs = observation.astype(np.float32)
         if self.mean is not None:  # VecNormalize's observation transform, in its float64 then float32
-            obs = np.clip((obs - self.mean) / self.std, -10.0, 10.0).astype(np.float32)
+            obs = np.clip((obs - self.mean) / self.std, -CLIP_OBS, CLIP_OBS).astype(np.float32)
         return self.actor(obs).astype(float)
 
 

@@ -145,8 +145,6 @@ def _read(path: Path) -> tuple[dict, dict]:
             tensors = {name: handle.get_tensor(name) for name in handle.keys()}
     except FileNotFoundError:
         raise PolicyFileError(f"{path}: no such policy file; train one with `amp-run train` or name another")
-    except IsADirectoryError:
-        raise PolicyFileError(f"{path}: is a folder, not a policy file")
     except Exception as error:  # safetensors raises its own error types for malformed files
         if zipfile.is_zipfile(path):
             raise PolicyFileError(f"{path}: a stable-baselines3 model, not a policy file; bring it in with "

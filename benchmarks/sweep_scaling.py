@@ -1,7 +1,7 @@
 """A sweep's trials on Ray against the same trials one after the other: results and speed-up.
 
 Runs the trials of one plan (a skill, its seeds, one training budget, each
-trial one CPU) four ways, all through `amp_dsl.rl.sweep.run_trial`, the code
+trial one CPU) five ways, all through `amp_dsl.rl.sweep.run_trial`, the code
 path of `amp-run sweep`:
 
   ray           a sweep on a local Ray, as many trials at once as the machine has cores
@@ -12,16 +12,20 @@ path of `amp-run sweep`:
 
 Reports per trial the success on the same fresh episodes each way, and each
 way's wall time from the first trial's start to the last one's end (Ray's
-start-up is timed apart and not counted). Writes `scaling.json` and
+start-up, Tune's import included, is timed apart and not counted). The
+machine's speed drifts within a run, by as much as Ray costs: `--rounds K`
+runs the ways K times, reversing their order every other round, and reports
+each round's speed-ups and their median. Writes `scaling.json` and
 `scaling.md` into `--out`.
 
-    python benchmarks/sweep_scaling.py skills/han_modular_plus.mpnet --seeds 0 1 --episodes 500 --out /tmp/scaling
+    python benchmarks/sweep_scaling.py skills/han_modular_plus.mpnet --seeds 0 1 --episodes 500 --rounds 3 --out /tmp/scaling
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import statistics
 import subprocess
 import sys
 import time
@@ -82,19 +86,56 @@ def main() -> None:
     parser.add_argument("--eval-episodes", type=int, default=100)
     parser.add_argument("--trial", type=int, help=argparse.SUPPRESS)  # one trial of `processes`
     parser.add_argument("--ways", nargs="+", choices=WAYS, default=list(WAYS), help="the ways to run, in this order")
+    parser.add_argument("--rounds", type=int, default=1,
+                        help="run the ways this many times, alternating their order, and report the median "
+                             "speed-up (the machine's speed drifts within a run)")
     parser.add_argument("--out", type=Path, required=True)
     args = parser.parse_args()
     if args.trial is not None:
         plan = make_plan(args, [args.trial])
         sweeps.run_trial(plan, plan.trials()[0], args.out / sweeps.TRIALS / plan.trials()[0].name)
         return
-    plan = make_plan(args, args.seeds)
-    ways = args.ways
-    if "sequential" not in ways:
+    if "sequential" not in args.ways:
         parser.error("--ways: the speed-ups are over `sequential`; include it")
+    plan = make_plan(args, args.seeds)
+    rounds = [one_round(args, plan, args.ways if r % 2 == 0 else args.ways[::-1],
+                        args.out / f"round{r}" if args.rounds > 1 else args.out)
+              for r in range(args.rounds)]
+    ways = args.ways
+    median = {way: statistics.median(r["speedup_over_sequential"][way] for r in rounds) for way in ways}
+    result = {"skill": args.skill.name, "seeds": args.seeds, "episodes": args.episodes,
+              "eval_episodes": args.eval_episodes, "rounds": rounds, "median_speedup_over_sequential": median}
+    args.out.mkdir(parents=True, exist_ok=True)
+    (args.out / "scaling.json").write_text(json.dumps(result, indent=1) + "\n")
+    lines = [(f"{args.skill.name}, {len(args.seeds)} trials of {args.episodes or 'the learn block'} episodes, "
+              f"{args.eval_episodes} fresh episodes each, one CPU each; {args.rounds} round(s), the ways in "
+              "the given order in even rounds and reversed in odd ones"), ""]
+    for number, r in enumerate(rounds):
+        lines += [f"Round {number} ({', '.join(r['order'])}):", "",
+                  "| seed | " + " | ".join(f"success, {way}" for way in ways) + " | same training curve | "
+                  + " | ".join(f"trial wall, {way}" for way in ways) + " |",
+                  "|---:|" + "---:|" * len(ways) + "---|" + "---:|" * len(ways)]
+        lines += [f"| {t['seed']} | " + " | ".join(f"{t[f'{way}_success']:.0%}" for way in ways)
+                  + f" | {'yes' if t['same_curve'] else 'no'} | "
+                  + " | ".join(f"{t[f'{way}_wall_s']:.1f} s" for way in ways) + " |" for t in r["trials"]]
+        lines += [""]
+    lines += ["| way | " + " | ".join(f"wall, round {n}" for n in range(len(rounds)))
+              + " | speed-up over sequential, per round | median |",
+              "|---|" + "---:|" * (len(rounds) + 2)]
+    lines += [f"| {way} | " + " | ".join(f"{r['wall_s'][way]:.1f} s" for r in rounds) + " | "
+              + ", ".join(f"{r['speedup_over_sequential'][way]:.2f}x" for r in rounds)
+              + f" | {median[way]:.2f}x |" for way in ways]
+    starts = [s for r in rounds for s in r["ray_start_s"]]
+    lines += ["", f"Ray's start-up (not counted): {', '.join(f'{s:.1f} s' for s in starts) or '-'}"]
+    (args.out / "scaling.md").write_text("\n".join(lines) + "\n")
+    print("\n".join(lines))
+
+
+def one_round(args, plan: sweeps.Plan, ways: list[str], out: Path) -> dict:
+    """Each way once, in the order given, into its own folder under `out`."""
     walls, ray_start = {}, []
     for way in ways:
-        folder = args.out / way
+        folder = out / way
         if way == "ray_tasks":
             wall, started = as_ray_tasks(plan, folder)
             ray_start.append(started)
@@ -104,30 +145,13 @@ def main() -> None:
         else:
             wall = one_after_the_other(plan, folder) if way == "sequential" else all_at_once(args, folder)
         walls[way] = wall
-    records = {way: {r["seed"]: r for r in sweeps.records(args.out / way, plan)} for way in ways}
+    records = {way: {r["seed"]: r for r in sweeps.records(out / way, plan)} for way in ways}
     trials = [{"seed": seed, **{f"{way}_success": records[way][seed]["success_rate"] for way in ways},
                **{f"{way}_wall_s": records[way][seed]["wall_s"] for way in ways},
                "same_curve": all(records[way][seed]["curve"] == records["sequential"][seed]["curve"] for way in ways)}
               for seed in args.seeds]
-    speedup = {way: walls["sequential"] / walls[way] for way in ways}
-    result = {"skill": args.skill.name, "seeds": args.seeds, "episodes": args.episodes,
-              "eval_episodes": args.eval_episodes, "trials": trials, "wall_s": walls, "ray_start_s": ray_start,
-              "speedup_over_sequential": speedup}
-    args.out.mkdir(parents=True, exist_ok=True)
-    (args.out / "scaling.json").write_text(json.dumps(result, indent=1) + "\n")
-    lines = [(f"{args.skill.name}, {len(args.seeds)} trials of {args.episodes or 'the learn block'} episodes, "
-              f"{args.eval_episodes} fresh episodes each, one CPU each"), "",
-             "| seed | " + " | ".join(f"success, {way}" for way in ways) + " | same training curve | "
-             + " | ".join(f"trial wall, {way}" for way in ways) + " |",
-             "|---:|" + "---:|" * len(ways) + "---|" + "---:|" * len(ways)]
-    lines += [f"| {t['seed']} | " + " | ".join(f"{t[f'{way}_success']:.0%}" for way in ways)
-              + f" | {'yes' if t['same_curve'] else 'no'} | "
-              + " | ".join(f"{t[f'{way}_wall_s']:.1f} s" for way in ways) + " |" for t in trials]
-    lines += ["", "| way | wall, first start to last end | speed-up over sequential |", "|---|---:|---:|"]
-    lines += [f"| {way} | {walls[way]:.1f} s | {speedup[way]:.2f}x |" for way in ways]
-    lines += ["", f"Ray's start-up (not counted): {', '.join(f'{s:.1f} s' for s in ray_start)}"]
-    (args.out / "scaling.md").write_text("\n".join(lines) + "\n")
-    print("\n".join(lines))
+    return {"order": list(ways), "trials": trials, "wall_s": walls, "ray_start_s": ray_start,
+            "speedup_over_sequential": {way: walls["sequential"] / walls[way] for way in ways}}
 
 
 if __name__ == "__main__":

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import os
 
 import pytest
 from conftest import ROOT
@@ -117,3 +118,31 @@ def test_seeds_beyond_reason_are_refused_in_one_line_before_anything_runs(seeds,
 def test_a_grid_value_listed_twice_is_refused(capsys):
     assert run(["sweep", str(HAN), "--seeds", "0", "--grid", "clip_range=0.1,0.1", "-o", "/nonexistent/never"]) == 2
     assert "a value is listed twice" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("cpus, at_once, user, seen", [(4, None, None, "4"), (4, 1, None, "1"), (4, None, "7", "7")])
+def test_tune_asks_for_as_many_trials_as_run_at_once(tmp_path, monkeypatch, cpus, at_once, user, seen):
+    """Tune's default (200 pending trials) is for autoscaling clusters; one would start trials one by one."""
+    pytest.importorskip("ray.tune")
+    import ray
+    from ray import tune
+
+    from amp_dsl.rl import on_ray
+
+    pending = {}
+
+    class Tuner:
+        def __init__(self, *args, **kwargs):
+            pass
+
+        def fit(self):
+            pending["fit"] = os.environ.get("TUNE_MAX_PENDING_TRIALS_PG")
+
+    monkeypatch.setattr(ray, "cluster_resources", lambda: {"CPU": cpus})
+    monkeypatch.setattr(tune, "Tuner", Tuner)
+    monkeypatch.delenv("TUNE_MAX_PENDING_TRIALS_PG", raising=False)
+    if user:
+        monkeypatch.setenv("TUNE_MAX_PENDING_TRIALS_PG", user)
+    on_ray.run(han_plan(), tmp_path / "s", lambda *event: None, at_once)
+    assert pending["fit"] == seen
+    assert os.environ.get("TUNE_MAX_PENDING_TRIALS_PG") == user

@@ -52,7 +52,6 @@ def _settings() -> None:
     os.environ.setdefault("RAY_AIR_NEW_OUTPUT", "0")
     os.environ.setdefault("TUNE_DISABLE_AUTO_CALLBACK_LOGGERS", "1")
     os.environ.setdefault("RAY_ACCEL_ENV_VAR_OVERRIDE_ON_ZERO", "0")
-    os.environ.setdefault("TUNE_MAX_PENDING_TRIALS_PG", "1")
     os.environ.setdefault("RAY_DEDUP_LOGS", "0")
     for name in ("ray", "ray.tune", "ray.train", "ray.air"):
         logging.getLogger(name).setLevel(logging.CRITICAL)
@@ -72,6 +71,8 @@ def connected(address: Optional[str]):
     if not local:
         _answers(address)
     warnings.filterwarnings("ignore", module="ray")
+    from ray import tune  # noqa: F401  (imported with Ray's start-up, not with the first trials)
+
     try:
         if local:
             ray.init(address="local", include_dashboard=False, logging_level=logging.ERROR, log_to_driver=False)
@@ -180,5 +181,20 @@ def run(plan: Plan, folder: Path, on_event: Callable[[Trial, str, dict], None],
         run_config=tune.RunConfig(storage_path=str((folder / "ray").resolve()), name="tune", verbose=0,
                                   callbacks=[_events()(folder, by_name, on_event)],
                                   failure_config=tune.FailureConfig(max_failures=0)))
-    with _sigterm_as_sigint():
+    with _sigterm_as_sigint(), _pending(at_once or max(1, int(cpus // plan.cpus_per_trial))):
         tuner.fit()
+
+
+@contextlib.contextmanager
+def _pending(trials: int):
+    """Tune asks Ray for the resources of this many trials ahead: as many as run at once, so that they
+    start together (Tune's default, 200, is for autoscaling clusters). A value set by the user stays."""
+    name = "TUNE_MAX_PENDING_TRIALS_PG"
+    if name in os.environ:
+        yield
+        return
+    os.environ[name] = str(trials)
+    try:
+        yield
+    finally:
+        del os.environ[name]

@@ -68,6 +68,13 @@ def test_set_overrides_a_param(capsys):
     assert approach["axes"]["z"]["value"] == pytest.approx(-0.005)
 
 
+def test_a_set_value_that_breaks_a_limit_is_named_where_it_is_read(capsys):
+    assert run(["check", str(HAN), "--set", "approach_speed=80mm/s"]) == 1
+    out = capsys.readouterr().out
+    assert "E050" in out and "reaches 80 mm/s" in out and "(`approach_speed` = 80mm/s from --set)" in out
+    assert run(["check", str(HAN)]) == 0 and "from --set" not in capsys.readouterr().out
+
+
 def test_graph_formats(tmp_path: Path, capsys):
     assert run(["graph", str(HAN), "--format", "dot"]) == 0
     dot = capsys.readouterr().out

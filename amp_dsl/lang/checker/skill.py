@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Callable, Optional
 
@@ -85,6 +85,21 @@ class SkillChecker:
         self.transition_infos: dict[tuple[str, int], tuple[n.Transition, Info]] = {}
         self.state_names = {i.name.name for i in self.skill.items if isinstance(i, (n.Primitive, n.CallState))}
 
+    def _name_set_values(self) -> None:
+        """A finding at a read of a param given by `--set` names that value: it is not in the file."""
+        given = {name: o for name, o in self.overrides.items() if o.file is None}
+        if not given:
+            return
+        named = []
+        for d in self.r.diagnostics:
+            reads = [name for name in given if d.file == self.path
+                     and any(_inside(read, d.span) for read in self.expr.param_reads.get(name, ()))]
+            if reads:
+                d = replace(d, message=d.message + "".join(f" (`{name}` = {given[name].text} from --set)"
+                                                           for name in reads))
+            named.append(d)
+        self.r.diagnostics = named
+
     def transitions_text(self, t: n.Transition) -> str:
         text = self.expr.text(t.condition)
         return f"time >= {text}" if t.kind == "timeout" else text
@@ -115,6 +130,7 @@ class SkillChecker:
         flow.check_reachability(self)
         flow.check_unused(self)
         declarations.place_param_misreads(self)
+        self._name_set_values()
         if self.r.has_errors or self.world is None or self.start is None:
             return None, self.r.diagnostics
         return m.Skill.make(
@@ -179,6 +195,11 @@ class SkillChecker:
             self.r.report("E002", item.path_span, f"used skill file `{item.path}` {reason}")
             return None
         return path
+
+
+def _inside(inner: n.Span, outer: n.Span) -> bool:
+    return ((outer.line, outer.column) <= (inner.line, inner.column)
+            and (inner.end_line, inner.end_column) <= (outer.end_line, outer.end_column))
 
 
 def check(source: n.SourceFile, path: str, overrides: Optional[dict[str, Override]] = None,

@@ -117,14 +117,24 @@ def test_fmt_check_and_rewrite(tmp_path: Path, capsys):
     assert run(["fmt", "--check", str(ROOT / "skills"), str(ROOT / "examples")]) == 0
 
 
-def test_fmt_keeps_a_files_crlf_line_endings_throughout(tmp_path: Path):
+@pytest.mark.parametrize("ending", ["\r\n", "\r"])
+def test_fmt_keeps_a_files_line_endings_throughout(tmp_path: Path, ending):
     canonical = (ROOT / "skills" / "surface_press.mpnet").read_text()
-    skill = tmp_path / "crlf.mpnet"
-    skill.write_bytes(canonical.replace("\n", "\r\n").encode())
+    skill = tmp_path / "other_endings.mpnet"
+    skill.write_bytes(canonical.replace("\n", ending).encode())
     assert run(["fmt", "--check", str(skill)]) == 0  # canonical already, in its own line endings
-    skill.write_bytes(canonical.replace("    ", "  ").replace("\n", "\r\n").encode())
+    skill.write_bytes(canonical.replace("    ", "  ").replace("\n", ending).encode())
     assert run(["fmt", str(skill)]) == 0
-    assert skill.read_bytes() == canonical.replace("\n", "\r\n").encode()
+    assert skill.read_bytes() == canonical.replace("\n", ending).encode()
+
+
+def test_a_file_with_old_mac_line_ends_is_reported_on_its_own_lines(tmp_path: Path, capsys):
+    text = (ROOT / "skills" / "surface_press.mpnet").read_text()
+    line = text[:text.index("-> success")].count("\n") + 1
+    skill = tmp_path / "mac.mpnet"
+    skill.write_bytes(text.replace("-> success", "-> sucess", 1).replace("\n", "\r").encode())
+    assert run(["check", str(skill)]) == 1
+    assert f"mac.mpnet:{line}:" in capsys.readouterr().out
 
 
 def test_fmt_with_a_missing_file_rewrites_nothing(tmp_path: Path, capsys):

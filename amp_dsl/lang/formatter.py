@@ -324,17 +324,17 @@ class _Layout:
 
 
 def reformat(text: str, path: str = "<input>") -> tuple[Optional[str], list]:
-    """The canonical text of a file in its own line endings (a file with CRLF gets CRLF throughout), or
-    None when it does not parse; and the parser's diagnostics."""
+    """The canonical text of a file in its own line endings (a file with CRLF gets CRLF throughout, one
+    with old Mac CRs CRs), or None when it does not parse; and the parser's diagnostics."""
     from amp_dsl.lang.parser import parse
 
-    crlf = "\r\n" in text
-    plain = text.replace("\r\n", "\n") if crlf else text
+    ending = "\r\n" if "\r\n" in text else "\r" if "\r" in text else "\n"
+    plain = text.replace(ending, "\n")
     source, diagnostics = parse(plain, path, comments=True)
     if source is None:
         return None, diagnostics
     formatted = format_source(source, plain)
-    return (formatted.replace("\n", "\r\n") if crlf else formatted), diagnostics
+    return formatted.replace("\n", ending), diagnostics
 
 
 def format_source(source: n.SourceFile, text: str) -> str:

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import re
+
 import functools
 import math
 from importlib import resources
@@ -582,11 +584,15 @@ def _syntax_diagnostic(path: str, error: UnexpectedInput, text: str) -> Diagnost
     return Diagnostic(path, span, "E001", message)
 
 
+_LONE_CR = re.compile(r"\r(?!\n)")
+
+
 def parse(text: str, path: str = "<string>", comments: bool = False) -> tuple[Optional[n.SourceFile], list[Diagnostic]]:
     """Parse skill text; on a syntax error return no tree and one E001.
 
     `comments=True` also collects the comments (the formatter needs them; checking does not).
     """
+    text = _LONE_CR.sub("\n", text)  # old Mac line ends, one character for one: every offset stays
     if not text.strip():
         span = n.Span(line=1, column=1, end_line=1, end_column=1)
         return None, [Diagnostic(path, span, "E001", "the file is empty; a skill file starts with `skill NAME {`")]

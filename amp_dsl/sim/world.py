@@ -39,6 +39,8 @@ START_HEIGHT_M = 0.010    # nominal start: the part's lowest face this far above
 #: contact below 20 N and yields 17 um under 5 N
 PART_CONTACT_STIFFNESS = 3e5   # N/m
 PART_CONTACT_DAMPING = 600.0   # N s/m
+#: where the part waits while its old contacts are dropped: far beyond every scene's bounds
+PART_ASIDE_M = [0.0, 0.0, 100.0]
 
 
 @dataclass
@@ -133,6 +135,16 @@ class World:
         for body, local in obj.bodies:
             self.physics.move(body, pose.compose(local))
 
+    def _forget_part_contacts(self) -> None:
+        """Drop the held part's contact points before the episode's poses are set.
+
+        Bullet keeps a touching pair's points when bodies are moved by hand and only refreshes them from
+        the new poses. A point whose two ends now lie apart along its own normal passes that refresh: a
+        part put back 100 mm along the normal of the slot's end wall it touched kept a point at -100 mm,
+        a 10 kN force at the next episode's first tick. Out of every overlap, the part loses its pairs."""
+        self.physics.client.resetBasePositionAndOrientation(self.part.body, PART_ASIDE_M, [0, 0, 0, 1])
+        self.physics.client.performCollisionDetection()
+
     def nominal_start(self, believed: dict[str, Pose]) -> Pose:
         obj, site = self.target
         frame = self.objects[obj].site(site, believed[obj])
@@ -143,6 +155,7 @@ class World:
               rng: np.random.Generator) -> None:
         """Objects at their true poses, the robot at the nominal start plus `start_offset`
         (x y z in m, a b c in rad, world axes about the TCP), the part grasped, the sensor zeroed."""
+        self._forget_part_contacts()
         for name, pose in true_poses.items():
             self.place_object(name, pose)
         start = self.nominal_start(believed)

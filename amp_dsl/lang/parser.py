@@ -2,10 +2,9 @@
 
 from __future__ import annotations
 
-import re
-
 import functools
 import math
+import re
 from importlib import resources
 from typing import Optional
 

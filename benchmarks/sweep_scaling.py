@@ -101,12 +101,19 @@ def main() -> None:
     rounds = [one_round(args, plan, args.ways if r % 2 == 0 else args.ways[::-1],
                         args.out / f"round{r}" if args.rounds > 1 else args.out)
               for r in range(args.rounds)]
-    ways = args.ways
-    median = {way: statistics.median(r["speedup_over_sequential"][way] for r in rounds) for way in ways}
+    median = {way: statistics.median(r["speedup_over_sequential"][way] for r in rounds) for way in args.ways}
     result = {"skill": args.skill.name, "seeds": args.seeds, "episodes": args.episodes,
               "eval_episodes": args.eval_episodes, "rounds": rounds, "median_speedup_over_sequential": median}
     args.out.mkdir(parents=True, exist_ok=True)
     (args.out / "scaling.json").write_text(json.dumps(result, indent=1) + "\n")
+    text = markdown(args, rounds, median)
+    (args.out / "scaling.md").write_text(text)
+    print(text, end="")
+
+
+def markdown(args, rounds: list[dict], median: dict[str, float]) -> str:
+    """Each round's trials, then every way's walls and speed-ups."""
+    ways = args.ways
     lines = [(f"{args.skill.name}, {len(args.seeds)} trials of {args.episodes or 'the learn block'} episodes, "
               f"{args.eval_episodes} fresh episodes each, one CPU each; {args.rounds} round(s), the ways in "
               "the given order in even rounds and reversed in odd ones"), ""]
@@ -127,8 +134,7 @@ def main() -> None:
               + f" | {median[way]:.2f}x |" for way in ways]
     starts = [s for r in rounds for s in r["ray_start_s"]]
     lines += ["", f"Ray's start-up (not counted): {', '.join(f'{s:.1f} s' for s in starts) or '-'}"]
-    (args.out / "scaling.md").write_text("\n".join(lines) + "\n")
-    print("\n".join(lines))
+    return "\n".join(lines) + "\n"
 
 
 def one_round(args, plan: sweeps.Plan, ways: list[str], out: Path) -> dict:

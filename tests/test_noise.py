@@ -103,3 +103,15 @@ def test_training_moves_the_noise_along_its_schedule(tmp_path):
     assert result.env_steps == 60   # 2 s at 10 Hz per episode
     noise = TD3.load(tmp_path / "s.p.training" / "checkpoint.zip", device="cpu").action_noise
     assert noise.factor == pytest.approx(0.05)   # past the 30 steps of decay: 0.5 x 0.1
+
+
+def test_an_ornstein_uhlenbeck_noise_steps_once_per_decision():
+    """theta and sigma per decision: lag-one correlation 1 - theta, spread sigma / sqrt(theta (2 - theta))."""
+    from amp_dsl.rl.train import _arguments
+
+    checked = check_text(skill(learn="algorithm ddpg\n            noise ornstein_uhlenbeck(theta = 0.15, sigma = 0.2)"))
+    noise = _arguments(checked.model.states["p"], "ddpg", 1)["action_noise"]
+    np.random.seed(3)
+    x = np.array([noise()[0] for _ in range(20000)])
+    assert np.corrcoef(x[:-1], x[1:])[0, 1] == pytest.approx(0.85, abs=0.02)
+    assert x[100:].std() == pytest.approx(0.2 / np.sqrt(0.15 * 1.85), rel=0.08)

@@ -88,8 +88,10 @@ def _arguments(prim: m.Primitive, algorithm: str, n_actions: int) -> dict:
         from amp_dsl.rl.noise import ScheduledNoise
 
         mean, sigma = np.zeros(n_actions), learn.noise.std * np.ones(n_actions)
+        # theta and sigma per decision, as DDPG's paper and its extraction study give them: x += -theta x +
+        # sigma N(0, 1). SB3's default dt of 0.01 would make theta = 0.15 a drift over 667 decisions.
         noise = (NormalActionNoise(mean, sigma) if learn.noise.kind == "gaussian"
-                 else OrnsteinUhlenbeckActionNoise(mean, sigma, theta=learn.noise.theta))
+                 else OrnsteinUhlenbeckActionNoise(mean, sigma, theta=learn.noise.theta, dt=1.0))
         kwargs["action_noise"] = ScheduledNoise(noise, learn.noise)
     return {"policy_kwargs": policy_kwargs, **kwargs}
 

@@ -40,7 +40,7 @@ START_HEIGHT_M = 0.010    # nominal start: the part's lowest face this far above
 PART_CONTACT_STIFFNESS = 3e5   # N/m
 PART_CONTACT_DAMPING = 600.0   # N s/m
 #: where the part waits while its old contacts are dropped: far beyond every scene's bounds
-PART_ASIDE_M = [0.0, 0.0, 100.0]
+PART_ASIDE = Pose([0.0, 0.0, 100.0], np.eye(3))
 
 
 @dataclass
@@ -142,7 +142,7 @@ class World:
         the new poses. A point whose two ends now lie apart along its own normal passes that refresh: a
         part put back 100 mm along the normal of the slot's end wall it touched kept a point at -100 mm,
         a 10 kN force at the next episode's first tick. Out of every overlap, the part loses its pairs."""
-        self.physics.client.resetBasePositionAndOrientation(self.part.body, PART_ASIDE_M, [0, 0, 0, 1])
+        self.physics.move(self.part.body, PART_ASIDE)
         self.physics.client.performCollisionDetection()
 
     def nominal_start(self, believed: dict[str, Pose]) -> Pose:

@@ -92,9 +92,9 @@ class SkillChecker:
             return
         named = []
         for d in self.r.diagnostics:
-            reads = [name for name in given
-                     if any(_inside(read, d.span) for read in self.expr.param_reads.get(name, ()))]
-            if reads and d.file == self.path:
+            reads = [name for name in given if d.file == self.path
+                     and any(_inside(read, d.span) for read in self.expr.param_reads.get(name, ()))]
+            if reads:
                 d = replace(d, message=d.message + "".join(f" (`{name}` = {given[name].text} from --set)"
                                                            for name in reads))
             named.append(d)

@@ -5,6 +5,7 @@ torch actor, within 1e-5), the ONNX actor running an episode through the interpr
 from __future__ import annotations
 
 import json
+import os
 import shutil
 from pathlib import Path
 
@@ -161,6 +162,30 @@ def test_a_model_that_does_not_fit_is_refused_in_one_line(tmp_path, capsys, prob
     assert run(["policy", "import", str(model), str(skill)]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and words in err[0], err
+
+
+def test_a_device_a_pipe_or_a_zip_bomb_is_refused_before_it_is_read(tmp_path, capsys, monkeypatch):
+    import zipfile
+
+    from amp_dsl.rl import interop
+
+    skill = ROOT / "skills" / "han_modular.mpnet"
+    os.mkfifo(tmp_path / "pipe.zip")  # opening it for reading would wait for a writer forever
+    with zipfile.ZipFile(tmp_path / "bomb.zip", "w", compression=zipfile.ZIP_DEFLATED) as archive:
+        archive.writestr("data", "{}")
+        archive.writestr("policy.pth", bytes(4096))
+    monkeypatch.setattr(interop, "MAX_IMPORT_BYTES", 1024)  # the 4 kB entry stands for gigabytes of zeros
+    cases = [(["policy", "import", "/dev/zero", str(skill)], "/dev/zero: is not a regular file"),
+             (["policy", "import", str(tmp_path / "pipe.zip"), str(skill)], "is not a regular file"),
+             (["policy", "import", str(tmp_path / "bomb.zip"), str(skill)], "`policy.pth` entry unpacks to more than"),
+             (["policy", "import", str(tmp_path / "bomb.zip"), str(skill), "--vecnormalize", "/dev/zero"],
+              "`policy.pth` entry unpacks")]
+    for argv, words in cases:
+        assert run(argv) == 2
+        err = capsys.readouterr().err
+        assert err.count("\n") == 1 and words in err, err
+    with pytest.raises(interop.InteropError, match="--vecnormalize /dev/zero: is not a regular file"):
+        interop._statistics(Path("/dev/zero"))
 
 
 def test_a_pickle_that_is_not_statistics_is_refused_unopened(tmp_path, capsys):

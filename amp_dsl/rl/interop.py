@@ -17,8 +17,10 @@ import json
 import logging
 import pickle
 import re
+import stat
 import warnings
 import zipfile
+import zlib
 from pathlib import Path
 from typing import TYPE_CHECKING, Optional, Union
 
@@ -48,6 +50,12 @@ _UNPICKLABLE = {("numpy", "dtype"), ("numpy", "ndarray"), ("numpy.core.multiarra
                 ("gymnasium.spaces.box", "Box"), ("collections", "OrderedDict"), ("builtins", "slice")}
 
 
+#: the most an imported file (a model zip, a statistics pickle) or one of the zip's entries may hold: a
+#: guard against a device such as /dev/zero, a FIFO or a zip bomb, far above any policy's size
+MAX_IMPORT_BYTES = 512 * 1024 * 1024
+MAX_IMPORT_TEXT = "512 MB"
+
+
 #: policy_kwargs that leave the deterministic actor as the runtime computes it (the rest of the network is
 #: checked tensor by tensor); an activation function or feature extractor is serialized, and refused
 _KWARGS = {"net_arch", "log_std_init", "use_sde", "n_critics", "ortho_init", "use_expln", "full_std",
@@ -61,19 +69,45 @@ class InteropError(Exception):
 # ---- in ------------------------------------------------------------------------------------------
 
 
+def _regular_file(path: Path, name: str) -> None:
+    """Refuse, before reading, what is not a regular file of a policy's size (`name` says which argument)."""
+    try:
+        info = path.stat()
+    except FileNotFoundError:
+        raise InteropError(f"{name}: no such file")
+    except OSError as error:
+        raise InteropError(f"{name}: cannot be read ({error.strerror or error})")
+    if stat.S_ISDIR(info.st_mode):
+        raise InteropError(f"{name}: is a folder; name the file")
+    if not stat.S_ISREG(info.st_mode):
+        raise InteropError(f"{name}: is not a regular file (a device or a pipe); name the saved file")
+    if info.st_size > MAX_IMPORT_BYTES:
+        raise InteropError(f"{name}: is larger than {MAX_IMPORT_TEXT}, more than any policy holds")
+
+
+def _entry(archive: zipfile.ZipFile, name: str, model_zip: Path) -> bytes:
+    """One entry of the zip, refused once it unpacks to more than MAX_IMPORT_BYTES (a zip bomb)."""
+    with archive.open(name) as handle:
+        data = handle.read(MAX_IMPORT_BYTES + 1)
+    if len(data) > MAX_IMPORT_BYTES:
+        raise InteropError(f"{model_zip}: its `{name}` entry unpacks to more than {MAX_IMPORT_TEXT}; refused")
+    return data
+
+
 def _zip_parts(model_zip: Path) -> tuple[dict, dict]:
     """(the model's `data` as JSON, its policy's state_dict) without unpickling anything."""
     import torch
 
+    _regular_file(model_zip, str(model_zip))
     try:
         with zipfile.ZipFile(model_zip) as archive:
-            data = json.loads(archive.read("data"))
-            weights = archive.read("policy.pth")
-    except FileNotFoundError:
-        raise InteropError(f"{model_zip}: no such file")
-    except (zipfile.BadZipFile, KeyError, json.JSONDecodeError, UnicodeDecodeError, IsADirectoryError) as error:
+            data = json.loads(_entry(archive, "data", model_zip))
+            weights = _entry(archive, "policy.pth", model_zip)
+    except OSError as error:
+        raise InteropError(f"{model_zip}: cannot be read ({error.strerror or error})")
+    except (zipfile.BadZipFile, KeyError, json.JSONDecodeError, UnicodeDecodeError, zlib.error) as error:
         why = {zipfile.BadZipFile: "it is not a zip file", KeyError: "it lacks the `data` or `policy.pth` entry",
-               IsADirectoryError: "it is a folder"}.get(type(error), "its `data` entry is not JSON")
+               zlib.error: "its compressed entries are damaged"}.get(type(error), "its `data` entry is not JSON")
         raise InteropError(f"{model_zip}: not a model saved by stable-baselines3 ({why})")
     if not isinstance(data, dict):
         raise InteropError(f"{model_zip}: its `data` is not the JSON object stable-baselines3 writes")
@@ -122,6 +156,7 @@ def _statistics(path: Path) -> tuple[np.ndarray, np.ndarray]:
                                    "file does not; refused")
             return super().find_class(module, name)
 
+    _regular_file(path, f"--vecnormalize {path}")
     try:
         with path.open("rb") as handle:
             normalizer = Restricted(handle).load()
@@ -130,8 +165,6 @@ def _statistics(path: Path) -> tuple[np.ndarray, np.ndarray]:
         clip, normalises = float(normalizer.clip_obs), bool(normalizer.norm_obs)
     except InteropError:
         raise
-    except FileNotFoundError:
-        raise InteropError(f"--vecnormalize {path}: no such file")
     except Exception as error:
         reason = " ".join(str(error).split()) or "unreadable"
         raise InteropError(f"--vecnormalize {path}: not a VecNormalize file saved by stable-baselines3 ({reason})")

@@ -12,7 +12,7 @@ from conftest import ROOT
 
 from amp_dsl.cli import run
 from amp_dsl.runtime import policy_file
-from amp_dsl.rl.train import train
+from amp_dsl.rl.train import TrainingError, train
 
 HAN = ROOT / "skills" / "han_modular.mpnet"
 
@@ -149,6 +149,47 @@ def test_resume_continues_the_interrupted_runs_budget_and_algorithm(tmp_path):
     second = train(HAN, "insert", out=tmp_path, resume=True)  # neither --episodes nor --algo
     assert not second.interrupted and second.episodes == 3 and second.previous is None
     assert policy_file.load(Path(second.policy))[1]["fingerprint"]["algorithm"] == "recurrent_ppo"
+
+
+class _Planted:
+    """A pickle that leaves a file behind when it is unpickled."""
+
+    def __init__(self, path: Path):
+        self.path = path
+
+    def __reduce__(self):
+        return (Path.touch, (self.path,))
+
+
+def _plant(checkpoint: Path, key: str, path: Path) -> None:
+    import base64
+    import zipfile
+
+    with zipfile.ZipFile(checkpoint) as archive:
+        entries = {name: archive.read(name) for name in archive.namelist()}
+    data = json.loads(entries["data"])
+    data[key] = {":type:": "planted", ":serialized:": base64.b64encode(pickle.dumps(_Planted(path))).decode()}
+    entries["data"] = json.dumps(data).encode()
+    with zipfile.ZipFile(checkpoint, "w") as archive:
+        for name, content in entries.items():
+            archive.writestr(name, content)
+
+
+def test_resuming_unpickles_nothing_from_the_checkpoint(tmp_path):
+    def interrupt_after_one(done, total, success, reward):
+        if done == 1:
+            raise KeyboardInterrupt
+
+    assert train(HAN, "insert", episodes=3, out=tmp_path, progress=interrupt_after_one).interrupted
+    checkpoint = tmp_path / "han_modular_insert.insert.training" / "checkpoint.zip"
+    planted = tmp_path / "planted"
+    _plant(checkpoint, "observation_space", planted)  # a key SB3 writes: taken from the skill instead
+    resumed = train(HAN, "insert", out=tmp_path, resume=True)
+    assert resumed.episodes == 3 and not resumed.interrupted and not planted.exists()
+    _plant(checkpoint, "a_callable_of_its_own", planted)  # a key no training writes: refused
+    with pytest.raises(TrainingError, match="Python objects a training does not write: a_callable_of_its_own"):
+        train(HAN, "insert", episodes=4, out=tmp_path, resume=True)
+    assert not planted.exists()
 
 
 def test_a_failed_checkpoint_write_keeps_the_previous_checkpoint(tmp_path, monkeypatch, capsys):

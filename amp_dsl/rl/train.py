@@ -148,12 +148,11 @@ def train(skill_path: Path, primitive: Optional[str] = None, algorithm: Optional
         vec = _environments(skill, instance, envs, seed, overrides)
         try:
             cls = algorithm_class(algorithm)
+            model = cls(policy_file.policy_class(algorithm), vec, seed=seed, verbose=0, device="cpu",
+                        **_arguments(prim, algorithm, len(prim.learned_axes)))
             if resume:
-                model = _resumed_model(cls, vec, checkpoint, statistics_file)
+                model = _resumed_model(model, vec, checkpoint, statistics_file)
                 model.set_random_seed(_episode_stream(seed, state["episodes"]))  # loading re-seeds with `seed`
-            else:
-                model = cls(policy_file.policy_class(algorithm), vec, seed=seed, verbose=0, device="cpu",
-                            **_arguments(prim, algorithm, len(prim.learned_axes)))
         except BaseException:
             vec.close()
             raise
@@ -432,17 +431,27 @@ def _resumed_state(work: Path, algorithm: Optional[str]) -> dict:
     return state
 
 
-def _resumed_model(cls, vec, checkpoint: Path, statistics_file: Path):
-    """The checkpoint's model on `vec`, with the normalisation statistics saved beside it."""
+def _resumed_model(fresh, vec, checkpoint: Path, statistics_file: Path):
+    """The checkpoint's model on `vec`, with the normalisation statistics saved beside it, loaded without
+    unpickling anything: SB3 keeps the Python objects of a model (its spaces, schedules, noise) as
+    cloudpickle in the zip's `data`, and each of them is taken from `fresh`, the model a new training
+    builds, instead; the checkpoint gives the weights (`torch.load(weights_only=True)`) and the counters."""
     from stable_baselines3.common.vec_env import VecNormalize
 
     try:
+        with zipfile.ZipFile(checkpoint) as archive:
+            data = json.loads(archive.read("data"))
+        pickled = [key for key, value in data.items() if isinstance(value, dict) and ":serialized:" in value]
+        foreign = [key for key in pickled if not hasattr(fresh, key)]
+        if foreign:
+            raise ValueError(f"it holds Python objects a training does not write: {', '.join(foreign)}")
         if isinstance(vec, VecNormalize):
             with np.load(statistics_file, allow_pickle=False) as stats:
                 for name, rms in _running_statistics(vec):
                     rms.mean, rms.var = stats[f"{name}_mean"], stats[f"{name}_var"]
                     rms.count = float(stats[f"{name}_count"])
-        return cls.load(checkpoint, env=vec, device="cpu")
+        return type(fresh).load(checkpoint, env=vec, device="cpu",
+                                custom_objects={key: getattr(fresh, key) for key in pickled})
     except Exception as error:  # SB3 and numpy raise many kinds for a file that does not fit
         first = (str(error).strip() or type(error).__name__).splitlines()[0]
         raise TrainingError(f"--resume: the checkpoint in {checkpoint.parent} cannot be loaded for this skill "

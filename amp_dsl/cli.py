@@ -243,10 +243,11 @@ def _runnable(file: Path, sets: dict[str, str]):
 def _episodes(model, episodes: int, seed: int, policy: str, record: bool, gui: bool, on_episode, quiet: bool):
     from amp_dsl import reporting
     from amp_dsl.files import WriteError
+    from amp_dsl.lang.files import problem
     from amp_dsl.runtime.policy import PolicyError, algorithm_notes, choose_policies
     from amp_dsl.runtime.session import WorldError, run_episodes
 
-    if policy not in ("auto", "zero", "random") and not Path(policy).exists():
+    if policy not in ("auto", "zero", "random") and problem(Path(policy)) == "does not exist":
         raise Fail(f"--policy {policy}: no such policy file (or use auto, zero or random)")
     try:
         policies = choose_policies(model, policy)  # before the progress bar: a refusal is one line
@@ -531,6 +532,7 @@ def sweep(
                                           ("episodes", episodes), ("eval_episodes", eval_episodes),
                                           ("cpus_per_trial", cpus_per_trial)) if value}
         with on_ray.connected(address):
+            on_ray.check_cluster(wanted)  # before the folder holds a plan that a refusal would leave behind
             plan = sweeps.prepare(folder, wanted, resume, given)
             trials = plan.trials()
             earlier = {t.name for t in trials if sweeps.finished(folder / sweeps.TRIALS / t.name) is not None}
@@ -602,14 +604,13 @@ def policy_export(
     from amp_dsl.files import WriteError
     from amp_dsl.rl.interop import InteropError, export
 
-    if policy.is_dir():
-        raise Fail(f"{policy}: is a folder; name a policy file (.safetensors)")
-    if not policy.is_file():
-        raise Fail(f"{policy}: no such policy file")
-    _writable(out, "-o")
+    from amp_dsl.runtime.policy_file import PolicyFileError, check_readable
+
     try:
+        check_readable(policy)
+        _writable(out, "-o")
         written = export(policy, out)
-    except (InteropError, WriteError) as error:
+    except (InteropError, WriteError, PolicyFileError) as error:
         raise Fail(str(error))
     reporting.console.print("wrote " + ", ".join(str(p) for p in written), soft_wrap=True)
     return EXIT_OK

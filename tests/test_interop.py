@@ -188,6 +188,57 @@ def test_a_device_a_pipe_or_a_zip_bomb_is_refused_before_it_is_read(tmp_path, ca
         interop._statistics(Path("/dev/zero"))
 
 
+def test_policies_that_are_devices_pipes_or_crafted_are_refused_in_one_line(tmp_path, capsys):
+    import zipfile
+
+    from amp_dsl.runtime import policy_file
+
+    skill = ROOT / "skills" / "han_modular_plus.mpnet"
+    policy = ROOT / "skills" / "policies" / "han_modular_plus.search.safetensors"
+    os.mkfifo(tmp_path / "pipe.safetensors")  # opening it would wait for a writer, deaf to Ctrl-C
+    tensors, header = policy_file.load(policy)
+    import torch
+
+    header["fingerprint"]["algorithm"] = ["ppo"]
+    policy_file.save(tmp_path / "listed.safetensors", {k: torch.as_tensor(v) for k, v in tensors.items()}, header)
+    with zipfile.ZipFile(tmp_path / "shape.zip", "w") as archive:
+        archive.writestr("data", json.dumps({"observation_space": {"_shape": ["a"]}}))
+        archive.writestr("policy.pth", b"")
+    cases = [(["run", str(skill), "--policy", "/dev/zero"], "/dev/zero: is not a regular file"),
+             (["run", str(skill), "--policy", str(tmp_path / "pipe.safetensors")], "is not a regular file"),
+             (["run", str(skill), "--policy", str(tmp_path / "listed.safetensors")], "algorithm ['ppo'] is not one of"),
+             (["policy", "export", "/dev/zero", "-o", str(tmp_path / "out.zip")], "is not a regular file")]
+    for argv, words in cases:
+        assert run(argv) == 2
+        err = capsys.readouterr().err
+        assert err.count("\n") == 1 and words in err, err
+
+
+def test_export_does_not_overwrite_its_own_input_and_import_keeps_a_read_only_policy(tmp_path, capsys):
+    policy = ROOT / "skills" / "policies" / "han_modular_plus.search.safetensors"
+    same = tmp_path / "same.onnx"
+    same.write_bytes(policy.read_bytes())
+    assert run(["policy", "export", str(same), "-o", str(same)]) == 2
+    assert "is the policy being exported" in capsys.readouterr().err and same.read_bytes() == policy.read_bytes()
+
+    skill = tmp_path / "first_learned.mpnet"
+    shutil.copy(TUTORIAL, skill)
+    from amp_dsl.rl.interop import import_model
+
+    train_dir = tmp_path / "trained"
+    assert run(["train", str(skill), "--episodes", "1", "--out", str(train_dir)]) == 0
+    exported = tmp_path / "exported.zip"
+    assert run(["policy", "export", str(next(train_dir.glob("*.safetensors"))), "-o", str(exported)]) == 0
+    target = import_model(exported, skill, vecnormalize=exported.with_suffix(".vecnormalize.pkl"))
+    target.chmod(0o444)
+    before = target.read_bytes()
+    capsys.readouterr()
+    assert run(["policy", "import", str(exported), str(skill), "--vecnormalize",
+                str(exported.with_suffix(".vecnormalize.pkl"))]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "read-only" in err and target.read_bytes() == before
+
+
 def test_a_pickle_that_is_not_statistics_is_refused_unopened(tmp_path, capsys):
     import pickle
 

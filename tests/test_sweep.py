@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 
 import pytest
 from conftest import ROOT
@@ -26,7 +27,7 @@ def test_the_plan_has_one_trial_per_seed_and_combination():
     trials = plan.trials()
     assert len(trials) == 8 and len({t.name for t in trials}) == 8
     assert trials[0].config == {"learning_rate": 1e-4, "approach_speed": "5mm/s"} and trials[0].seed == 0
-    assert trials[0].name == "learning_rate=0.0001_approach_speed=5mm/s_seed0"
+    assert trials[0].name == "learning_rate=0.0001_approach_speed=5mm%2Fs_seed0"  # one folder, not two
     assert plan.params == ("approach_speed",) and sweeps.Plan.from_json(json.loads(json.dumps(plan.as_json()))) == plan
 
 
@@ -35,6 +36,13 @@ def test_the_plan_has_one_trial_per_seed_and_combination():
 def test_a_grid_name_that_is_no_param_or_hyperparameter_is_refused(name, says):
     with pytest.raises(sweeps.SweepError, match=says):
         han_plan(grid={name: ("1", "2")})
+
+
+@pytest.mark.parametrize("value, says", [("2mm", "param `approach_speed` is a linear velocity, but `2mm` is a length"),
+                                         ("1000mm/s", "")])
+def test_a_param_value_the_skill_does_not_check_with_is_refused_before_any_trial(value, says):
+    with pytest.raises(sweeps.SweepError, match=f"--grid approach_speed={value}: {says}"):
+        han_plan(grid={"approach_speed": ("5mm/s", value)})
 
 
 def test_a_folder_with_a_sweep_is_not_overwritten_and_resume_must_match(tmp_path):
@@ -146,3 +154,32 @@ def test_tune_asks_for_as_many_trials_as_run_at_once(tmp_path, monkeypatch, cpus
     on_ray.run(han_plan(), tmp_path / "s", lambda *event: None, at_once)
     assert pending["fit"] == seen
     assert os.environ.get("TUNE_MAX_PENDING_TRIALS_PG") == user
+
+
+@pytest.mark.parametrize("address, says", [("headnode", "write HOST:PORT"),
+                                           ("127.0.0.1:1", "nothing answers there"),
+                                           ("a" * 300 + ":80", "nothing answers there (not a host name)")])
+def test_an_address_where_no_cluster_can_be_is_refused_in_one_line(address, says):
+    from amp_dsl.rl import on_ray
+
+    with pytest.raises(sweeps.SweepError, match=re.escape(f"--address {address}: ") + ".*" + re.escape(says)):
+        on_ray._answers(address, timeout_s=1.0)
+
+
+@pytest.mark.parametrize("stored, says", [({}, "its `skill` is missing"), ([1], "it is not a JSON object"),
+                                          ("cpus_per_trial=0", "its `cpus_per_trial` is not as a sweep writes it"),
+                                          ("grid=[]", "its `grid` is not as a sweep writes it")])
+def test_resume_refuses_a_damaged_plan_in_one_line(tmp_path, stored, says):
+    wanted = han_plan()
+    if isinstance(stored, str):
+        name, value = stored.split("=")
+        stored = wanted.as_json() | {name: json.loads(value)}
+    (tmp_path / sweeps.PLAN_FILE).write_text(json.dumps(stored))
+    with pytest.raises(sweeps.SweepError, match=re.escape(f"cannot be read ({says}); start the sweep in another")):
+        sweeps.prepare(tmp_path, wanted, True, set())
+
+
+@pytest.mark.parametrize("record", ["[1]", "{}", '{"seed": 0, "config": {}}'])
+def test_a_trial_record_that_is_not_whole_counts_as_unfinished(tmp_path, record):
+    (tmp_path / sweeps.RECORD).write_text(record)
+    assert sweeps.finished(tmp_path) is None

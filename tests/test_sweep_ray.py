@@ -87,6 +87,13 @@ def test_a_failed_trial_is_reported_and_the_others_finish(ray_address, tmp_path)
     assert good["config"] == {"learning_rate": 1e-4} and good["success_rate"] is not None
 
 
+def test_a_sweep_the_cluster_cannot_place_is_refused_and_leaves_its_folder_free(ray_address, tmp_path):
+    folder = tmp_path / "s"
+    done = sweep(ray_address, "--seeds", "0", "--episodes", "3", "--cpus-per-trial", "64", "-o", str(folder))
+    assert done.returncode == 2 and "the Ray cluster has 2 CPUs" in done.stderr
+    assert not (folder / "sweep_plan.json").exists()  # the same folder takes the corrected sweep
+
+
 def test_an_interrupted_sweep_resumes_without_redoing_finished_trials(ray_address, tmp_path):
     folder = tmp_path / "s"
     args = ["--seeds", "0-2", "--episodes", "30", "--eval-episodes", "2", "--cpus-per-trial", "2", "-o", str(folder)]

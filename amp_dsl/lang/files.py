@@ -22,10 +22,10 @@ class FileProblem(Exception):
 
 
 def resolved(path: Path) -> Path:
-    """The absolute path with symbolic links followed; FileProblem on a link loop."""
+    """The absolute path with symbolic links followed; FileProblem on a link loop or a NUL in the name."""
     try:
         return path.resolve()
-    except (RuntimeError, OSError) as error:  # Python 3.11 raises RuntimeError on loops, later ones OSError
+    except (RuntimeError, OSError, ValueError) as error:  # Python 3.11 raises RuntimeError on loops, later ones OSError
         raise FileProblem(_reason(error)) from None
 
 
@@ -37,16 +37,16 @@ def same_file(a: Path, b: Path) -> bool:
         return False
 
 
-def problem(path: Path) -> Optional[str]:
-    """Why `path` is not a readable regular file of at most MAX_FILE_BYTES, or None if it is one."""
+def problem(path: Path, limit: int = MAX_FILE_BYTES) -> Optional[str]:
+    """Why `path` is not a readable regular file of at most `limit` bytes, or None if it is one."""
     try:
         info = path.stat()
-    except OSError as error:
+    except (OSError, ValueError) as error:  # ValueError: a NUL character in the name
         return _reason(error)
     if not stat.S_ISREG(info.st_mode):
-        return "is a folder" if stat.S_ISDIR(info.st_mode) else "is not a regular file"
-    if info.st_size > MAX_FILE_BYTES:
-        return f"is larger than {MAX_FILE_TEXT}"
+        return "is a folder" if stat.S_ISDIR(info.st_mode) else "is not a regular file (a device or a pipe)"
+    if info.st_size > limit:
+        return f"is larger than {limit // (1024 * 1024)} MB"
     return None
 
 
@@ -70,6 +70,8 @@ def _reason(error: BaseException) -> str:
         return "does not exist"
     if isinstance(error, OSError) and error.errno == errno.ELOOP or isinstance(error, RuntimeError):
         return "is a symbolic link loop"
+    if isinstance(error, ValueError):
+        return "is not a file name (it holds a NUL character)"
     if isinstance(error, OSError) and error.strerror:
         return f"cannot be read ({error.strerror.lower()})"
     return f"cannot be read ({error})"

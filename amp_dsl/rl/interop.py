@@ -17,7 +17,6 @@ import json
 import logging
 import pickle
 import re
-import stat
 import warnings
 import zipfile
 import zlib
@@ -28,6 +27,7 @@ import numpy as np
 
 from amp_dsl import files
 from amp_dsl.lang.algorithms import ALGORITHMS, ON_POLICY
+from amp_dsl.lang.files import problem, same_file
 from amp_dsl.runtime import policy_file
 from amp_dsl.runtime.inference import CLIP_OBS, NORMALIZE_EPSILON, SDE_CLIP_MEAN
 from amp_dsl.runtime.policy import choose_primitive, policy_path
@@ -51,9 +51,8 @@ _UNPICKLABLE = {("numpy", "dtype"), ("numpy", "ndarray"), ("numpy.core.multiarra
 
 
 #: the most an imported file (a model zip, a statistics pickle) or one of the zip's entries may hold: a
-#: guard against a device such as /dev/zero, a FIFO or a zip bomb, far above any policy's size
-MAX_IMPORT_BYTES = 512 * 1024 * 1024
-MAX_IMPORT_TEXT = "512 MB"
+#: guard against a zip bomb, far above any policy's size
+MAX_IMPORT_BYTES = policy_file.MAX_POLICY_BYTES
 
 
 #: policy_kwargs that leave the deterministic actor as the runtime computes it (the rest of the network is
@@ -71,18 +70,9 @@ class InteropError(Exception):
 
 def _regular_file(path: Path, name: str) -> None:
     """Refuse, before reading, what is not a regular file of a policy's size (`name` says which argument)."""
-    try:
-        info = path.stat()
-    except FileNotFoundError:
-        raise InteropError(f"{name}: no such file")
-    except OSError as error:
-        raise InteropError(f"{name}: cannot be read ({error.strerror or error})")
-    if stat.S_ISDIR(info.st_mode):
-        raise InteropError(f"{name}: is a folder; name the file")
-    if not stat.S_ISREG(info.st_mode):
-        raise InteropError(f"{name}: is not a regular file (a device or a pipe); name the saved file")
-    if info.st_size > MAX_IMPORT_BYTES:
-        raise InteropError(f"{name}: is larger than {MAX_IMPORT_TEXT}, more than any policy holds")
+    reason = problem(path, MAX_IMPORT_BYTES)
+    if reason is not None:
+        raise InteropError(f"{name}: {reason}")
 
 
 def _entry(archive: zipfile.ZipFile, name: str, model_zip: Path) -> bytes:
@@ -90,7 +80,8 @@ def _entry(archive: zipfile.ZipFile, name: str, model_zip: Path) -> bytes:
     with archive.open(name) as handle:
         data = handle.read(MAX_IMPORT_BYTES + 1)
     if len(data) > MAX_IMPORT_BYTES:
-        raise InteropError(f"{model_zip}: its `{name}` entry unpacks to more than {MAX_IMPORT_TEXT}; refused")
+        raise InteropError(f"{model_zip}: its `{name}` entry unpacks to more than "
+                           f"{MAX_IMPORT_BYTES // (1024 * 1024)} MB; refused")
     return data
 
 
@@ -105,7 +96,8 @@ def _zip_parts(model_zip: Path) -> tuple[dict, dict]:
             weights = _entry(archive, "policy.pth", model_zip)
     except OSError as error:
         raise InteropError(f"{model_zip}: cannot be read ({error.strerror or error})")
-    except (zipfile.BadZipFile, KeyError, json.JSONDecodeError, UnicodeDecodeError, zlib.error) as error:
+    except (zipfile.BadZipFile, KeyError, json.JSONDecodeError, UnicodeDecodeError, RecursionError,
+            zlib.error) as error:
         why = {zipfile.BadZipFile: "it is not a zip file", KeyError: "it lacks the `data` or `policy.pth` entry",
                zlib.error: "its compressed entries are damaged"}.get(type(error), "its `data` entry is not JSON")
         raise InteropError(f"{model_zip}: not a model saved by stable-baselines3 ({why})")
@@ -118,14 +110,17 @@ def _zip_parts(model_zip: Path) -> tuple[dict, dict]:
     except Exception:  # torch refuses anything but tensors with its own error types
         raise InteropError(f"{model_zip}: its policy.pth holds more than weights (Python objects), so it is not "
                            "loaded; save the model with stable-baselines3's model.save")
-    if not isinstance(state, dict):
-        raise InteropError(f"{model_zip}: its policy.pth is not a state_dict")
+    if not isinstance(state, dict) or not all(isinstance(k, str) and torch.is_tensor(v) and v.layout == torch.strided
+                                              and not v.is_complex() for k, v in state.items()):
+        raise InteropError(f"{model_zip}: its policy.pth is not a state_dict of named, dense, real tensors")
     return data, state
 
 
 def _shape(space: dict) -> Optional[tuple[int, ...]]:
     shape = space.get("_shape") if isinstance(space, dict) else None
-    return tuple(int(v) for v in shape) if isinstance(shape, list) else None
+    if not isinstance(shape, list) or not all(isinstance(v, int) and not isinstance(v, bool) for v in shape):
+        return None
+    return tuple(shape)
 
 
 def _policy_class(data: dict) -> str:
@@ -161,6 +156,8 @@ def _statistics(path: Path) -> tuple[np.ndarray, np.ndarray]:
         with path.open("rb") as handle:
             normalizer = Restricted(handle).load()
         rms = normalizer.obs_rms
+        if np.iscomplexobj(rms.mean) or np.iscomplexobj(rms.var):
+            raise InteropError(f"--vecnormalize {path}: its statistics are complex numbers; refused")
         mean, var = np.asarray(rms.mean, dtype=np.float64), np.asarray(rms.var, dtype=np.float64)
         clip, normalises = float(normalizer.clip_obs), bool(normalizer.norm_obs)
     except InteropError:
@@ -215,7 +212,7 @@ def import_model(model_zip: Path, skill: Union[Path, "m.Skill"], primitive: Opti
     net = _net(state, algorithm, use_sde)
     if net is None:
         raise InteropError(f"{model_zip}: its weights are not those of a {algorithm} policy ({found})")
-    tensors = {name: value.to(torch.float32) for name, value in state.items() if torch.is_tensor(value)}
+    tensors = {name: value.to(torch.float32) for name, value in state.items()}
     if vecnormalize is not None:
         mean, var = _statistics(vecnormalize)
         if mean.shape != (n_obs,):
@@ -229,8 +226,11 @@ def import_model(model_zip: Path, skill: Union[Path, "m.Skill"], primitive: Opti
     target = policy_path(skill, instance)
     try:
         target.parent.mkdir(parents=True, exist_ok=True)
+        files.check_writable(target)
     except OSError as error:
         raise InteropError(f"{target.parent}: cannot create the policy folder ({error.strerror})")
+    except files.WriteError as error:
+        raise InteropError(f"{error}; the policy is not replaced")
     with files.replacing(target, suffix=".safetensors") as temporary:
         policy_file.save(temporary, tensors, header)
         try:
@@ -256,6 +256,8 @@ def export(policy: Path, out: Path) -> list[Path]:
     suffix = out.suffix.lower()
     if suffix not in (".zip", ".onnx"):
         raise InteropError(f"-o {out}: write OUT.zip (stable-baselines3) or OUT.onnx")
+    if same_file(policy, out):
+        raise InteropError(f"-o {out}: is the policy being exported; name another file")
     tensors, header = _read_policy(policy)
     if suffix == ".onnx":
         return [_onnx(tensors, header, out)]

@@ -97,9 +97,13 @@ def _answers(address: str, timeout_s: float = 5.0) -> None:
         raise SweepError(f"--address {address}: write HOST:PORT (the head's GCS port, 6379 by default), or local")
     try:
         socket.create_connection((host.strip("[]"), int(port)), timeout=timeout_s).close()
+        return
+    except ValueError:  # a host name no resolver takes, such as a label longer than 63 characters
+        why = "not a host name"
     except OSError as error:
-        raise SweepError(f"--address {address}: nothing answers there ({error.strerror or error}); start a head "
-                         "with `ray start --head` and give its address, or leave --address out for a local Ray")
+        why = error.strerror or str(error)
+    raise SweepError(f"--address {address}: nothing answers there ({why}); start a head "
+                     "with `ray start --head` and give its address, or leave --address out for a local Ray")
 
 
 @contextlib.contextmanager
@@ -155,19 +159,26 @@ def _events():
     return Events
 
 
+def check_cluster(plan: Plan) -> float:
+    """The connected Ray's CPUs; a plan whose trials it cannot place (more CPUs per trial) is refused."""
+    import ray
+
+    cpus = ray.cluster_resources().get("CPU", 0)
+    if cpus < plan.cpus_per_trial:
+        raise SweepError(f"--cpus-per-trial {plan.cpus_per_trial}: the Ray cluster has {cpus:g} CPUs; ask for at "
+                         f"most {cpus:g}")
+    return cpus
+
+
 def run(plan: Plan, folder: Path, on_event: Callable[[Trial, str, dict], None],
         at_once: Optional[int] = None) -> None:
     """Run every unfinished trial of `plan` under `folder` on the Ray of `connected`, at most `at_once`
     at a time (default: as many as the CPUs allow). `on_event(trial, kind, data)` with kind `started`,
     `progress` (data: Tune's result), `finished` (the trial's record) or `failed` (data: {"error": one
     line})."""
-    import ray
     from ray import tune
 
-    cpus = ray.cluster_resources().get("CPU", 0)
-    if cpus < plan.cpus_per_trial:
-        raise SweepError(f"--cpus-per-trial {plan.cpus_per_trial}: the Ray cluster has {cpus:g} CPUs; ask for at "
-                         f"most {cpus:g}")
+    cpus = check_cluster(plan)
     pending = [t for t in plan.trials() if finished(folder / TRIALS / t.name) is None]
     if not pending:
         return

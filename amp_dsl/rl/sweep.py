@@ -64,8 +64,25 @@ class Plan:
 
     @classmethod
     def from_json(cls, data: dict) -> Plan:
-        return cls(**(data | {"seeds": tuple(data["seeds"]), "params": tuple(data["params"]),
-                              "grid": {k: tuple(v) for k, v in data["grid"].items()}}))
+        """The plan `as_json` gave (through JSON or not); ValueError, saying which field, for anything else."""
+        def whole(value, least: int) -> bool:
+            return isinstance(value, int) and not isinstance(value, bool) and value >= least
+
+        checks = {"skill": lambda v: isinstance(v, str), "primitive": lambda v: isinstance(v, str),
+                  "seeds": lambda v: isinstance(v, (list, tuple)) and bool(v) and all(whole(s, 0) for s in v),
+                  "grid": lambda v: isinstance(v, dict) and all(isinstance(k, str) and isinstance(x, (list, tuple))
+                                                                and x for k, x in v.items()),
+                  "params": lambda v: isinstance(v, (list, tuple)) and all(isinstance(x, str) for x in v),
+                  "sets": lambda v: isinstance(v, dict) and all(isinstance(x, str) for x in v.values()),
+                  "episodes": lambda v: v is None or whole(v, 1), "eval_episodes": lambda v: whole(v, 1),
+                  "cpus_per_trial": lambda v: whole(v, 1)}
+        if not isinstance(data, dict):
+            raise ValueError("it is not a JSON object")
+        for name, valid in checks.items():
+            if name not in data or not valid(data[name]):
+                raise ValueError(f"its `{name}` is {'missing' if name not in data else 'not as a sweep writes it'}")
+        return cls(**({k: data[k] for k in checks} | {"seeds": tuple(data["seeds"]), "params": tuple(data["params"]),
+                                                     "grid": {k: tuple(v) for k, v in data["grid"].items()}}))
 
 
 @dataclass(frozen=True)
@@ -75,8 +92,12 @@ class Trial:
 
     @property
     def name(self) -> str:
-        """The trial's folder: its grid values and seed, in the grid's order."""
-        return "_".join([*(f"{k}={_text(v)}" for k, v in self.config.items()), f"seed{self.seed}"])
+        """The trial's folder: its grid values and seed, in the grid's order (a value's `/`, as in
+        `5 mm/s`, and any other character a file name cannot hold, percent-encoded)."""
+        from urllib.parse import quote
+
+        values = (f"{k}={quote(_text(v), safe=' =.,+-')}" for k, v in self.config.items())
+        return "_".join([*values, f"seed{self.seed}"])
 
 
 def _text(value: GridValue) -> str:
@@ -111,16 +132,32 @@ def plan(skill: m.Skill, primitive: Optional[str], seeds: tuple[int, ...], grid:
         if name in skill.params:
             params.append(name)
             values[name] = texts
+            for text in texts:  # each value checked as `--set` checks it, before any trial starts
+                _check_param(skill, sets | {name: text}, f"--grid {name}={text}")
         elif (refusal := fingerprint_refusal(name)) is not None:
             raise SweepError(f"--grid {name}: {refusal}")
         elif name in arguments:
-            values[name] = tuple(grid_value(t) for t in texts)
+            values[name] = tuple(grid_value(t) for t in texts)  # a value the algorithm rejects fails its trial
         else:
             known = ", ".join(sorted(skill.params)) or "none"
             raise SweepError(f"--grid {name}: neither a param of {skill.name} (params: {known}) nor a "
                              f"hyperparameter of {algorithm} (e.g. {', '.join(sorted(arguments)[:4])}, ...)")
     return Plan(str(Path(skill.file).resolve()), instance.name, seeds, values, tuple(params), sets, episodes,
                 eval_episodes, cpus_per_trial)
+
+
+def _check_param(skill: m.Skill, overrides: dict[str, str], where: str) -> None:
+    """Refuse a param value the skill does not check with (a wrong unit, a broken limit)."""
+    from amp_dsl.lang.checker.skill import UsageError
+    from amp_dsl.pipeline import check_file
+
+    try:
+        result = check_file(Path(skill.file), overrides)
+    except UsageError as error:  # "--set NAME=VALUE: why"
+        raise SweepError(f"{where}: {str(error).split(': ', 1)[-1]}")
+    if not result.ok:
+        first = next(d for d in result.diagnostics if d.is_error)
+        raise SweepError(f"{where}: {first.message}")
 
 
 def prepare(folder: Path, wanted: Plan, resume: bool, given: set[str]) -> Plan:
@@ -145,7 +182,7 @@ def prepare(folder: Path, wanted: Plan, resume: bool, given: set[str]) -> Plan:
         stored = Plan.from_json(json.loads(stored_file.read_text(encoding="utf-8")))
     except FileNotFoundError:
         raise SweepError(f"--resume: no sweep in {folder}; start one without --resume")
-    except (OSError, ValueError, TypeError) as error:
+    except (OSError, ValueError) as error:
         raise SweepError(f"--resume: {stored_file} cannot be read ({error}); start the sweep in another folder")
     asked, kept = wanted.as_json(), stored.as_json()
     changed = [k for k in ("skill", "primitive", *sorted(given)) if asked[k] != kept[k]]
@@ -208,6 +245,11 @@ def run_trial(plan: Plan, trial: Trial, folder: Path,
     return record
 
 
+#: what every finished trial's record holds (run_trial writes them)
+RECORD_KEYS = {"seed", "config", "success_rate", "wall_s", "policy", "train_wall_s", "episodes", "env_steps",
+               "env_steps_per_s", "mean_duration_s", "peak_force_n", "curve"}
+
+
 def record_failure(folder: Path, message: str, details: str, wall_s: Optional[float] = None) -> None:
     """A failed trial's `error.json`: its one-line message, the traceback, how long it ran."""
     folder.mkdir(parents=True, exist_ok=True)
@@ -215,11 +257,12 @@ def record_failure(folder: Path, message: str, details: str, wall_s: Optional[fl
 
 
 def finished(folder: Path) -> Optional[dict]:
-    """The record of a finished trial, or None."""
+    """The record of a finished trial, or None (also for a record that is not whole: the trial runs again)."""
     try:
-        return json.loads((folder / RECORD).read_text(encoding="utf-8"))
+        record = json.loads((folder / RECORD).read_text(encoding="utf-8"))
     except (OSError, ValueError):
         return None
+    return record if isinstance(record, dict) and RECORD_KEYS <= set(record) else None
 
 
 def failure(folder: Path) -> Optional[str]:

@@ -119,6 +119,7 @@ class OnnxPolicy:
         except ImportError:
             raise policy_file.PolicyFileError(f"{path}: an ONNX policy runs in onnxruntime, which is not installed: "
                                               "pip install onnxruntime")
+        policy_file.check_readable(path)
         try:
             self.session = onnxruntime.InferenceSession(str(path), providers=["CPUExecutionProvider"])
             raw = self.session.get_modelmeta().custom_metadata_map["amp_dsl_header"]
@@ -136,8 +137,15 @@ class OnnxPolicy:
             raise policy_file.PolicyFileError(f"{path}: its graph takes {shapes[0]} and gives {shapes[1]}, not the "
                                               f"`observation` of {len(fp['observe'])} and one action of "
                                               f"{len(fp['learned_axes'])} its header describes; export it again")
-        if not np.all(np.isfinite(self.act(np.zeros(len(fp["observe"])), None))):
-            raise policy_file.PolicyFileError(f"{path}: its actor gives actions that are not finite; export it again")
+        try:
+            action = self.act(np.zeros(len(fp["observe"])), None)
+        except Exception as error:  # onnxruntime's errors for a graph of other types or a fixed batch size
+            first = (str(error).strip() or type(error).__name__).splitlines()[0]
+            raise policy_file.PolicyFileError(f"{path}: its graph does not run on one float observation ({first}); "
+                                              "export it again")
+        if np.shape(action) != (len(fp["learned_axes"]),) or not np.all(np.isfinite(action)):
+            raise policy_file.PolicyFileError(f"{path}: its actor gives actions that are not {len(fp['learned_axes'])} "
+                                              "finite numbers; export it again")
 
     def reset(self) -> None:
         pass

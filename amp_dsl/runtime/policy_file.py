@@ -21,8 +21,11 @@ import numpy as np
 
 from amp_dsl.lang import model as m
 from amp_dsl.lang.algorithms import ALGORITHMS, ON_POLICY
+from amp_dsl.lang.files import problem
 
 FORMAT = "amp_dsl-policy/1"
+#: the largest policy file read: far above any network here, and a guard against a device or a huge file
+MAX_POLICY_BYTES = 512 * 1024 * 1024
 RETRAIN = "retrain it with `amp-run train`"
 
 #: sb3-contrib's MlpLstmPolicy: one LSTM layer of 256 units for the actor and one for the critic
@@ -137,8 +140,7 @@ def load(path: Path, expected: Optional[dict] = None) -> tuple[dict, dict]:
 def _read(path: Path) -> tuple[dict, dict]:
     from safetensors import safe_open
 
-    if path.is_dir():
-        raise PolicyFileError(f"{path}: is a folder, not a policy file")
+    check_readable(path)
     try:
         with safe_open(str(path), framework="numpy") as handle:
             metadata = handle.metadata() or {}
@@ -154,8 +156,18 @@ def _read(path: Path) -> tuple[dict, dict]:
     return metadata, tensors
 
 
-def _refuse(path: Path, problem: str) -> PolicyFileError:
-    return PolicyFileError(f"{path}: {problem}; {RETRAIN}")
+def check_readable(path: Path) -> None:
+    """Refuse, before any reader opens it, what is not a regular file of a policy's size (a FIFO would
+    block the open, a device fill the memory)."""
+    reason = problem(path, MAX_POLICY_BYTES)
+    if reason == "does not exist":
+        raise PolicyFileError(f"{path}: no such policy file; train one with `amp-run train` or name another")
+    if reason is not None:
+        raise PolicyFileError(f"{path}: {reason}, not a policy file")
+
+
+def _refuse(path: Path, reason: str) -> PolicyFileError:
+    return PolicyFileError(f"{path}: {reason}; {RETRAIN}")
 
 
 def validated_header(path: Path, metadata: dict) -> dict:
@@ -166,13 +178,15 @@ def validated_header(path: Path, metadata: dict) -> dict:
         head = json.loads(metadata["header"])
     except json.JSONDecodeError as error:
         raise _refuse(path, f"its `header` is not JSON ({error})")
+    except RecursionError:
+        raise _refuse(path, "its `header` nests deeper than any header does")
     if not isinstance(head, dict):
         raise _refuse(path, f"its `header` is {_kind(head)}, not a JSON object")
     fp = head.get("fingerprint")
     if not isinstance(fp, dict):
         raise _refuse(path, f"its header's `fingerprint` is {_kind(fp)}, not a JSON object")
     algorithm = fp.get("algorithm")
-    if algorithm not in ALGORITHMS:
+    if not isinstance(algorithm, str) or algorithm not in ALGORITHMS:
         raise _refuse(path, f"algorithm {algorithm!r} is not one of {', '.join(ALGORITHMS)}")
     if head.get("policy") != policy_class(algorithm):
         raise _refuse(path, f"policy {head.get('policy')!r} is not the {policy_class(algorithm)!r} "
@@ -213,11 +227,11 @@ def _check_tensors(path: Path, head: dict, tensors: dict) -> None:
         dtypes |= dict.fromkeys(NORMALIZE, np.float64)
     network = (f"{fp['algorithm']} with net {fp['net']}, {n_obs} observations, {len(fp['learned_axes'])} actions"
                + (" (gSDE)" if head["use_sde"] else "") + (" and normalisation" if fp["normalize"] else ""))
-    for problem, names in (("lacks", set(shapes) - set(tensors)), ("has unexpected", set(tensors) - set(shapes))):
+    for verb, names in (("lacks", set(shapes) - set(tensors)), ("has unexpected", set(tensors) - set(shapes))):
         if names:
             listed = sorted(names)
             more = f" and {len(listed) - 3} more" if len(listed) > 3 else ""
-            raise _refuse(path, f"the file {problem} tensors {', '.join(listed[:3])}{more} for {network}")
+            raise _refuse(path, f"the file {verb} tensors {', '.join(listed[:3])}{more} for {network}")
     for name, array in tensors.items():
         if array.dtype != dtypes[name]:
             raise _refuse(path, f"tensor {name} is {array.dtype}, not {np.dtype(dtypes[name])}")

@@ -137,6 +137,21 @@ def test_a_file_with_old_mac_line_ends_is_reported_on_its_own_lines(tmp_path: Pa
     assert f"mac.mpnet:{line}:" in capsys.readouterr().out
 
 
+@pytest.mark.parametrize("separator", ["\u2028", "\x0c", "\x85", "\x1e"])
+def test_a_line_separator_in_a_comment_breaks_no_line(tmp_path: Path, capsys, separator):
+    text = (ROOT / "skills" / "surface_press.mpnet").read_text()
+    text = text.replace("\n", f"  # a note{separator}on one line\n", 1)  # str.splitlines would break it there
+    skill = tmp_path / "separator.mpnet"
+    skill.write_text(text.replace("-> success", "-> sucess", 1))
+    line = text[:text.index("-> success")].count("\n") + 1
+    assert run(["check", str(skill)]) == 1
+    out = capsys.readouterr().out
+    assert f"separator.mpnet:{line}:" in out and f"{line} |" in out and "-> sucess" in out.split(f"{line} |")[1]
+    skill.write_text(text)
+    assert run(["fmt", str(skill)]) == 0
+    assert skill.read_text() == text  # canonical already: no blank line lost, no comment moved
+
+
 def test_fmt_with_a_missing_file_rewrites_nothing(tmp_path: Path, capsys):
     messy = tmp_path / "messy.mpnet"
     messy.write_text((ROOT / "skills" / "peg_spiral.mpnet").read_text().replace("    ", "  "))

@@ -383,3 +383,11 @@ def test_files_that_are_not_what_they_claim_are_named_in_words_not_exception_cla
         assert run(argv) == 2
         err = capsys.readouterr().err
         assert err.count("\n") == 1 and words in err and "Error:" not in err.replace("Error while", "")
+
+
+def test_a_policy_for_a_skill_with_nothing_to_learn_is_refused_not_ignored(tmp_path, capsys):
+    policy = ROOT / "skills" / "policies" / "han_modular_plus.search.safetensors"
+    press = ROOT / "tests" / "sim_skills" / "press.mpnet"
+    assert run(["run", str(press), "--policy", str(policy)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "has no adaptive primitive, so no policy applies" in err

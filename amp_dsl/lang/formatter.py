@@ -6,6 +6,7 @@ from dataclasses import dataclass
 from typing import Optional
 
 from amp_dsl.lang import nodes as n
+from amp_dsl.lang.lexer import source_lines
 from amp_dsl.lang.printer import expression as ex
 from amp_dsl.lang.units import UNITS
 
@@ -251,7 +252,7 @@ def _skill_unit(skill: n.Skill) -> Unit:
 
 class _Layout:
     def __init__(self, text: str, comments: tuple[n.Comment, ...]):
-        self.src = text.splitlines()
+        self.src = source_lines(text)
         self.own: list[n.Comment] = []
         self.trailing: list[n.Comment] = []
         for c in comments:

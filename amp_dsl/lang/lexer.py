@@ -27,6 +27,17 @@ _SCAN = re.compile(
 )
 
 
+_LINE = re.compile(r"[^\r\n]*(?:\r\n|\r|\n)|[^\r\n]+\Z")
+
+
+def source_lines(text: str, keepends: bool = False) -> list[str]:
+    """The text's lines as the lexer counts them: broken at `\n`, `\r\n` and `\r` only. (`str.splitlines`
+    also breaks at form feeds, U+2028, U+0085 and other separators, which a comment may hold, and would
+    put every later line out of step with the parser's line numbers.)"""
+    found = _LINE.findall(text)
+    return found if keepends else [line.rstrip("\r\n") for line in found]
+
+
 def scan(text: str) -> Iterator[tuple[str, str, int, int]]:
     """(kind, text, line, column) of every lexeme but whitespace, found with the lexer's own scanner;
     kinds are the scanner's groups (`comment`, `string`, `number`, `word`, `punct`, ...)."""

@@ -18,7 +18,7 @@ from lark.exceptions import (
 
 from amp_dsl.lang import nodes as n
 from amp_dsl.lang.diagnostics import Diagnostic, one_of
-from amp_dsl.lang.lexer import ContextualLexer, scan_comments
+from amp_dsl.lang.lexer import ContextualLexer, scan_comments, source_lines
 from amp_dsl.lang.nesting import MAX_WRITTEN_DEPTH, expression_roots, too_deep
 from amp_dsl.lang.nesting import message as nesting_message
 from amp_dsl.lang.slips import explain
@@ -562,7 +562,7 @@ def _syntax_diagnostic(path: str, error: UnexpectedInput, text: str) -> Diagnost
     if isinstance(error, UnexpectedToken):
         tok = error.token
         if tok.type == "$END":
-            lines = text.splitlines() or [""]
+            lines = source_lines(text) or [""]
             line, column = len(lines), len(lines[-1]) + 1
             span = n.Span(line=line, column=column, end_line=line, end_column=column + 1)
         else:
@@ -573,7 +573,7 @@ def _syntax_diagnostic(path: str, error: UnexpectedInput, text: str) -> Diagnost
         span = n.Span(line=line, column=column, end_line=line, end_column=column + 1)
         message = f"unexpected character {char!r}; expected {_expected(error.allowed)}"
     elif isinstance(error, UnexpectedEOF):
-        lines = text.splitlines() or [""]
+        lines = source_lines(text) or [""]
         line, column = len(lines), len(lines[-1]) + 1
         span = n.Span(line=line, column=column, end_line=line, end_column=column + 1)
         message = f"unexpected end of file; expected {_expected(error.expected)}"

@@ -7,12 +7,13 @@ import unicodedata
 from typing import Iterable, Optional
 
 from amp_dsl.lang.diagnostics import Diagnostic
+from amp_dsl.lang.lexer import source_lines
 
 
-def _source_lines(diagnostic: Diagnostic, text: Optional[str]) -> list[str]:
+def _excerpt(diagnostic: Diagnostic, text: Optional[str]) -> list[str]:
     if text is None:
         return []
-    lines = text.splitlines()
+    lines = source_lines(text)
     line_no = diagnostic.span.line
     if not 1 <= line_no <= len(lines):
         return []
@@ -34,7 +35,7 @@ def format_text(diagnostics: Iterable[Diagnostic], texts: dict[str, Optional[str
     out = []
     for d in diagnostics:
         out.append(f"{d.file}:{d.span.line}:{d.span.column}: {d.severity} {d.code}: {d.message}")
-        out.extend(_source_lines(d, texts.get(d.file)))
+        out.extend(_excerpt(d, texts.get(d.file)))
     return "\n".join(out)
 
 

@@ -14,7 +14,7 @@ from typing import Optional
 
 from amp_dsl.lang import nodes as n
 from amp_dsl.lang.diagnostics import Diagnostic
-from amp_dsl.lang.lexer import scan
+from amp_dsl.lang.lexer import scan, source_lines
 
 
 #: the words that open a block: a `{` after anything else is named "the block"
@@ -36,7 +36,7 @@ class _Brace:
 
 
 def _braces(text: str) -> list[tuple[str, _Brace]]:
-    lines = text.splitlines()
+    lines = source_lines(text)
     out, words, word_line = [], [], 0
     for kind, value, line, column in scan(text):
         if line != word_line:
@@ -100,7 +100,7 @@ def _closed_by_repair(text: str, braces: list[tuple[str, _Brace]]) -> Optional[_
     has its indentation to go by, and a half-typed block in it costs no parses.)"""
     from amp_dsl.lang.parser import _lark
 
-    lines = text.splitlines(keepends=True)
+    lines = source_lines(text, keepends=True)
     if len(lines) > _REPAIR_LINES or any(brace.indent for _, brace in braces):  # indented: its hint is enough
         return None
     starts = {brace.line for kind, brace in braces if brace.leads_line or kind == "{"}

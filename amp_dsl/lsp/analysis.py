@@ -21,7 +21,7 @@ from amp_dsl.lang import nodes as n
 from amp_dsl.lang.checker.expressions import BUILTIN_FRAMES, FUNCTIONS, SEGMENTS
 from amp_dsl.lang.checker.skill import SkillChecker
 from amp_dsl.lang.diagnostics import Diagnostic, unique_sorted
-from amp_dsl.lang.lexer import scan
+from amp_dsl.lang.lexer import scan, source_lines
 from amp_dsl.lang.parser import _lark, parse
 from amp_dsl.lang.units import ANGULAR_AXES, AXES, LINEAR_AXES, UNITS
 from amp_dsl.lang.worlds import WORLDS
@@ -109,7 +109,7 @@ def _here(diagnostics: list[Diagnostic], path: str, skill: n.Skill) -> list[Diag
 
 
 def _declarations(skill: n.Skill, text: str) -> Iterator[Declaration]:
-    lines = text.splitlines()
+    lines = source_lines(text)
     kinds = {n.Param: "param", n.Signal: "signal", n.FrameDecl: "frame", n.Trajectory: "trajectory",
              n.Use: "use", n.Primitive: "primitive", n.CallState: "call"}
     for item in skill.items:
@@ -126,7 +126,7 @@ def written_declarations(text: str) -> list[Declaration]:
     """The declarations as written in a text that may not parse (while a line is half typed): found by
     their leading words, so that their lines are the text's own."""
     lexemes = _lexemes(text)
-    lines = text.splitlines()
+    lines = source_lines(text)
     out = []
     for i, (kind, value, line, column) in enumerate(lexemes[:-1]):
         name = lexemes[i + 1]
@@ -465,7 +465,7 @@ def outline(analysis: Analysis) -> Optional[tuple[str, n.Span, n.Span, list[Decl
     if len(lexemes) < 2 or lexemes[0][1] != "skill" or lexemes[1][0] != "word":
         return None
     _, name, line, column = lexemes[1]
-    lines = analysis.text.splitlines() or [""]
+    lines = source_lines(analysis.text) or [""]
     whole = n.Span(1, 1, len(lines), len(lines[-1]) + 1)  # the skill is the file, as it is now
     return name, whole, n.Span(line, column, line, column + len(name)), analysis.ordered
 

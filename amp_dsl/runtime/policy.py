@@ -111,7 +111,11 @@ def choose_policies(skill: m.Skill, choice: str) -> dict[str, Policy]:
     or a path to a policy file.
     """
     out: dict[str, Policy] = {}
-    for instance in adaptive_instances(skill):
+    instances = list(adaptive_instances(skill))
+    if not instances and choice not in ("auto", "zero", "random"):
+        raise PolicyError(f"--policy {choice}: {skill.name} has no adaptive primitive, so no policy applies; "
+                          "leave --policy out")
+    for instance in instances:
         size = len(instance.primitive.learned_axes)
         if choice == "zero":
             out[instance.name] = ZeroPolicy(size)

@@ -11,6 +11,7 @@ from amp_dsl.lang import nodes as n
 from amp_dsl.lang.checker import declarations
 from amp_dsl.lang.diagnostics import did_you_mean
 from amp_dsl.lang.files import FileProblem, read_bytes
+from amp_dsl.lang.lexer import source_lines
 from amp_dsl.lang.units import DIMENSIONLESS
 
 if TYPE_CHECKING:
@@ -37,7 +38,7 @@ def read_demonstration(path: Path) -> tuple[list[tuple[float, ...]], dict[str, t
     objects: dict[str, tuple[float, ...]] = {}
     rows: list[tuple[float, ...]] = []
     header_seen = False
-    for number, line in enumerate(text.splitlines(), start=1):
+    for number, line in enumerate(source_lines(text), start=1):
         stripped = line.strip()
         if not stripped:
             continue

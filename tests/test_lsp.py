@@ -252,3 +252,29 @@ def test_formatting_keeps_windows_line_endings(client):
                                                          "options": {"tabSize": 4, "insertSpaces": True}})
     assert edit["newText"] == PLUS.read_text().replace("\n", "\r\n")
     assert edit["range"]["end"]["line"] == len(messy.split("\n")) - 1
+
+
+def test_a_request_with_params_that_do_not_fit_gets_an_error_and_the_server_goes_on(tmp_path):
+    client = Client()
+    client.initialize()
+    skill = tmp_path / "plus.mpnet"
+    client.open(skill, PLUS.read_text())
+    uri = skill.absolute().as_uri()
+    for params in ({"textDocument": {"uri": uri}}, {"textDocument": {"uri": uri}, "position": {"line": -1,
+                                                                                              "character": 0}}):
+        number = client.send("textDocument/hover", params, request=True)
+        reply = client.wait_for(lambda m: m.get("id") == number, timeout=10)
+        assert reply["error"]["code"] == -32602  # invalid params, answered instead of left waiting
+    assert "contents" in client.at("textDocument/hover", skill, *_position(PLUS.read_text(), "approach_speed"))
+    assert client.close() == 0
+
+
+def test_a_malformed_header_costs_its_own_message_only(tmp_path):
+    client = Client()
+    client.initialize()
+    for garbage in (b"Content-Length: abc\r\n\r\n{}", b"Content-Type: text\r\n\r\n{\"no\": \"length\"}"):
+        client.process.stdin.write(garbage)
+        client.process.stdin.flush()
+        skill = tmp_path / "plus.mpnet"
+        assert client.open(skill, PLUS.read_text())["diagnostics"] == []  # the next message is read again
+    assert client.close() == 0

@@ -12,7 +12,9 @@ from pathlib import Path
 from typing import Optional
 
 from lsprotocol import types as t
+from pygls.exceptions import JsonRpcException
 from pygls.lsp.server import LanguageServer
+from pygls.protocol import LanguageServerProtocol
 from pygls.uris import to_fs_path
 
 from amp_dsl import __version__
@@ -57,11 +59,56 @@ def _diagnostic(d, document) -> t.Diagnostic:
                         source="amp-run")
 
 
+_ANSWERED = object()  # a request refused while it was read: its error is sent, nothing more to handle
+
+
+class _Protocol(LanguageServerProtocol):
+    """pygls's protocol, answering a request whose params do not fit its method (`hover` with no position,
+    a line of -1): pygls logs such a request and never answers it, and the editor waits for ever."""
+
+    def structure_message(self, data):
+        try:
+            return super().structure_message(data)
+        except JsonRpcException as error:
+            if "id" in data and "method" in data:
+                self._send_response(data["id"], error=error.to_response_error())
+                return _ANSWERED
+            raise
+
+    def handle_message(self, message):
+        if message is not _ANSWERED:
+            super().handle_message(message)
+
+
+class _Resynchronising:
+    """The server's stdin as pygls reads it, able to find the next message after a malformed header.
+    pygls reads headers line by line and skips what it cannot parse; after a header without a valid
+    Content-Length it would take every later body together with the next header as one line and answer
+    nothing again. A line is cut before a `Content-Length:` that does not start it."""
+
+    MARK = b"Content-Length:"
+
+    def __init__(self, raw):
+        self.raw, self.pending = raw, b""
+
+    def readline(self) -> bytes:
+        line, self.pending = self.pending or self.raw.readline(), b""
+        cut = line.find(self.MARK, 1)
+        if cut > 0:
+            line, self.pending = line[:cut], line[cut:]
+        return line
+
+    def read(self, size: int) -> bytes:
+        head, self.pending = self.pending[:size], self.pending[size:]
+        return head + (self.raw.read(size - len(head)) if size > len(head) else b"")
+
+
 class SkillServer(LanguageServer):
     """The server plus, per open file, its latest analysis and the latest one of a text that parsed."""
 
     def __init__(self):
-        super().__init__("amp-run", __version__, text_document_sync_kind=t.TextDocumentSyncKind.Full)
+        super().__init__("amp-run", __version__, text_document_sync_kind=t.TextDocumentSyncKind.Full,
+                         protocol_cls=_Protocol)
         self.latest: dict[str, a.Analysis] = {}
         self.parsed: dict[str, a.Analysis] = {}
 
@@ -171,4 +218,6 @@ def _format(ls: SkillServer, params: t.DocumentFormattingParams) -> list[t.TextE
 
 
 def main() -> None:
-    server.start_io()
+    import sys
+
+    server.start_io(stdin=_Resynchronising(sys.stdin.buffer))

@@ -278,3 +278,11 @@ def test_a_malformed_header_costs_its_own_message_only(tmp_path):
         skill = tmp_path / "plus.mpnet"
         assert client.open(skill, PLUS.read_text())["diagnostics"] == []  # the next message is read again
     assert client.close() == 0
+
+
+def test_a_request_for_a_file_the_editor_has_not_opened_is_refused_in_words(client, tmp_path):
+    uri = (tmp_path / "never_opened.mpnet").absolute().as_uri()
+    number = client.send("textDocument/formatting", {"textDocument": {"uri": uri},
+                                                     "options": {"tabSize": 4, "insertSpaces": True}}, request=True)
+    error = client.wait_for(lambda m: m.get("id") == number, timeout=10)["error"]
+    assert error["code"] == -32602 and "is not open" in error["message"] and not error.get("data")

@@ -12,7 +12,7 @@ from pathlib import Path
 from typing import Optional
 
 from lsprotocol import types as t
-from pygls.exceptions import JsonRpcException
+from pygls.exceptions import JsonRpcException, JsonRpcInvalidParams
 from pygls.lsp.server import LanguageServer
 from pygls.protocol import LanguageServerProtocol
 from pygls.uris import to_fs_path
@@ -46,9 +46,20 @@ def _range(span: n.Span, document) -> t.Range:
     return t.Range(codec.position_to_client_units(lines, start), codec.position_to_client_units(lines, end))
 
 
+def _document(ls: "SkillServer", params):
+    """The open document a request names; a file the editor has not opened is refused (pygls would read
+    it from disk, and fail with a traceback for one that is not there)."""
+    from urllib.parse import unquote
+
+    uri = params.text_document.uri
+    if unquote(uri) not in ls.workspace.text_documents:
+        raise JsonRpcInvalidParams(f"{uri} is not open; open it (textDocument/didOpen) first")
+    return ls.workspace.get_text_document(uri)
+
+
 def _at(ls: "SkillServer", params) -> tuple[int, int]:
     """A request's position as the checker counts: line and character from 1."""
-    document = ls.workspace.get_text_document(params.text_document.uri)
+    document = _document(ls, params)
     position = document.position_codec.position_from_client_units(document.lines, params.position)
     return position.line + 1, position.character + 1
 
@@ -164,7 +175,7 @@ def _hover(ls: SkillServer, params: t.HoverParams) -> Optional[t.Hover]:
     if not found:
         return None
     text, span = found
-    document = ls.workspace.get_text_document(params.text_document.uri)
+    document = _document(ls, params)
     return t.Hover(contents=t.MarkupContent(kind=t.MarkupKind.Markdown, value=text), range=_range(span, document))
 
 
@@ -185,7 +196,7 @@ def _definition(ls: SkillServer, params: t.DefinitionParams) -> Optional[t.Locat
     path, span = found
     if path != analysis.path:  # a used, world or demonstration file: its start
         return t.Location(uri=Path(path).absolute().as_uri(), range=t.Range(t.Position(0, 0), t.Position(0, 0)))
-    document = ls.workspace.get_text_document(params.text_document.uri)
+    document = _document(ls, params)
     return t.Location(uri=params.text_document.uri, range=_range(span, document))
 
 
@@ -196,7 +207,7 @@ def _outline(ls: SkillServer, params: t.DocumentSymbolParams) -> list[t.Document
     if not found:
         return []
     name, span, name_span, declarations = found
-    document = ls.workspace.get_text_document(params.text_document.uri)
+    document = _document(ls, params)
     children = [t.DocumentSymbol(name=d.name, kind=_SYMBOL_KINDS[d.kind], range=_range(d.whole, document),
                                  selection_range=_range(d.span, document), detail=d.kind) for d in declarations]
     return [t.DocumentSymbol(name=name, kind=t.SymbolKind.Module, range=_range(span, document),
@@ -207,7 +218,7 @@ def _outline(ls: SkillServer, params: t.DocumentSymbolParams) -> list[t.Document
 def _format(ls: SkillServer, params: t.DocumentFormattingParams) -> list[t.TextEdit]:
     from amp_dsl.lang.formatter import reformat
 
-    document = ls.workspace.get_text_document(params.text_document.uri)
+    document = _document(ls, params)
     text = document.source
     formatted, _ = reformat(text)
     if formatted is None or formatted == text:

@@ -219,7 +219,7 @@ def import_model(model_zip: Path, skill: Union[Path, "m.Skill"], primitive: Opti
             raise InteropError(f"--vecnormalize {vecnormalize}: statistics of {mean.shape[0]} observations, but "
                                f"`{instance.name}` has {n_obs}")
         tensors["normalize.mean"], tensors["normalize.var"] = torch.as_tensor(mean), torch.as_tensor(var)
-    seed = data.get("seed") if isinstance(data.get("seed"), int) else 0
+    seed = data.get("seed") if type(data.get("seed")) is int else 0  # not a bool, which is an int to Python
     header = policy_file.header(skill, prim, algorithm, use_sde, 0, seed)
     header["fingerprint"] |= {"net": net, "normalize": vecnormalize is not None}  # the model's, not the skill's
     header["imported_from"] = model_zip.name

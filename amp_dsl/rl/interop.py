@@ -118,9 +118,12 @@ def _zip_parts(model_zip: Path) -> tuple[dict, dict]:
 
 def _shape(space: dict) -> Optional[tuple[int, ...]]:
     shape = space.get("_shape") if isinstance(space, dict) else None
-    if not isinstance(shape, list) or not all(isinstance(v, int) and not isinstance(v, bool) for v in shape):
-        return None
-    return tuple(shape)
+    return tuple(shape) if isinstance(shape, list) and all(map(_whole, shape)) else None
+
+
+def _whole(value) -> bool:
+    """A JSON integer (Python takes true and false for integers too)."""
+    return isinstance(value, int) and not isinstance(value, bool)
 
 
 def _policy_class(data: dict) -> str:
@@ -219,7 +222,7 @@ def import_model(model_zip: Path, skill: Union[Path, "m.Skill"], primitive: Opti
             raise InteropError(f"--vecnormalize {vecnormalize}: statistics of {mean.shape[0]} observations, but "
                                f"`{instance.name}` has {n_obs}")
         tensors["normalize.mean"], tensors["normalize.var"] = torch.as_tensor(mean), torch.as_tensor(var)
-    seed = data.get("seed") if type(data.get("seed")) is int else 0  # not a bool, which is an int to Python
+    seed = data.get("seed") if _whole(data.get("seed")) else 0
     header = policy_file.header(skill, prim, algorithm, use_sde, 0, seed)
     header["fingerprint"] |= {"net": net, "normalize": vecnormalize is not None}  # the model's, not the skill's
     header["imported_from"] = model_zip.name

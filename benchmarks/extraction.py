@@ -9,6 +9,9 @@ Rows:
 The paper trains 10 sessions of 375k steps with exploration decaying over the
 first 150k. That does not fit this machine: the skills scale the decay by
 1/25 (6k steps) and `--steps` defaults to 375k/25 = 15k, the same factor.
+`--scale K` trains at 1/K of the paper's budget instead: 375k/K steps, with
+the skill's decay rewritten to 150k/K steps (the copy trained from is kept
+beside the sessions).
 Modes (`--mode`), each writing `<mode>.json` into `--out`, merged with `--combine`:
 
   train     the training curves: reward and episode length per episode over the steps (Fig. 4, 5)
@@ -52,8 +55,10 @@ ROOT = Path(__file__).resolve().parent.parent
 RESULTS = Path(__file__).parent / "results" / "extraction"
 SKILLS = {name: ROOT / "skills" / f"slot_extraction_{name}.mpnet" for name in ("ddpg", "td3", "guided")}
 LEARNED = ("ddpg", "td3")
-SCALE = 25                      # the paper's budget divided by this
+SCALE = 25                      # the paper's budget divided by this, as the skills' decay is written
 PAPER_STEPS = 375_000
+PAPER_DECAY_STEPS = 150_000
+DECAY = re.compile(r"(decay to [^\n]*? over )(\d+)( steps)")
 EVAL_SEED = 100_000
 ROTATION = re.compile(r"fixture\.c ~ uniform\([^)]*\)")
 
@@ -70,12 +75,25 @@ def placed(name: str, angle_deg: float, dx_mm: float = 0.0, dy_mm: float = 0.0):
     return checked.model
 
 
-def train_row(name: str, sessions: list[int], steps: int, work: Path) -> dict:
+def scaled_skill(name: str, scale: int, work: Path) -> Path:
+    """The row's skill with its exploration decaying over the paper's 150k steps divided by `scale`."""
+    path = SKILLS[name]
+    if scale == SCALE:
+        return path
+    text, count = DECAY.subn(lambda m: f"{m[1]}{PAPER_DECAY_STEPS // scale}{m[3]}", path.read_text())
+    assert count == 1, f"{path.name}: the learn block has no `noise ... decay to F over N steps`"
+    work.mkdir(parents=True, exist_ok=True)
+    copy = work / f"{path.stem}_scale{scale}.mpnet"
+    copy.write_text(text)
+    return copy
+
+
+def train_row(name: str, sessions: list[int], steps: int, work: Path, scale: int = SCALE) -> dict:
     from amp_dsl.rl.train import train
 
     runs = []
     for session in sessions:
-        result = train(SKILLS[name], "extract", episodes=10**7, steps=steps, seed=session,
+        result = train(scaled_skill(name, scale, work), "extract", episodes=10**7, steps=steps, seed=session,
                        out=work / f"{name}_session{session}")
         runs.append({"session": session, "steps": result.env_steps, "episodes": result.episodes,
                      "train_wall_s": result.wall_s, "policy": Path(result.policy).name,
@@ -262,7 +280,8 @@ def main() -> None:
     parser.add_argument("--mode", choices=("train", "rotation", "position"), default="train")
     parser.add_argument("--rows", nargs="+", choices=tuple(SKILLS), default=list(LEARNED))
     parser.add_argument("--sessions", nargs="+", type=int, default=[0, 1, 2])
-    parser.add_argument("--steps", type=int, default=PAPER_STEPS // SCALE)
+    parser.add_argument("--scale", type=int, default=SCALE, help="train at 1/K of the paper's steps and decay")
+    parser.add_argument("--steps", type=int, default=None, help="training steps per session (default 375k/K)")
     parser.add_argument("--policies", nargs="+", type=Path, default=[],
                         help="the --out of each learned row's training, in --rows order")
     parser.add_argument("--session", type=int, default=0, help="the session whose policy the sweeps use")
@@ -275,13 +294,17 @@ def main() -> None:
     parser.add_argument("--out", type=Path, default=RESULTS)
     add_arguments(parser)
     args = parser.parse_args()
+    args.steps = args.steps or PAPER_STEPS // args.scale
     start = time.perf_counter()
+    scale = args.scale
     if args.combine:
-        mode, rows = combine([json.loads(p.read_text()) for p in args.combine])
+        parts = [json.loads(p.read_text()) for p in args.combine]
+        mode, rows = combine(parts)
+        scale = parts[0].get("scale", SCALE)
     else:
         mode = args.mode
         if mode == "train":
-            jobs = [(name, [session], args.steps, args.out) for name in args.rows if name in LEARNED
+            jobs = [(name, [session], args.steps, args.out, args.scale) for name in args.rows if name in LEARNED
                     for session in args.sessions]
             rows = merge_rows([{"rows": [row]} for row in run_jobs(train_row, jobs, args.backend, args.address)],
                               order="session")
@@ -292,7 +315,7 @@ def main() -> None:
             rows = run_jobs(sweep_row, jobs, args.backend, args.address)
     args.out.mkdir(parents=True, exist_ok=True)
     settings = {k: v for k, v in vars(args).items() if k not in ("combine", "out", "policies")}
-    result = {"mode": mode, "scale": SCALE, "arguments": settings | {"merged_runs": len(args.combine or [])},
+    result = {"mode": mode, "scale": scale, "arguments": settings | {"merged_runs": len(args.combine or [])},
               "rows": rows, "wall_s": time.perf_counter() - start}
     (args.out / f"{mode}.json").write_text(json.dumps(result) + "\n")
     plot(mode, rows, args.out)

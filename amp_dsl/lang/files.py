@@ -14,7 +14,6 @@ from typing import Optional
 
 #: the largest file the front end reads (a skill, world file or demonstration)
 MAX_FILE_BYTES = 10 * 1024 * 1024
-MAX_FILE_TEXT = "10 MB"
 
 
 class FileProblem(Exception):
@@ -46,8 +45,12 @@ def problem(path: Path, limit: int = MAX_FILE_BYTES) -> Optional[str]:
     if not stat.S_ISREG(info.st_mode):
         return "is a folder" if stat.S_ISDIR(info.st_mode) else "is not a regular file (a device or a pipe)"
     if info.st_size > limit:
-        return f"is larger than {limit // (1024 * 1024)} MB"
+        return _too_large(limit)
     return None
+
+
+def _too_large(limit: int) -> str:
+    return f"is larger than {limit // (1024 * 1024)} MB"
 
 
 def read_bytes(path: Path) -> bytes:
@@ -61,7 +64,7 @@ def read_bytes(path: Path) -> bytes:
     except OSError as error:
         raise FileProblem(_reason(error)) from None
     if len(data) > MAX_FILE_BYTES:  # it grew after the check
-        raise FileProblem(f"is larger than {MAX_FILE_TEXT}")
+        raise FileProblem(_too_large(MAX_FILE_BYTES))
     return data
 
 

@@ -286,3 +286,15 @@ def test_a_request_for_a_file_the_editor_has_not_opened_is_refused_in_words(clie
                                                      "options": {"tabSize": 4, "insertSpaces": True}}, request=True)
     error = client.wait_for(lambda m: m.get("id") == number, timeout=10)["error"]
     assert error["code"] == -32602 and "is not open" in error["message"] and not error.get("data")
+
+
+def test_before_initialize_a_request_is_refused_and_a_notification_dropped(tmp_path):
+    client = Client()
+    client.send("textDocument/didOpen", {"textDocument": {"uri": (tmp_path / "a.mpnet").absolute().as_uri(),
+                                                          "languageId": "mpnet", "version": 1, "text": "skill"}})
+    number = client.send("textDocument/hover", {"textDocument": {"uri": "file:///a.mpnet"},
+                                                "position": {"line": 0, "character": 0}}, request=True)
+    reply = client.messages.get(timeout=10)  # the first message back: nothing was said of the didOpen
+    assert reply.get("id") == number and reply["error"]["code"] == -32002
+    assert client.initialize()["capabilities"]["hoverProvider"]
+    assert client.close() == 0

@@ -12,7 +12,7 @@ from pathlib import Path
 from typing import Optional
 
 from lsprotocol import types as t
-from pygls.exceptions import JsonRpcException, JsonRpcInvalidParams
+from pygls.exceptions import JsonRpcException, JsonRpcInvalidParams, JsonRpcServerNotInitialized
 from pygls.lsp.server import LanguageServer
 from pygls.protocol import LanguageServerProtocol
 from pygls.uris import to_fs_path
@@ -75,7 +75,20 @@ _ANSWERED = object()  # a request refused while it was read: its error is sent, 
 
 class _Protocol(LanguageServerProtocol):
     """pygls's protocol, answering a request whose params do not fit its method (`hover` with no position,
-    a line of -1): pygls logs such a request and never answers it, and the editor waits for ever."""
+    a line of -1): pygls logs such a request and never answers it, and the editor waits for ever. Before
+    `initialize`, requests get the protocol's -32002 and notifications but `exit` are dropped, as the
+    protocol asks (pygls answered hover with null and a didOpen with an error message)."""
+
+    def _handle_request(self, msg_id, method_name: str, params):
+        if self._workspace is None and method_name != t.INITIALIZE:
+            self._send_response(msg_id, error=JsonRpcServerNotInitialized().to_response_error())
+            return
+        super()._handle_request(msg_id, method_name, params)
+
+    def _handle_notification(self, method_name: str, params):
+        if self._workspace is None and method_name != t.EXIT:
+            return
+        super()._handle_notification(method_name, params)
 
     def structure_message(self, data):
         try:

@@ -243,11 +243,10 @@ def _runnable(file: Path, sets: dict[str, str]):
 def _episodes(model, episodes: int, seed: int, policy: str, record: bool, gui: bool, on_episode, quiet: bool):
     from amp_dsl import reporting
     from amp_dsl.files import WriteError
-    from amp_dsl.lang.files import problem
     from amp_dsl.runtime.policy import PolicyError, algorithm_notes, choose_policies
     from amp_dsl.runtime.session import WorldError, run_episodes
 
-    if policy not in ("auto", "zero", "random") and problem(Path(policy)) == "does not exist":
+    if policy not in ("auto", "zero", "random") and not Path(policy).exists():
         raise Fail(f"--policy {policy}: no such policy file (or use auto, zero or random)")
     try:
         policies = choose_policies(model, policy)  # before the progress bar: a refusal is one line

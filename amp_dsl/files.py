@@ -25,6 +25,15 @@ def check_writable(path: Path, folders: bool = False) -> None:
     Write bits are honoured even for root, who could otherwise replace a file its owner made
     read-only."""
     path = Path(path)
+    if path.is_symlink():  # the write replaces the link's target (`replacing`): judge that
+        target = Path(os.path.realpath(path))
+        if target.is_symlink():
+            raise WriteError(f"{path}: is a link that leads round in a loop")
+        try:
+            check_writable(target, folders)
+        except WriteError as error:
+            raise WriteError(f"{path} is a link to {error}")
+        return
     if path.is_dir():
         raise WriteError(f"{path}: is a folder; name a file")
     if path.exists() and not _may_write(path):

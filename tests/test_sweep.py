@@ -183,3 +183,13 @@ def test_resume_refuses_a_damaged_plan_in_one_line(tmp_path, stored, says):
 def test_a_trial_record_that_is_not_whole_counts_as_unfinished(tmp_path, record):
     (tmp_path / sweeps.RECORD).write_text(record)
     assert sweeps.finished(tmp_path) is None
+
+
+@pytest.mark.parametrize("in_the_way", [sweeps.TRIALS, f"{sweeps.TRIALS}/learning_rate=0.0003_seed1"])
+def test_resume_refuses_a_file_where_a_trials_folder_belongs(tmp_path, in_the_way):
+    plan = han_plan()
+    sweeps.prepare(tmp_path, plan, resume=False, given=set())
+    (tmp_path / in_the_way).parent.mkdir(parents=True, exist_ok=True)
+    (tmp_path / in_the_way).write_text("in the way\n")
+    with pytest.raises(sweeps.SweepError, match=re.escape(f"{in_the_way} is a file where a trial's folder belongs")):
+        sweeps.prepare(tmp_path, plan, resume=True, given=set())

@@ -76,11 +76,15 @@ def w(tmp_path: Path) -> Path:
     (tmp_path / "work_is_a_file" / work).write_text("in the way\n")
     (tmp_path / "trace0" / "episode_0.csv").mkdir(parents=True)
     (tmp_path / "trace2" / "episode_2.png").mkdir(parents=True)
+    (tmp_path / "trace_link").mkdir()
+    (tmp_path / "trace_link" / "episode_0.csv").symlink_to(tmp_path / "missing" / "episode_0.csv")
+    (tmp_path / "trace_loop").mkdir()
+    (tmp_path / "trace_loop" / "episode_0.png").symlink_to("episode_0.png")
     return tmp_path
 
 
 def _snapshot(folder: Path) -> dict:
-    return {p.relative_to(folder): (p.read_bytes() if p.is_file() else None, stat.S_IMODE(p.stat().st_mode))
+    return {p.relative_to(folder): (p.read_bytes() if p.is_file() else None, stat.S_IMODE(p.lstat().st_mode))
             for p in sorted(folder.rglob("*"))}
 
 
@@ -98,6 +102,9 @@ CASES = [
     ("trace-episode-file-is-a-folder", ["run", "{press}", "--trace", "{w}/trace0"], "episode_0.csv: is a folder"),
     ("trace-later-episode-file-is-a-folder", ["run", "{press}", "--episodes", "3", "--trace", "{w}/trace2"],
      "episode_2.png: is a folder"),
+    ("trace-episode-file-is-a-dangling-link", ["run", "{press}", "--trace", "{w}/trace_link"],
+     "episode_0.csv is a link to"),
+    ("trace-episode-file-is-a-link-loop", ["run", "{press}", "--trace", "{w}/trace_loop"], "leads round in a loop"),
     ("trace-is-a-file", ["run", "{press}", "--trace", "{w}/file.txt"], "is a file, not a folder"),
     ("trace-in-read-only-folder", ["run", "{press}", "--trace", "{w}/ro/trace"], "read-only"),
     ("record-missing-folder", ["run", "{press}", "--record", "{w}/missing/run.gif"], "does not exist"),

@@ -177,6 +177,7 @@ def prepare(folder: Path, wanted: Plan, resume: bool, given: set[str]) -> Plan:
             files.write_text(stored_file, json.dumps(wanted.as_json(), indent=1) + "\n")
         except (OSError, files.WriteError) as error:
             raise SweepError(f"-o {error}")
+        _check_trial_folders(folder, wanted)
         return wanted
     try:
         stored = Plan.from_json(json.loads(stored_file.read_text(encoding="utf-8")))
@@ -189,7 +190,16 @@ def prepare(folder: Path, wanted: Plan, resume: bool, given: set[str]) -> Plan:
     if changed:
         raise SweepError(f"--resume: the sweep in {folder} was started with other {', '.join(changed)}; resume "
                          "it with the same arguments, or start a new one in another folder")
+    _check_trial_folders(folder, stored)
     return stored
+
+
+def _check_trial_folders(folder: Path, plan: Plan) -> None:
+    """Refuse, before Ray starts, a file where a trial's folder belongs: the trial could write nothing."""
+    for path in (folder / TRIALS, *(folder / TRIALS / t.name for t in plan.trials())):
+        if path.exists() and not path.is_dir():
+            raise SweepError(f"-o {folder}: {path.relative_to(folder)} is a file where a trial's folder belongs; "
+                             "move it away")
 
 
 def records(folder: Path, plan: Plan) -> list[dict]:

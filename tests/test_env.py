@@ -46,6 +46,29 @@ def test_fixed_horizon_runs_thirty_decisions_and_reports_success(han):
     assert "is_success" in info
 
 
+@pytest.mark.parametrize("pays_for_the_end", [True, False])
+def test_the_horizon_is_the_tasks_end_when_the_learn_block_pays_for_reaching_it(pays_for_the_end):
+    """With `reward on end` the horizon terminates (nothing to bootstrap past the end reward); without
+    it, it truncates."""
+    from amp_dsl.pipeline import check_text
+
+    text = (ROOT / "skills" / "slot_extraction_td3.mpnet").read_text().replace("horizon 100", "horizon 3")
+    if not pays_for_the_end:
+        text = re.sub(r"\n\s*reward on end [^\n]*", "", text)
+    env = AdaptivePrimitiveEnv(check_text(text).model)
+    try:
+        env.reset(seed=0)
+        for _ in range(3):
+            _, reward, terminated, truncated, info = env.step(np.zeros(2))
+        assert (terminated, truncated) == (pays_for_the_end, not pays_for_the_end)
+        assert info["outcome"] == ("horizon" if pays_for_the_end else "truncated") and info["condition"] is None
+        assert info["terminal_reward"] == "end"
+        # eq. 1 at (almost) no travel: -100 / 2 + exp(0) - 1 = -50
+        assert reward == pytest.approx(-50.0, abs=0.5) if pays_for_the_end else reward == 0.0
+    finally:
+        env.close()
+
+
 def test_same_seed_same_rollout(han):
     first, _ = han.reset(seed=11)
     a = [han.step(np.array([0.5, -0.5]))[0] for _ in range(3)]

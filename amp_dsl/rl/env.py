@@ -203,22 +203,26 @@ class AdaptivePrimitiveEnv(gymnasium.Env):
         s = activation.signals
         learning = self.learning
         reward = float(learning.reward(s))
-        terminated = event is not Event.DECISION
-        truncated = not terminated and self.decisions >= self.horizon
+        stopped = event is not Event.DECISION  # a stop condition, a limit or the net's end
+        at_horizon = not stopped and self.decisions >= self.horizon
+        # The horizon is a time limit that the learner bootstraps past, unless the learn block pays
+        # for reaching it (`reward on end`): then it is the task's end, and nothing follows it.
+        terminated = stopped or (at_horizon and "end" in learning.terminal)
+        truncated = at_horizon and not terminated
         info: dict = {"state": episode.active.name if episode.outcome is None else episode.outcome}
-        if terminated or truncated:
+        if stopped or at_horizon:
             self.pending = False
             failed = episode.outcome == "failure"  # a stop condition to failure, or a limit
             success = not failed and (bool(learning.success(s)) if learning.success is not None
                                       else episode.outcome == "success")
             info["is_success"] = success
-            terminal = "failure" if terminated and failed else "success" if terminated and success else "end"
+            terminal = "failure" if stopped and failed else "success" if stopped and success else "end"
             if terminal in learning.terminal:
                 reward += float(learning.terminal[terminal](s))
             info["terminal_reward"] = terminal
-            info["outcome"] = episode.outcome or ("truncated" if truncated else "left")
+            info["outcome"] = episode.outcome or ("left" if stopped else "horizon" if terminated else "truncated")
             info["reason"] = episode.reason
-            fired = episode.fired if terminated else None
+            fired = episode.fired if stopped else None
             info["condition"], info["line"] = (fired.text, fired.line) if fired is not None else (None, None)
         observation = self._observation(activation)
         if not np.all(np.isfinite(observation)):

@@ -114,7 +114,26 @@ def test_fmt_check_and_rewrite(tmp_path: Path, capsys):
     assert run(["fmt", str(messy)]) == 0
     assert "    frame hole = object block.hole  # the hole" in messy.read_text()
     assert run(["fmt", "--check", str(messy)]) == 0
-    assert run(["fmt", "--check", str(ROOT / "skills"), str(ROOT / "examples")]) == 0
+    canonical = [ROOT / "skills", ROOT / "examples", ROOT / "benchmarks" / "skills"]
+    assert run(["fmt", "--check", *map(str, canonical)]) == 0
+
+
+def test_fmt_keeps_comments_inside_a_hyper_block_beside_their_entries():
+    from amp_dsl.lang.formatter import reformat
+
+    text = (ROOT / "skills" / "han_modular.mpnet").read_text()
+    hyper = text[text.index("            hyper {"):text.index("}", text.index("            hyper {")) + 1]
+    commented = (hyper.replace("clip_range = 0.2,", "# PPO's default\n                clip_range = 0.2,")
+                 .replace("n_steps = 150,", "n_steps   = 150,   # one rollout per 15 s"))
+    once, _ = reformat(text.replace(hyper, commented))
+    assert "                # PPO's default\n                clip_range = 0.2,\n" in once
+    assert "                n_steps = 150,  # one rollout per 15 s\n" in once
+    assert reformat(once)[0] == once
+    short = "hyper {\n                learning_rate = 5e-5,\n                net = [64, 64]\n            }"
+    folded, _ = reformat(text.replace(hyper, short))  # no comment inside: one line where it fits
+    assert "            hyper { learning_rate = 5e-5, net = [64, 64] }\n" in folded
+    kept, _ = reformat(text.replace(hyper, short.replace("5e-5,", "5e-5,  # slow")))
+    assert "                learning_rate = 5e-5,  # slow\n" in kept
 
 
 @pytest.mark.parametrize("ending", ["\r\n", "\r"])

@@ -20,13 +20,15 @@ def _string(value: str) -> str:
 
 @dataclass
 class Unit:
-    """Printed lines standing for source lines `start`..`end`; a block has children and a closing line."""
+    """Printed lines standing for source lines `start`..`end`; a block has children and a closing line,
+    and may have a one-line form (`fold`), printed instead when no comment lies inside it."""
 
     start: int
     end: int
     lines: list[str]
     children: Optional[list["Unit"]] = None
     close: str = "}"
+    fold: Optional[str] = None
 
 
 def _leaf(node: n.Node, *lines: str) -> Unit:
@@ -136,24 +138,23 @@ def _learn_item(item, indent: str) -> Unit:
             return _leaf(item, head + " " + tail)
         return _leaf(item, head, INDENT + tail)
     if isinstance(item, n.LearnHyper):
-        entries = []
-        for e in item.entries:
-            v = e.value
-            if isinstance(v, n.HyperList):
-                text = "[" + ", ".join(ex(i) for i in v.items) + "]"
-            elif isinstance(v, n.HyperString):
-                text = _string(v.value)
-            else:
-                text = ex(v)
-            entries.append(f"{e.name.name} = {text}")
-        one = "hyper { " + ", ".join(entries) + " }" if entries else "hyper { }"
-        if len(indent) + len(one) <= MAX_WIDTH:
-            return _leaf(item, one)
-        body = [INDENT + e + ("," if i < len(entries) - 1 else "") for i, e in enumerate(entries)]
-        return _leaf(item, "hyper {", *body, "}")
+        if not item.entries:
+            return _leaf(item, "hyper { }")
+        entries = [f"{e.name.name} = {_hyper_value(e.value)}" for e in item.entries]
+        one = "hyper { " + ", ".join(entries) + " }"
+        lines = [_leaf(e, text + ",") for e, text in zip(item.entries, entries)]
+        lines[-1].lines[-1] = entries[-1]
+        return Unit(item.span.line, item.span.end_line, ["hyper {"], lines,
+                    fold=one if len(indent) + len(one) <= MAX_WIDTH else None)
     if isinstance(item, n.LearnPolicy):
         return _leaf(item, f"policy {_string(item.path)}")
     raise TypeError(type(item).__name__)
+
+
+def _hyper_value(v) -> str:
+    if isinstance(v, n.HyperList):
+        return "[" + ", ".join(ex(i) for i in v.items) + "]"
+    return _string(v.value) if isinstance(v, n.HyperString) else ex(v)
 
 
 def _prim_items(items, indent: str) -> list[Unit]:
@@ -261,6 +262,10 @@ class _Layout:
         self.out: list[str] = []
         self.placed: dict[int, tuple[int, int]] = {}  # out index -> source range
 
+    def _commented(self, u: Unit) -> bool:
+        """A comment lies within the lines of a unit written over several lines."""
+        return u.start != u.end and any(u.start <= c.line <= u.end for c in self.own + self.trailing)
+
     def _blank_between(self, after: int, before: int) -> bool:
         return any(not self.src[k].strip() for k in range(after, min(before - 1, len(self.src))))
 
@@ -292,6 +297,8 @@ class _Layout:
                 prev_end = thing.end
 
     def unit(self, u: Unit, indent: str) -> None:
+        if u.fold is not None and not self._commented(u):
+            u = Unit(u.start, u.end, [u.fold])
         for line in u.lines:
             self.out.append(indent + line if line else line)
             self.placed[len(self.out) - 1] = (u.start, u.start if u.children is not None else u.end)

@@ -205,3 +205,67 @@ def test_a_used_file_named_on_the_command_line_too_is_reported_once(tmp_path, ca
     assert run(["check", "--format", "json", "."]) == 0
     warnings = [d for d in json.loads(capsys.readouterr().out) if d["code"] == "W108"]
     assert [d["file"] for d in warnings] == [str(Path("lib") / "bare.mpnet")]
+
+
+_HOLD = """skill s {
+    world han_modular
+    limits { force 40 N  velocity 50 mm/s  time 20 s }
+%s
+    start p
+    %sprimitive p {
+        %s
+        a, b, c: velocity 0 rad/s
+        timeout 1 s -> success
+%s
+    }
+}
+"""
+_LEARN = "        learn {\n            algorithm ppo\n            observe force.x\n%s\n            success time > 0.5 s\n        }"
+
+
+@pytest.mark.parametrize("source, expected", [
+    # a name spelled as the keyword the grammar takes there keeps its brackets (else: E001, or another program)
+    (_HOLD % ("    param in = 5 mm", "", "x: position (in)\n        y, z: velocity 0 mm/s", ""),
+     ["        x: position (in)\n"]),
+    (_HOLD % ("    signal on = pose.z / 1 mm", "adaptive ", "x: velocity in [-1, 1] mm/s\n        y, z: velocity 0 mm/s",
+              _LEARN % "            reward (on)"), ["            reward (on)\n"]),
+    # a comment on a continuation the statement's node does not cover stays with the statement
+    (_HOLD % ("    frame above = object frame.slot   # the slot\n        offset (0 mm, 0 mm, 20 mm)  # above it",
+              "", "frame above\n        x, y, z: position 0 mm", ""),
+     ["    # the slot\n    # above it\n    frame above = object frame.slot offset (0 mm, 0 mm, 20 mm)\n"]),
+    (_HOLD % ("    frame slot = object frame.slot", "", "frame slot\n            moving  # track it\n"
+              "        x, y, z: velocity 0 mm/s", ""), ["        frame slot moving  # track it\n"]),
+    # comments of a statement joined onto one line: each on its own line above it, in order
+    (_HOLD % ("", "", "x, y, z: velocity 0 mm/s\n        until force.z > 2 N  # touching\n"
+              "            and time > 1 s       # settled\n            -> success", ""),
+     ["        # touching\n        # settled\n        until force.z > 2 N and time > 1 s -> success\n"]),
+    # a blank line before a statement whose inner comment moves above it stays
+    (_HOLD % ("", "", "x, y, z: velocity 0 mm/s\n\n        until force.z > 2 N\n            # both\n"
+              "            and time > 1 s -> success", ""),
+     ["        x, y, z: velocity 0 mm/s\n\n        # both\n        until"]),
+    # a comment in an empty hyper block stays in it; trailing spaces of a comment go
+    (_HOLD % ("", "adaptive ", "x: velocity in [-1, 1] mm/s\n        y, z: velocity 0 mm/s",
+              _LEARN % "            reward 0\n            hyper {\n                # tried lr 1e-4   \n            }"),
+     ["            hyper {\n                # tried lr 1e-4\n            }\n"]),
+], ids=["in-after-position", "on-after-reward", "continuation", "keyword-continuation", "joined",
+        "blank-before-hoisted", "empty-hyper"])
+def test_fmt_keeps_meaning_comments_and_blank_lines(source, expected):
+    from amp_dsl.lang.formatter import reformat
+    from amp_dsl.pipeline import check_text
+
+    assert check_text(source).ok, check_text(source).diagnostics
+    once, _ = reformat(source)
+    assert check_text(once).ok, once
+    assert reformat(once)[0] == once
+    for text in expected:
+        assert text in once, once
+
+
+def test_fmt_keeps_the_files_most_common_line_ending():
+    from amp_dsl.lang.formatter import reformat
+
+    text = (ROOT / "skills" / "han_modular.mpnet").read_text()
+    stray = text.replace("\n", "\r", 1)  # one old Mac line end in an LF file
+    assert reformat(stray)[0] == text
+    crlf = text.replace("\n", "\r\n")
+    assert reformat(crlf.replace("\r\n", "\n", 3))[0] == crlf

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import re
 from dataclasses import dataclass
 from typing import Optional
 
@@ -73,20 +74,29 @@ def _value(node: n.Expr, guard: bool) -> str:
     return f"({text})" if guard and _ends_in_bare_number(node) else text
 
 
+def _not_read_as(keyword: str, text: str) -> str:
+    """An expression printed where the grammar also takes `keyword` (`position in [...]`, `reward on
+    ...`): in brackets when it begins with a name spelled so, which would be read as the keyword."""
+    return f"({text})" if re.match(rf"{keyword}(?![A-Za-z0-9_])", text) else text
+
+
 def _starts_with_unit(item) -> bool:
     return isinstance(item, n.AxisLine) and bool(item.axes) and item.axes[0].name in UNITS
 
 
 def _setpoint(s: n.Setpoint, guard: bool = False) -> str:
     if s.kind == "fixed":
-        return f"{s.mode} {_value(s.value, guard)}"
+        return f"{s.mode} {_not_read_as('in', _value(s.value, guard))}"
     if s.kind == "follow":
         return f"follow {s.trajectory.dotted}"
     if s.kind == "learned":
         return f"{s.mode} in {_range(s.range)}"
     if s.kind == "step":
         return f"step in {_range(s.range)}"
-    base = f"{s.mode} {ex(s.value)}" if s.kind == "residual" else f"follow {s.trajectory.dotted}"
+    if s.kind == "residual":
+        base = f"{s.mode} {_not_read_as('in', ex(s.value))}"
+    else:
+        base = f"follow {s.trajectory.dotted}"
     return f"{base} with residual {s.residual_mode} in {_range(s.range)}"
 
 
@@ -117,8 +127,9 @@ def _learn_item(item, indent: str) -> Unit:
     if isinstance(item, n.LearnObserve):
         return _leaf(item, *_wrapped("observe ", [ex(v) for v in item.values], indent))
     if isinstance(item, n.LearnReward):
-        head = "reward " if item.event is None else f"reward on {item.event} "
-        return _leaf(item, head + ex(item.value))
+        if item.event is None:
+            return _leaf(item, "reward " + _not_read_as("on", ex(item.value)))
+        return _leaf(item, f"reward on {item.event} {ex(item.value)}")
     if isinstance(item, n.LearnValue):
         return _leaf(item, f"{item.key} {ex(item.value)}")
     if isinstance(item, n.LearnHorizon):
@@ -139,7 +150,7 @@ def _learn_item(item, indent: str) -> Unit:
         return _leaf(item, head, INDENT + tail)
     if isinstance(item, n.LearnHyper):
         if not item.entries:
-            return _leaf(item, "hyper { }")
+            return Unit(item.span.line, item.span.end_line, ["hyper {"], [], fold="hyper { }")
         entries = [f"{e.name.name} = {_hyper_value(e.value)}" for e in item.entries]
         one = "hyper { " + ", ".join(entries) + " }"
         lines = [_leaf(e, text + ",") for e, text in zip(item.entries, entries)]
@@ -286,11 +297,10 @@ class _Layout:
         seq.sort(key=lambda t: (t[0], t[1], getattr(t[2], "line", 0)))
         prev_end = None
         for key, _, thing in seq:
-            line = thing.line if isinstance(thing, n.Comment) else thing.start
-            if prev_end is not None and line == key and self._blank_between(prev_end, line):
+            if prev_end is not None and key > prev_end and self._blank_between(prev_end, key):
                 self.out.append("")
             if isinstance(thing, n.Comment):
-                self.out.append(indent + thing.text)
+                self.out.append(indent + thing.text.rstrip())
                 prev_end = max(prev_end or 0, thing.line)
             else:
                 self.unit(thing, indent)
@@ -308,36 +318,52 @@ class _Layout:
             self.placed[len(self.out) - 1] = (u.end, u.end)
 
     def attach_trailing(self) -> None:
-        """Put each trailing comment after the printed line of its source line, aligned
-        (gofmt-style) with the comments of the neighbouring lines."""
+        """Put each trailing comment after the printed line of its source line, aligned (gofmt-style)
+        with the comments of the neighbouring lines. Where one printed line collects several (a
+        statement written over several lines, printed on one), they go above it, one per line."""
         notes: dict[int, list[str]] = {}
         for c in self.trailing:
-            target = max((i for i, (_, end) in self.placed.items() if end == c.line), default=None)
-            if target is None:
-                target = max((i for i, (start, end) in self.placed.items() if start <= c.line <= end),
-                             default=None)
-            if target is None:
-                self.out.append(c.text)
-            else:
-                notes.setdefault(target, []).append(c.text)
+            notes.setdefault(self._printed_line(c.line), []).append(c.text.rstrip())
+        above = {i: texts for i, texts in notes.items() if len(texts) > 1}
         run: list[int] = []
-        for index in sorted(notes) + [None]:
+        for index in sorted(set(notes) - set(above)) + [None]:
             if run and (index is None or index != run[-1] + 1):
                 column = max(len(self.out[i]) for i in run) + 2
                 for i in run:
-                    self.out[i] = self.out[i].ljust(column) + "  ".join(notes[i])
+                    self.out[i] = self.out[i].ljust(column) + notes[i][0]
                 run = []
             if index is not None:
                 run.append(index)
+        for index in sorted(above, reverse=True):
+            first = index
+            while first > 0 and self.placed.get(first - 1) == self.placed[index]:
+                first -= 1
+            line = self.out[first]
+            indent = line[: len(line) - len(line.lstrip())] + (INDENT if line.strip() == "}" else "")
+            self.out[first:first] = [indent + text for text in above[index]]  # above a `}`: inside its block
+
+    def _printed_line(self, line: int) -> int:
+        """The printed line that a trailing comment on source line `line` goes with: the one ending
+        there, else one standing for it, else the last of the statement begun before it (a
+        continuation the statement's own lines do not cover)."""
+        ending = [i for i, (_, end) in self.placed.items() if end == line]
+        covering = [i for i, (start, end) in self.placed.items() if start <= line <= end]
+        if ending or covering:
+            return max(ending or covering)
+        earlier = [i for i, (start, _) in self.placed.items() if start <= line]
+        return max(earlier, key=lambda i: (self.placed[i][0], i), default=0)
 
 
 def reformat(text: str, path: str = "<input>") -> tuple[Optional[str], list]:
-    """The canonical text of a file in its own line endings (a file with CRLF gets CRLF throughout, one
-    with old Mac CRs CRs), or None when it does not parse; and the parser's diagnostics."""
+    """The canonical text of a file in its own line endings (the most common of LF, CRLF and old Mac
+    CRs, throughout; a stray one does not convert the file), or None when it does not parse; and the
+    parser's diagnostics."""
     from amp_dsl.lang.parser import parse
 
-    ending = "\r\n" if "\r\n" in text else "\r" if "\r" in text else "\n"
-    plain = text.replace(ending, "\n")
+    crlf = text.count("\r\n")
+    counts = {"\n": text.count("\n") - crlf, "\r\n": crlf, "\r": text.count("\r") - crlf}
+    ending = max(counts, key=counts.get)
+    plain = text.replace("\r\n", "\n").replace("\r", "\n")
     source, diagnostics = parse(plain, path, comments=True)
     if source is None:
         return None, diagnostics

@@ -172,6 +172,9 @@ def _format_file(path: Path, check_only: bool) -> int:
     if formatted is None:
         typer.echo(report.format_text(diagnostics, {str(path): text}))
         return EXIT_SKILL
+    with open(path, "rb") as handle:
+        if handle.read(3) == b"\xef\xbb\xbf":  # the byte-order mark some editors write stays
+            text, formatted = "\ufeff" + text, "\ufeff" + formatted
     if formatted == text:
         return EXIT_OK
     if check_only:

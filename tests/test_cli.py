@@ -269,3 +269,12 @@ def test_fmt_keeps_the_files_most_common_line_ending():
     assert reformat(stray)[0] == text
     crlf = text.replace("\n", "\r\n")
     assert reformat(crlf.replace("\r\n", "\n", 3))[0] == crlf
+
+
+def test_fmt_keeps_a_byte_order_mark(tmp_path: Path):
+    skill = tmp_path / "bom.mpnet"
+    text = (ROOT / "skills" / "han_modular.mpnet").read_text()
+    skill.write_bytes(b"\xef\xbb\xbf" + text.replace("    param contact", "  param   contact").encode())
+    assert run(["fmt", str(skill)]) == 0
+    assert skill.read_bytes() == b"\xef\xbb\xbf" + text.encode()
+    assert run(["fmt", "--check", str(skill)]) == 0

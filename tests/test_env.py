@@ -305,3 +305,22 @@ def test_an_unpickled_environment_finds_its_skill_from_another_folder(tmp_path, 
         assert again.reset(seed=0)[1]["state"] == "search"
     finally:
         again.close()
+
+
+def test_contact_force_n_is_the_ground_truth_contact_force_for_rewards_and_ground_truth_elsewhere():
+    from amp_dsl.pipeline import check_text
+
+    text = HAN.read_text().replace("reward -depth / 1 mm", "reward -contact_force_n / 1 N")
+    checked = check_text(text)
+    assert checked.ok and not [d for d in checked.diagnostics if d.code == "W106"]
+    env = AdaptivePrimitiveEnv(checked.model, "insert")
+    try:
+        env.reset(seed=3)
+        for _ in range(5):
+            _, reward, _, _, _ = env.step(np.zeros(2))
+            assert reward == pytest.approx(-env.episode.contacts.values[0]) and reward < -1.0  # pressed at 2 N
+    finally:
+        env.close()
+    guarded = check_text(text.replace('timeout 3 s -> failure "not inserted"',
+                                      'until contact_force_n > 30 N -> failure "jammed"\n        timeout 3 s -> failure "not inserted"'))
+    assert [d.code for d in guarded.diagnostics] == ["W106"] and "contact_force_n" in guarded.diagnostics[0].message

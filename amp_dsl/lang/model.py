@@ -52,6 +52,13 @@ class Clock(Model):
     which: Literal["time", "net_time", "steps"]
 
 
+class GroundTruth(Model):
+    """`contact_force_n`: the norm of the contact force on the held part, from the simulation (N)."""
+
+    kind: Literal["ground_truth"] = "ground_truth"
+    which: Literal["contact_force"] = "contact_force"
+
+
 class Action(Model):
     kind: Literal["action"] = "action"
     axis: Axis
@@ -118,7 +125,7 @@ class Window(Model):
     param: float
 
 
-Expr = Union[Const, Sensor, FrameCoord, Clock, Action, ToolState, TrajState, SignalRef,
+Expr = Union[Const, Sensor, FrameCoord, Clock, GroundTruth, Action, ToolState, TrajState, SignalRef,
              Unary, Arith, Compare, BoolOp, Func, Window]
 
 

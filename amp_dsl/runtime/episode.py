@@ -302,6 +302,7 @@ class Episode:
         tcp = Pose(robot.tcp_p.copy(), robot.tcp_r.copy())
         s = Signals(skill.learned_axes)
         s.tcp_p, s.tcp_r = robot.tcp_p, robot.tcp_r  # the robot's, overwritten in place every tick
+        s.contacts = self.contacts.values  # the same, filled by the sensing every tick
         for name in skill.frame_names:
             pose = skill.frames.pose(name, tcp, self._site)
             s.frames[name] = pose

@@ -22,6 +22,7 @@ from typing import Callable
 import numpy as np
 
 from amp_dsl.lang import model as m
+from amp_dsl.runtime.results import FORCE as CONTACT_FORCE
 
 AXIS_INDEX = {"x": 0, "y": 1, "z": 2, "a": 3, "b": 4, "c": 5}
 
@@ -61,6 +62,8 @@ class Signals:
         #: of `Compiler.pose_frames` (rows of one array the control loop's sensing fills)
         self.frame_poses: list[np.ndarray] = []
         self.action = {axis: 0.0 for axis in learned_axes}
+        #: the episode's ground-truth contact statistics (`results.ContactStatistics.values`), shared
+        self.contacts = np.zeros(CONTACT_FORCE + 1)
         self.tool_done = True
         self.tool_closed = True
         #: per `TRAJ.SEGMENT` of the skill: [its phase], the episode's (a segment followed by an earlier
@@ -189,6 +192,9 @@ class Compiler:
         if e.which == "net_time":
             return lambda s: s.net_time
         return lambda s: float(s.steps)
+
+    def _ground_truth(self, e: m.GroundTruth):
+        return lambda s: s.contacts[CONTACT_FORCE]
 
     def _action(self, e: m.Action):
         axis = e.axis

@@ -362,6 +362,11 @@ class ExpressionChecker:
             return Info(NUM, m.Clock.make(which="steps"), DIMENSIONLESS, reads_signals=True)
         if name == "pi":
             return Info(NUM, m.Const.make(value=math.pi), DIMENSIONLESS, const=math.pi)
+        if name == "contact_force_n":
+            if not ctx.privileged_ok:
+                self.r.report("W106", node.span, "`contact_force_n` is ground truth (a real cell does not measure "
+                              "it); use it only in `reward` or `success`")
+            return Info(NUM, m.GroundTruth.make(), UNITS["N"][1], reads_signals=True, privileged=True)
         if name in self.scope.params:
             self.scope.used.add(name)
             self.param_reads.setdefault(name, set()).add(node.span)
@@ -375,8 +380,9 @@ class ExpressionChecker:
             if info is None or info.type == ERROR:
                 return ERR
             if info.privileged and not ctx.privileged_ok:
-                self.r.report("W106", node.span, f"signal `{name}` reads a `truth` frame (ground truth a real cell "
-                              "does not have); use it only in `reward` or `success`")
+                self.r.report("W106", node.span, f"signal `{name}` reads ground truth (a `truth` frame or "
+                              "`contact_force_n`, which a real cell does not have); use it only in `reward` or "
+                              "`success`")
             out = Info(info.type, m.SignalRef.make(name=name, expr=info.node), info.dim, const=None,
                        reads_signals=info.reads_signals, reads_time=info.reads_time, privileged=info.privileged,
                        depth=info.depth + 1)
@@ -389,7 +395,7 @@ class ExpressionChecker:
         if name in UNITS:
             return self._unknown(node, f"unknown name `{name}`; a unit is written right after its number "
                                  f"without a space before `/` (e.g. `10 mm/s`)")
-        candidates = list(self.scope.params) + list(self.scope.signal_names) + ["time", "steps", "pi"]
+        candidates = list(self.scope.params) + list(self.scope.signal_names) + ["time", "steps", "pi", "contact_force_n"]
         return self._unknown(node, f"unknown name `{name}`" + did_you_mean(name, candidates))
 
     def _sensor(self, node, quantity: str, axis: str, frame: Optional[str], ctx: Context) -> Info:

@@ -583,7 +583,14 @@ def policy_import(
 
     from amp_dsl.runtime.policy import choose_primitive
 
+    from amp_dsl.runtime.policy import policy_path
+    from amp_dsl.runtime.policy_file import kept_previous
+
     model = _runnable(file, {})
+    try:
+        replaces = policy_path(model, choose_primitive(model, primitive)).exists()
+    except ValueError:  # a --primitive that is not there: import_model says so
+        replaces = False
     try:
         target = import_model(model_zip, model, primitive, vecnormalize)
     except (InteropError, WriteError) as error:
@@ -592,7 +599,8 @@ def policy_import(
         reporting.note(f"{file} trains with normalised observations (hyper `normalize`); the policy is taken as "
                        "not normalising: if the model was trained under VecNormalize, import it again with "
                        "--vecnormalize STATS.pkl")
-    reporting.console.print(f"wrote {target} (from {model_zip})", soft_wrap=True)
+    kept = f"; the policy it replaced is kept as {kept_previous(target)}" if replaces else ""
+    reporting.console.print(f"wrote {target} (from {model_zip}){kept}", soft_wrap=True)
     return EXIT_OK
 
 

@@ -165,7 +165,7 @@ def test_spaces_are_named_and_bounded_where_the_language_knows(han):
 
 
 @pytest.mark.parametrize("action, words", [
-    (np.zeros(3), "shape (2,)"), (np.zeros(1), "shape (2,)"), ([np.nan, 0.0], "not finite"),
+    (np.zeros(3), "shape (2,)"), (np.zeros(1), "shape (2,)"), ([np.nan, 0.0], "not finite (one value per learned axis: x, y)"),
     ("left", "2 numbers"), ([[0.0, 0.0]], "shape (2,)")])
 def test_a_bad_action_is_a_clear_error_and_the_episode_goes_on(han, action, words):
     han.reset(seed=5)
@@ -242,13 +242,19 @@ def test_step_before_reset_or_after_the_end_says_to_reset(tmp_path):
         env.close()
 
 
-def test_an_observation_that_is_not_finite_is_a_clear_error(tmp_path):
-    skill = _variant(tmp_path, "time / 4 s,", "time / 4 s, 1 mm / (pose.x - pose.x),")
+@pytest.mark.parametrize("observe, at_reset", [("1 mm / (pose.x - pose.x)", True), ("1 / (1 - steps)", False)])
+def test_an_observation_that_is_not_finite_is_a_clear_error(tmp_path, observe, at_reset):
+    skill = _variant(tmp_path, "time / 4 s,", f"time / 4 s, {observe},")
     env = AdaptivePrimitiveEnv(skill)
+    says = re.escape(f"not finite ({observe} = ")
     try:
-        env.reset(seed=0)
-        with pytest.raises(ValueError, match=r"not finite \(1 mm / \(pose.x - pose.x\) = "):
-            env.step(np.zeros(2))
+        if at_reset:
+            with pytest.raises(ValueError, match=says):
+                env.reset(seed=0)
+        else:
+            env.reset(seed=0)
+            with pytest.raises(ValueError, match=says):
+                env.step(np.zeros(2))
     finally:
         env.close()
 

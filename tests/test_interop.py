@@ -229,7 +229,12 @@ def test_export_does_not_overwrite_its_own_input_and_import_keeps_a_read_only_po
     assert run(["train", str(skill), "--episodes", "1", "--out", str(train_dir)]) == 0
     exported = tmp_path / "exported.zip"
     assert run(["policy", "export", str(next(train_dir.glob("*.safetensors"))), "-o", str(exported)]) == 0
-    target = import_model(exported, skill, vecnormalize=exported.with_suffix(".vecnormalize.pkl"))
+    target = import_model(str(exported), str(skill), vecnormalize=str(exported.with_suffix(".vecnormalize.pkl")))
+    first = target.read_bytes()
+    assert run(["policy", "import", str(exported), str(skill), "--vecnormalize",
+                str(exported.with_suffix(".vecnormalize.pkl"))]) == 0
+    assert target.with_name("first_learned.search.prev.safetensors").read_bytes() == first  # kept, as train keeps it
+    assert "the policy it replaced is kept as" in capsys.readouterr().err
     target.chmod(0o444)
     before = target.read_bytes()
     capsys.readouterr()

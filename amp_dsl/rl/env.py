@@ -170,9 +170,15 @@ class AdaptivePrimitiveEnv(gymnasium.Env):
         raise RuntimeError(f"{self.model.name}: {MAX_RESETS} episodes in a row ended before primitive "
                            f"`{self.name}` started; check the states before it")
 
-    @staticmethod
-    def _observation(activation) -> np.ndarray:
-        return activation.observation().astype(np.float32)
+    def _observation(self, activation) -> np.ndarray:
+        """The `observe` expressions' values, or ValueError naming those that are not finite."""
+        observation = activation.observation().astype(np.float32)
+        if not np.all(np.isfinite(observation)):
+            bad = [f"{name} = {value}" for name, value in zip(self.observation_names, observation)
+                   if not np.isfinite(value)]
+            raise ValueError(f"{self.name}: the observation is not finite ({', '.join(bad)}); change the `observe` "
+                             "expression so that it is finite wherever the primitive can be")
+        return observation
 
     def _checked(self, action) -> np.ndarray:
         """The action as the primitive takes it, or ValueError saying what is wrong with it."""
@@ -191,7 +197,9 @@ class AdaptivePrimitiveEnv(gymnasium.Env):
             raise ValueError(f"{self.name}: an action has shape {self.action_space.shape} (one value per learned "
                              f"axis: {axes}), not {values.shape}")
         if not np.all(np.isfinite(values)):
-            raise ValueError(f"{self.name}: the action {values.tolist()} is not finite")
+            axes = ", ".join(self.primitive.learned_axes)
+            raise ValueError(f"{self.name}: the action {values.tolist()} is not finite (one value per learned axis: "
+                             f"{axes})")
         return values
 
     def step(self, action):
@@ -224,13 +232,7 @@ class AdaptivePrimitiveEnv(gymnasium.Env):
             info["reason"] = episode.reason
             fired = episode.fired if stopped else None
             info["condition"], info["line"] = (fired.text, fired.line) if fired is not None else (None, None)
-        observation = self._observation(activation)
-        if not np.all(np.isfinite(observation)):
-            bad = [f"{name} = {value}" for name, value in zip(self.observation_names, observation)
-                   if not np.isfinite(value)]
-            raise ValueError(f"{self.name}: the observation is not finite ({', '.join(bad)}); change the `observe` "
-                             "expression so that it is finite wherever the primitive can be")
-        return observation, reward, terminated, truncated, info
+        return self._observation(activation), reward, terminated, truncated, info
 
     def close(self) -> None:
         self.world.close()

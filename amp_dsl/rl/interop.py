@@ -177,13 +177,15 @@ def _statistics(path: Path) -> tuple[np.ndarray, np.ndarray]:
     return mean, var
 
 
-def import_model(model_zip: Path, skill: Union[Path, "m.Skill"], primitive: Optional[str] = None,
-                 vecnormalize: Optional[Path] = None) -> Path:
+def import_model(model_zip: Union[str, Path], skill: Union[str, Path, "m.Skill"], primitive: Optional[str] = None,
+                 vecnormalize: Optional[Union[str, Path]] = None) -> Path:
     """Write the policy file of an adaptive primitive of `skill` (a file, or its checked model) from an SB3
     model trained on its environment; returns its path (where `train` would write it)."""
     import torch
 
     from amp_dsl.rl.env import load_skill
+
+    model_zip, vecnormalize = Path(model_zip), None if vecnormalize is None else Path(vecnormalize)
 
     skill = load_skill(skill)
     try:
@@ -240,6 +242,8 @@ def import_model(model_zip: Path, skill: Union[Path, "m.Skill"], primitive: Opti
             policy_file.load(temporary, policy_file.fingerprint(skill, prim))
         except policy_file.PolicyFileError as error:  # tensors that are not the network the zip describes
             raise InteropError(f"{model_zip}: {str(error).split(': ', 1)[1].rsplit(';', 1)[0]}")
+        if target.exists():  # kept as `train` keeps the policy it replaces
+            files.copy(target, policy_file.kept_previous(target))
     return target
 
 
@@ -253,9 +257,10 @@ def _read_policy(path: Path) -> tuple[dict, dict]:
         raise InteropError(str(error))
 
 
-def export(policy: Path, out: Path) -> list[Path]:
+def export(policy: Union[str, Path], out: Union[str, Path]) -> list[Path]:
     """Write `policy` as `out` (an SB3 `.zip`, with `OUT.vecnormalize.pkl` beside it when it normalises, or
     an `.onnx`); returns the files written."""
+    policy, out = Path(policy), Path(out)
     suffix = out.suffix.lower()
     if suffix not in (".zip", ".onnx"):
         raise InteropError(f"-o {out}: write OUT.zip (stable-baselines3) or OUT.onnx")

@@ -140,7 +140,7 @@ def train(skill_path: Path, primitive: Optional[str] = None, algorithm: Optional
         learn = _with_hyperparameters(learn, algorithm, hyper)
         prim = prim.model_copy(update={"learn": learn})
         instance = dataclasses.replace(instance, primitive=prim)
-    previous = target.with_name(f"{target.stem}.prev{target.suffix}") if not resume and target.exists() else None
+    previous = policy_file.kept_previous(target) if not resume and target.exists() else None
     work.mkdir(parents=True, exist_ok=True)
 
     stop = _Stop()

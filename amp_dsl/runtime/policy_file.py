@@ -40,6 +40,11 @@ class PolicyFileError(Exception):
     """A policy file that cannot be used for the primitive (exit 2 at the command line)."""
 
 
+def kept_previous(path: Path) -> Path:
+    """Where the policy file that a new one replaces is kept (`NAME.prev.safetensors`)."""
+    return path.with_name(f"{path.stem}.prev{path.suffix}")
+
+
 def policy_class(algorithm: str) -> str:
     """The SB3 policy class the trainer uses for `algorithm` (recorded in the header)."""
     return "MlpLstmPolicy" if algorithm == "recurrent_ppo" else "MlpPolicy"

@@ -581,9 +581,7 @@ def policy_import(
     from amp_dsl.files import WriteError
     from amp_dsl.rl.interop import InteropError, import_model
 
-    from amp_dsl.runtime.policy import choose_primitive
-
-    from amp_dsl.runtime.policy import policy_path
+    from amp_dsl.runtime.policy import choose_primitive, policy_path
     from amp_dsl.runtime.policy_file import kept_previous
 
     model = _runnable(file, {})

@@ -153,9 +153,9 @@ def _learn_item(item, indent: str) -> Unit:
             return Unit(item.span.line, item.span.end_line, ["hyper {"], [], fold="hyper { }")
         entries = [f"{e.name.name} = {_hyper_value(e.value)}" for e in item.entries]
         one = "hyper { " + ", ".join(entries) + " }"
-        lines = [_leaf(e, text + ",") for e, text in zip(item.entries, entries)]
-        lines[-1].lines[-1] = entries[-1]
-        return Unit(item.span.line, item.span.end_line, ["hyper {"], lines,
+        texts = [text + "," for text in entries[:-1]] + entries[-1:]
+        return Unit(item.span.line, item.span.end_line, ["hyper {"],
+                    [_leaf(e, text) for e, text in zip(item.entries, texts)],
                     fold=one if len(indent) + len(one) <= MAX_WIDTH else None)
     if isinstance(item, n.LearnPolicy):
         return _leaf(item, f"policy {_string(item.path)}")

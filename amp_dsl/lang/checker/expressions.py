@@ -395,7 +395,7 @@ class ExpressionChecker:
         if name in UNITS:
             return self._unknown(node, f"unknown name `{name}`; a unit is written right after its number "
                                  f"without a space before `/` (e.g. `10 mm/s`)")
-        candidates = list(self.scope.params) + list(self.scope.signal_names) + ["time", "steps", "pi", "contact_force_n"]
+        candidates = [*self.scope.params, *self.scope.signal_names, "time", "steps", "pi", "contact_force_n"]
         return self._unknown(node, f"unknown name `{name}`" + did_you_mean(name, candidates))
 
     def _sensor(self, node, quantity: str, axis: str, frame: Optional[str], ctx: Context) -> Info:

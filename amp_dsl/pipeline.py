@@ -7,7 +7,7 @@ import gc
 import os
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Optional
+from typing import Optional, Union
 
 from amp_dsl.lang import files
 from amp_dsl.lang import model as m
@@ -126,12 +126,13 @@ def _moved(d: Diagnostic, first: dict[str, Override], now: dict[str, Override]) 
     return d
 
 
-def check_file(path: Path, overrides: Optional[dict[str, str]] = None) -> Checked:
+def check_file(path: Union[str, Path], overrides: Optional[dict[str, str]] = None) -> Checked:
     """Read, parse and check one skill file. Raises InputError / UsageError for command-line mistakes.
 
     A symbolic link to nothing is E002 (the name exists; what it points to does not).
     """
     display = str(path)
+    path = Path(path)
     if path.is_symlink() and not path.exists():
         reason = files.problem(path)
         reason = "is a symbolic link to a file that does not exist" if reason == "does not exist" else reason

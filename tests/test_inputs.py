@@ -337,3 +337,11 @@ def test_a_param_may_read_one_declared_after_it_and_a_circle_is_one_e011():
 def test_a_verify_block_that_could_never_be_met_is_reported_where_written(block: str, code: str, message: str):
     found = check_text(skill(declarations=f"verify {{ {block} }}"), "s.mpnet").diagnostics
     assert [(d.code, d.message, d.span.line) for d in found] == [(code, message, 4)]
+
+
+def test_check_file_takes_a_path_as_a_string(tmp_path: Path):
+    path = tmp_path / "press.mpnet"
+    path.write_text((Path(__file__).parent.parent / "examples" / "hello_press.mpnet").read_text())
+    assert check_file(str(path)).ok
+    with pytest.raises(InputError, match="no such file"):
+        check_file(str(tmp_path / "missing.mpnet"))

@@ -179,14 +179,26 @@ def test_moving_the_task_frame_keeps_the_targets_motion_and_a_new_primitive_star
     controller = HybridController(np.zeros(7), -np.full(7, 3.0), np.full(7, 3.0))
     modes = np.array([MOTION, MOTION, FORCE, MOTION, MOTION, MOTION])
     speeds = axis_speeds(modes, np.full(6, np.nan), 0.25)
-    controller.begin(np.eye(3), np.eye(3), modes, np.full(6, 1000.0), np.zeros(6), speeds)
+    controller.begin(np.eye(3), np.eye(3), modes, np.full(6, 1000.0), np.zeros(6), speeds, np.zeros(3))
     controller.commanded_velocity[2] = -0.004  # a force axis under way
     turned = from_abc(0.0, 0.0, 0.3)
     controller.move_frame(turned)
     assert controller.commanded_velocity[2] == -0.004 and controller.needs_dynamics
     assert np.allclose(controller.r6[3:, 3:], turned) and np.allclose(controller.frame_rt, turned.T)
-    controller.begin(np.eye(3), np.eye(3), modes, np.full(6, 1000.0), np.zeros(6), speeds)
-    assert not controller.commanded_velocity.any()
+    controller.begin(np.eye(3), np.eye(3), modes, np.full(6, 1000.0), np.zeros(6), speeds, np.zeros(3))
+    assert not controller.commanded_velocity.any() and not controller.brake.any()
+    # begun while the TCP moves as the last primitive commanded: that motion is braked on the motion axes
+    # (the smaller of the two where they agree in direction), not on the force axis
+    controller.commanded_velocity[:3] = (0.03, 0.01, -0.02)
+    controller.begin(np.eye(3), np.eye(3), modes, np.full(6, 1000.0), np.zeros(6), speeds, np.array([0.025, -0.01, -0.02]))
+    assert controller.brake.tolist() == [0.025, 0.0, 0.0, 0.0, 0.0, 0.0]
+    for commanded, measured in (((0.0, 0.0, 0.0), (0.03, 0.0, 0.0)),     # a contact pushes the TCP
+                                ((0.03, 0.0, 0.0), (0.0, 0.0, 0.0)),     # a blocked axis
+                                ((0.004, 0.0, 0.0), (0.004, 0.0, 0.0))):  # slow: the impedance's own stop
+        controller.at_rest()
+        controller.commanded_velocity[:3] = commanded
+        controller.begin(np.eye(3), np.eye(3), modes, np.full(6, 1000.0), np.zeros(6), speeds, np.array(measured))
+        assert not controller.brake.any(), (commanded, measured)
 
 
 def test_axis_speeds_take_the_skills_speed_the_defaults_and_half_the_velocity_limit():
@@ -206,13 +218,19 @@ def test_axis_speeds_take_the_skills_speed_the_defaults_and_half_the_velocity_li
     assert axis_speeds(modes, np.array([0.1] * 6), 0.05)[:3].tolist() == [0.025] * 3  # half the 50 mm/s limit
 
 
-@pytest.mark.parametrize("frame", ["table", "tcp"])
-def test_a_primitive_starts_where_the_tcp_is(tmp_path, frame):
-    """A `velocity 0 mm/s` hold right after a 15 mm/s lift in another frame stays within 0.2 mm for 0.8 s."""
+@pytest.mark.parametrize("frame, speed, hold", [("table", 15, "velocity 0 mm/s"), ("tcp", 15, "velocity 0 mm/s"),
+                                               ("table", 50, "velocity 0 mm/s"), ("tcp", 50, "position 0 mm")])
+def test_a_primitive_starts_where_the_tcp_is(tmp_path, frame, speed, hold):
+    """A `velocity 0 mm/s` or position hold right after a 15 or 50 mm/s lift in another frame stays within
+    0.2 mm for 0.8 s (the lift's motion braked at the stop deceleration: 0.06 mm from 50 mm/s)."""
     path = tmp_path / "hold.mpnet"
     text = (SKILLS / "hold_after_lift.mpnet").read_text()
-    hold = "primitive hold {\n        frame table fixed"
-    path.write_text(text.replace(hold, hold.replace("table", frame)))
+    text = text.replace("velocity -15 mm/s", f"velocity -{speed} mm/s").replace("velocity 50 mm/s", "velocity 100 mm/s")
+    ramp = speed / 1000  # s: the time the lift's target loses reaching its speed at 0.5 m/s^2
+    text = text.replace("until time >= 2 s", f"until time >= {30 / speed + ramp:.3f} s")
+    held = "primitive hold {\n        frame table fixed\n        x, y, z: velocity 0 mm/s"
+    assert held in text
+    path.write_text(text.replace(held, held.replace("table", frame).replace("velocity 0 mm/s", hold)))
     result = run_episodes(check_file(path).model, 1, 0, policy="zero", record=True).episodes[0]
     assert result.outcome == "success", result.reason
     rows = segment(result, "hold")

@@ -9,6 +9,9 @@ that depends on the axis's kind:
     force:    a target moving at v = -clip(f_d - f_meas, +-) / (K T_f), at most at the axis's free-space
               `speed`, leading the TCP by at most (|f_d| + margin) / K (admittance control)
     follow:   the followed trajectory's pose x_d and velocity v_d (a feed-forward), tick by tick
+    braking:  a primitive begun while the TCP translates at v_0 (faster than BRAKE_FROM) adds to its
+              position and velocity axes' targets the motion b, b(0) = v_0, |b| falling at
+              STOP_DECELERATION to 0: x_t += b dt, v_t += b, a_t += db/dt (a controlled stop)
 
     F   = K (x_t - x) + L (d (v_t - v) + a_t)          d_i = 2 z sqrt(K_i / L_ii)
     tau = J^T (R F + W_p) + g(q) + c(q, dq) + N M (k_n (q_rest - q) - d_n dq)
@@ -53,6 +56,15 @@ APPROACH_SPEED = 0.05               # m/s
 APPROACH_ANGULAR_SPEED = math.radians(30.0)          # rad/s
 APPROACH_ACCELERATION = 0.5         # m/s^2
 APPROACH_ANGULAR_ACCELERATION = math.radians(300.0)  # rad/s^2
+#: a primitive that starts while the TCP translates as the last one commanded, faster than BRAKE_FROM,
+#: brakes that motion on its position and velocity axes at STOP_DECELERATION (a robot's controlled
+#: stop): the targets carry it meanwhile, so the TCP stops within v^2 / (2 STOP_DECELERATION), 0.06 mm
+#: from 50 mm/s. Slower, the impedance's own critically damped stop stays within 0.07 mm (from 5 mm/s)
+#: and nothing is added. Motion the last primitive did not command (a contact pushing the TCP) and
+#: commanded motion the TCP does not make (a blocked axis) are not braked: on each axis the brake is
+#: the smaller of the two where they agree in direction
+STOP_DECELERATION = 20.0            # m/s^2
+BRAKE_FROM = 0.005                  # m/s
 #: force axes: the speed at which they cross free space (a first contact at it stays below 20 N), the
 #: time constant of the force loop in contact (s), and how much harder than its set-point a force axis
 #: may push while it cannot reach it (N, Nm)
@@ -91,13 +103,15 @@ class ControlFault(Exception):
 
 
 #: the controller's state in one record, which the control loop's compiled command takes whole: the task
-#: frame's rotation and angle reference, the gains (`kernels` rows), the approach's accelerations, the
-#: position axes' commanded pose and velocity, the dynamics terms (`kernels.dynamics_terms`: the 7x12
+#: frame's rotation and angle reference, the gains (`kernels` rows), the approach's accelerations and the
+#: stop deceleration, the position axes' commanded pose and velocity, the motion being braked (m/s, task
+#: axes), the dynamics terms (`kernels.dynamics_terms`: the 7x12
 #: torque map and the bias torques), the torques of the last tick (Nm), the effort limit (Nm) and the
 #: ticks since the dynamics were refreshed
 CONTROLLER_STATE = np.dtype([("frame_r", "f8", (3, 3)), ("angle_ref", "f8", (3, 3)),
-                             ("gains", "f8", (kernels.GAIN_ROWS, 6)), ("approach", "f8", 2),
-                             ("commanded", "f8", 6), ("commanded_velocity", "f8", 6), ("jt", "f8", (7, 12)),
+                             ("gains", "f8", (kernels.GAIN_ROWS, 6)), ("approach", "f8", 3),
+                             ("commanded", "f8", 6), ("commanded_velocity", "f8", 6), ("brake", "f8", 6),
+                             ("jt", "f8", (7, 12)),
                              ("bias", "f8", 7), ("tau", "f8", 7), ("effort", "f8"), ("age", "i8")])
 
 
@@ -126,26 +140,34 @@ class HybridController:
         self.r6 = np.zeros((6, 6))
         self.stiffness = DEFAULT_STIFFNESS.copy()
         self.state = np.zeros(1, CONTROLLER_STATE)
-        (self.frame_r, self.angle_ref, self.gains, self.approach, self.commanded, self.commanded_velocity, self.jt,
-         self.bias, self.tau) = (self.state[name][0] for name in CONTROLLER_STATE.names[:-2])
+        (self.frame_r, self.angle_ref, self.gains, self.approach, self.commanded, self.commanded_velocity, self.brake,
+         self.jt, self.bias, self.tau) = (self.state[name][0] for name in CONTROLLER_STATE.names[:-2])
         self.age = self.state["age"]  # a view of one entry: age[0]
         self.frame_r[:] = np.eye(3)
         self.angle_ref[:] = np.eye(3)
-        self.approach[:] = (APPROACH_ACCELERATION, APPROACH_ANGULAR_ACCELERATION)
+        self.approach[:] = (APPROACH_ACCELERATION, APPROACH_ANGULAR_ACCELERATION, STOP_DECELERATION)
         self.age[0] = self.DYNAMICS_PERIOD
         self.state["effort"] = EFFORT_LIMIT_NM
         self._no_extra = np.zeros(6)
         self._refreshes = 0
 
     def begin(self, frame_r: np.ndarray, angle_ref: np.ndarray, modes: np.ndarray, stiffness: np.ndarray,
-              current: np.ndarray, speeds: np.ndarray) -> None:
+              current: np.ndarray, speeds: np.ndarray, velocity: np.ndarray) -> None:
         """A new task frame, axis modes, stiffness and speed bounds (`axis_speeds`), starting at the TCP's
-        coordinates `current` in the frame (m, rad); the next tick refreshes the dynamics."""
+        coordinates `current` and translational `velocity` in the frame (m, rad; m/s); the next tick
+        refreshes the dynamics. The motion the last primitive commanded and the TCP still makes is
+        braked (`STOP_DECELERATION`)."""
+        commanded = frame_r.T @ (self.frame_r @ (self.commanded_velocity[:3] + self.brake[:3]))
         self.angle_ref[:] = angle_ref
         self.move_frame(frame_r)
         self.stiffness[:] = stiffness
         self.commanded[:] = current
         self.commanded_velocity[:] = 0.0
+        self.brake[:] = 0.0
+        moving = ((modes == MOTION) | (modes == VELOCITY))[:3] & (commanded * velocity > 0.0)
+        carried = np.where(moving, np.sign(velocity) * np.minimum(abs(commanded), abs(velocity)), 0.0)
+        if np.linalg.norm(carried) > BRAKE_FROM:
+            self.brake[:3] = carried
         force = modes == FORCE
         gains = self.gains
         gains[:] = 0.0
@@ -160,6 +182,11 @@ class HybridController:
         gains[kernels.ADMITTANCE] = 1.0 / (stiffness * FORCE_TIME_CONSTANT_S)
         gains[kernels.FORCE_MARGIN] = FORCE_MARGIN
         self._refreshes = 0
+
+    def at_rest(self) -> None:
+        """An episode starts: no commanded motion carries over from the last one."""
+        self.commanded_velocity[:] = 0.0
+        self.brake[:] = 0.0
 
     def move_frame(self, frame_r: np.ndarray) -> None:
         """The task frame turned (a `moving` frame): new axes, the same gains and force integrators;

@@ -127,6 +127,7 @@ class Episode:
         self.segment_phases: dict[int, dict[str, list]] = {}   # per skill: `TRAJ.SEGMENT` -> [phase]
         self._phase = _SENSE
         self.world.robot.read_tcp()
+        self.controller.at_rest()
         self._enter(model.start)
 
     def advance(self, focus: Optional[str] = None, ignore_stops: bool = False,
@@ -333,7 +334,7 @@ class Episode:
             policy.reset()
         controller, sensor = self.controller, world.sensor
         controller.begin(task.r, angle_ref, prim.modes, prim.stiffness, current,
-                         axis_speeds(prim.modes, prim.speeds, self.bounds.velocity))
+                         axis_speeds(prim.modes, prim.speeds, self.bounds.velocity), task.r.T @ robot.twist[:3])
         sensing = (robot.tcp, sensor.state, self.contacts.values, s.state, frames, self.bounds.packed)
         commanding = (s.state, setpoints.state, robot.tcp, controller.state, DT)
         self.active = Activation(name, skill, prim, s, setpoints, task, angle_ref, model.tracking == "moving",

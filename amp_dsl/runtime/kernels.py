@@ -25,8 +25,8 @@ from amp_dsl.transforms import coordinates_kernel, matrix_kernel, rotvec_kernel
  FORCE_MARGIN, FOLLOW_MASK) = range(11)
 GAIN_ROWS = 11
 #: entries of the `approach` array: acceleration of the translation (m/s^2) and of each rotation
-#: angle (rad/s^2)
-ACCELERATION, ANGULAR_ACCELERATION = range(2)
+#: angle (rad/s^2), and the deceleration that brakes the motion a primitive starts in (m/s^2)
+ACCELERATION, ANGULAR_ACCELERATION, STOP_DECELERATION = range(3)
 
 
 @njit(cache=True)
@@ -91,11 +91,25 @@ def approach(x_d, x_c, v_c, a_c, position_mask, speed, limits, dt) -> None:
 
 
 @njit(cache=True)
+def _braked(brake, deceleration, dt, shift, change) -> None:
+    """One tick of braking the translation `brake` (m/s, in place) at `deceleration`: how far the targets
+    move meanwhile (`shift`, m) and the velocity's rate of change (`change`, m/s^2, fed forward)."""
+    speed = math.sqrt(brake[0] * brake[0] + brake[1] * brake[1] + brake[2] * brake[2])
+    scale = max(0.0, speed - deceleration * dt) / speed
+    for i in range(3):
+        after = brake[i] * scale
+        shift[i] = 0.5 * (brake[i] + after) * dt
+        change[i] = (after - brake[i]) / dt
+        brake[i] = after
+
+
+@njit(cache=True)
 def torques(x, twist, x_d, v_d, f_d, f_meas, extra, tcp_r, frame_r, angle_ref, gains, approach_limits, x_c, v_c,
-            jt, bias, dt, tau) -> None:
+            brake, jt, bias, dt, tau) -> None:
     """Joint torques `tau` of the hybrid law for one tick (`control.py` gives the law), updating in place
-    the commanded pose `x_c` and velocity `v_c` of the position axes (`approach`) and the moving targets
-    `x_d` of velocity and force axes.
+    the commanded pose `x_c` and velocity `v_c` of the position axes (`approach`), the moving targets
+    `x_d` of velocity and force axes, and the motion being braked (`brake`, nonzero on position and
+    velocity axes only): while it lasts, the targets of those axes carry it on as it slows down.
 
     `gains` rows are indexed by the constants above; `jt` is the 7x12 matrix
     [J^T R Lambda | J^T R] mapping task-space accelerations (damping) and task
@@ -104,19 +118,27 @@ def torques(x, twist, x_d, v_d, f_d, f_meas, extra, tcp_r, frame_r, angle_ref, g
     """
     a_c = np.zeros(6)
     approach(x_d, x_c, v_c, a_c, gains[POSITION_MASK], gains[SPEED], approach_limits, dt)
+    shift = np.zeros(6)
+    change = np.zeros(6)
+    braking = brake[0] != 0.0 or brake[1] != 0.0 or brake[2] != 0.0
+    if braking:
+        _braked(brake, approach_limits[STOP_DECELERATION], dt, shift, change)
     target = np.empty(6)      # the pose the spring pulls towards, the velocity the damping tracks, and the
     target_v = np.empty(6)    # acceleration fed forward (the approach's, through the task-space inertia)
     target_a = np.zeros(6)
     for i in range(6):
         if gains[POSITION_MASK, i]:
+            if braking:
+                x_c[i] += shift[i]
             target[i] = x_c[i]
-            target_v[i] = v_c[i]
-            target_a[i] = a_c[i]
+            target_v[i] = v_c[i] + shift[i] / dt if braking else v_c[i]
+            target_a[i] = a_c[i] + change[i]
             continue
         if gains[FOLLOW_MASK, i]:
             # a followed trajectory: its pose and its velocity (feed-forward) are the target, as they come
             target[i] = x_d[i]
             target_v[i] = v_d[i]
+            v_c[i] = v_d[i]  # the commanded motion a next primitive brakes
             continue
         if gains[VELOCITY_MASK, i]:
             wanted = v_d[i]
@@ -134,10 +156,11 @@ def torques(x, twist, x_d, v_d, f_d, f_meas, extra, tcp_r, frame_r, angle_ref, g
         if v != wanted:
             target_a[i] = (v - v_c[i]) / dt
         v_c[i] = v
-        moved = x_d[i] + v * dt
+        moved = x_d[i] + v * dt + shift[i]
         x_d[i] = min(max(moved, x[i] - lead), x[i] + lead) if lead > 0.0 else moved
         target[i] = x_d[i]
-        target_v[i] = v
+        target_v[i] = v + shift[i] / dt if braking else v
+        target_a[i] += change[i]
     error = np.empty(6)
     for i in range(3):
         error[i] = target[i] - x[i]

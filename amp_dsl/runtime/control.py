@@ -9,9 +9,10 @@ that depends on the axis's kind:
     force:    a target moving at v = -clip(f_d - f_meas, +-) / (K T_f), at most at the axis's free-space
               `speed`, leading the TCP by at most (|f_d| + margin) / K (admittance control)
     follow:   the followed trajectory's pose x_d and velocity v_d (a feed-forward), tick by tick
-    braking:  a primitive begun while the TCP translates at v_0 (faster than BRAKE_FROM) adds to its
-              position and velocity axes' targets the motion b, b(0) = v_0, |b| falling at
-              STOP_DECELERATION to 0: x_t += b dt, v_t += b, a_t += db/dt (a controlled stop)
+    braking:  a primitive begun while the TCP translates as the last one commanded (v_0, per axis the
+              smaller of the two where they agree, if faster than BRAKE_FROM) adds to its position and
+              velocity axes' targets the motion b, b(0) = v_0, |b| falling at STOP_DECELERATION to 0:
+              x_t += b dt, v_t += b, a_t += db/dt (a controlled stop)
 
     F   = K (x_t - x) + L (d (v_t - v) + a_t)          d_i = 2 z sqrt(K_i / L_ii)
     tau = J^T (R F + W_p) + g(q) + c(q, dq) + N M (k_n (q_rest - q) - d_n dq)
@@ -104,10 +105,9 @@ class ControlFault(Exception):
 
 #: the controller's state in one record, which the control loop's compiled command takes whole: the task
 #: frame's rotation and angle reference, the gains (`kernels` rows), the approach's accelerations and the
-#: stop deceleration, the position axes' commanded pose and velocity, the motion being braked (m/s, task
-#: axes), the dynamics terms (`kernels.dynamics_terms`: the 7x12
-#: torque map and the bias torques), the torques of the last tick (Nm), the effort limit (Nm) and the
-#: ticks since the dynamics were refreshed
+#: stop deceleration, the commanded pose and velocity, the motion being braked (m/s, task axes), the
+#: dynamics terms (`kernels.dynamics_terms`: the 7x12 torque map and the bias torques), the torques of
+#: the last tick (Nm), the effort limit (Nm) and the ticks since the dynamics were refreshed
 CONTROLLER_STATE = np.dtype([("frame_r", "f8", (3, 3)), ("angle_ref", "f8", (3, 3)),
                              ("gains", "f8", (kernels.GAIN_ROWS, 6)), ("approach", "f8", 3),
                              ("commanded", "f8", 6), ("commanded_velocity", "f8", 6), ("brake", "f8", 6),

@@ -120,18 +120,16 @@ def torques(x, twist, x_d, v_d, f_d, f_meas, extra, tcp_r, frame_r, angle_ref, g
     approach(x_d, x_c, v_c, a_c, gains[POSITION_MASK], gains[SPEED], approach_limits, dt)
     shift = np.zeros(6)
     change = np.zeros(6)
-    braking = brake[0] != 0.0 or brake[1] != 0.0 or brake[2] != 0.0
-    if braking:
+    if brake[0] != 0.0 or brake[1] != 0.0 or brake[2] != 0.0:
         _braked(brake, approach_limits[STOP_DECELERATION], dt, shift, change)
     target = np.empty(6)      # the pose the spring pulls towards, the velocity the damping tracks, and the
     target_v = np.empty(6)    # acceleration fed forward (the approach's, through the task-space inertia)
     target_a = np.zeros(6)
     for i in range(6):
         if gains[POSITION_MASK, i]:
-            if braking:
-                x_c[i] += shift[i]
+            x_c[i] += shift[i]
             target[i] = x_c[i]
-            target_v[i] = v_c[i] + shift[i] / dt if braking else v_c[i]
+            target_v[i] = v_c[i] + shift[i] / dt
             target_a[i] = a_c[i] + change[i]
             continue
         if gains[FOLLOW_MASK, i]:
@@ -159,7 +157,7 @@ def torques(x, twist, x_d, v_d, f_d, f_meas, extra, tcp_r, frame_r, angle_ref, g
         moved = x_d[i] + v * dt + shift[i]
         x_d[i] = min(max(moved, x[i] - lead), x[i] + lead) if lead > 0.0 else moved
         target[i] = x_d[i]
-        target_v[i] = v + shift[i] / dt if braking else v
+        target_v[i] = v + shift[i] / dt
         target_a[i] += change[i]
     error = np.empty(6)
     for i in range(3):

@@ -240,7 +240,8 @@ def plot(mode: str, rows: list[dict], out: Path) -> None:
         axes[1].set_aspect("equal")
         axes[1].set_title("actions taken (Fig. 6)", fontsize=9)
     else:
-        fig, axes = plt.subplots(len(rows), 2, figsize=(7, 3 * len(rows)), dpi=110, squeeze=False)
+        fig, axes = plt.subplots(len(rows), 2, figsize=(7, 3 * len(rows)), dpi=110, squeeze=False,
+                                 constrained_layout=True)
         for r, row in enumerate(rows):
             for a, angle in enumerate((50.0, 130.0)):
                 if not any(c["angle_deg"] == angle for c in row["cases"]):

@@ -721,7 +721,7 @@ def eval_command(
     summary = _episodes(model, episodes, seed, policy, False, False, lambda result: None, json_out)
     stats = summary.statistics()
     if json_out:
-        typer.echo(json.dumps(summary.as_json() | stats))
+        typer.echo(json.dumps(stats | summary.as_json()))  # the run JSON's fields as `run --json` writes them
     else:
         reporting.run_table(summary)
         reporting.eval_table(stats)

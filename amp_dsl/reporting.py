@@ -87,8 +87,8 @@ def eval_table(stats: dict) -> None:
     for column in ("success", "duration (s)", "force x mean / peak (N)", "force y mean / peak (N)",
                    "force z mean / peak (N)"):
         table.add_column(column, justify="right")
-    duration = ("-" if stats["duration_mean_s"] is None
-                else f"{stats['duration_mean_s']:.2f} +- {stats['duration_std_s']:.2f}")
+    duration = ("-" if stats["mean_duration_s"] is None
+                else f"{stats['mean_duration_s']:.2f} +- {stats['duration_std_s']:.2f}")
     forces = [f"{stats['force_mean_n'][a]:.2f} / {stats['force_peak_n'][a]:.1f}" for a in "xyz"]
     table.add_row(f"{stats['success_rate']:.0%}", duration, *forces)
     console.print(table)

@@ -48,6 +48,7 @@ def test_run_and_eval_use_the_trained_policy(trained, capsys):
     assert run(["eval", str(HAN), "--policy", str(path), "--episodes", "2", "--json"]) == 0
     stats = json.loads(capsys.readouterr().out)
     assert set(stats["force_peak_n"]) == {"x", "y", "z"} and 0.0 <= stats["success_rate"] <= 1.0
+    assert not any("duration" in key for key in stats if key not in ("mean_duration_s", "duration_std_s"))
 
 
 def test_a_policy_for_another_range_is_refused(trained, tmp_path, capsys):

@@ -71,6 +71,14 @@ def test_off_policy_and_other_algorithms_values_are_checked(algorithm: str, hype
     assert codes(skill(learn=f"algorithm {algorithm}\n            hyper {{ {hyper} }}")) == ["E041"]
 
 
+@pytest.mark.parametrize("hyper, says", [("seed = 1", "amp-run train --seed N"),
+                                         ("total_timesteps = 1000", "`episodes N`"),
+                                         ("policy_kwargs = 1", "net = [64, 64]")])
+def test_an_argument_the_skill_gives_elsewhere_says_where(hyper: str, says: str):
+    (diagnostic,) = check_text(skill(learn=f"hyper {{ {hyper} }}")).diagnostics
+    assert diagnostic.code == "E041" and says in diagnostic.message and "allowed:" not in diagnostic.message
+
+
 def test_the_message_says_what_the_hyperparameter_takes():
     (diagnostic,) = check_text(skill(learn="hyper { n_steps = 1.5 }")).diagnostics
     assert diagnostic.message == "hyperparameter `n_steps` of `PPO` takes an integer >= 1, not `1.5`"

@@ -81,14 +81,15 @@ class RunSummary:
         return self.ticks / self.stepping_s if self.stepping_s > 0 else 0.0
 
     def statistics(self) -> dict:
-        """The evaluation columns: success, duration of successes, contact force per axis (mean, peak)."""
+        """The evaluation columns: success, duration of successes (the mean as `as_json` names it, and the
+        spread), contact force per axis (mean, peak)."""
         durations = [e.duration_s for e in self.episodes if e.outcome == "success"]
-        mean = sum(durations) / len(durations) if durations else None
+        mean = self.mean_duration_s
         std = (sum((d - mean) ** 2 for d in durations) / len(durations)) ** 0.5 if durations else None
         n = max(1, len(self.episodes))
         return {
             "success_rate": self.success_rate,
-            "duration_mean_s": mean,
+            "mean_duration_s": mean,
             "duration_std_s": std,
             "force_mean_n": {a: sum(e.mean_axis_force_n[i] for e in self.episodes) / n for i, a in enumerate("xyz")},
             "force_peak_n": {a: max((e.peak_axis_force_n[i] for e in self.episodes), default=0.0)

@@ -272,6 +272,15 @@ def _curriculum(ck, item: n.LearnCurriculum) -> Optional[m.Curriculum]:
                         raise_at=raise_at, lower_at=lower_at)
 
 
+#: SB3 arguments that a skill gives elsewhere than in `hyper`
+ELSEWHERE = {
+    "seed": "a training's seed is given when it runs (`amp-run train --seed N`, `amp-run sweep --seeds A-B`)",
+    "total_timesteps": "the training budget is the learn block's `episodes N`",
+    "action_noise": "off-policy exploration is the learn block's `noise ...` line",
+    "policy_kwargs": "the hidden layers are `net = [64, 64]`",
+}
+
+
 def _hyper(ck, item: Optional[n.LearnHyper], algorithm: str):
     hyper: dict = {}
     net: tuple[int, ...] = (64, 64)
@@ -288,8 +297,10 @@ def _hyper(ck, item: Optional[n.LearnHyper], algorithm: str):
             continue
         seen.add(name)
         if allowed is not None and name not in allowed:
+            elsewhere = ELSEWHERE.get(name)
             ck.r.report("E041", entry.name.span, f"`{spec.class_name}` has no hyperparameter `{name}`"
-                        + did_you_mean(name, allowed) + f"; allowed: {', '.join(sorted(allowed))}")
+                        + (f"; {elsewhere}" if elsewhere else did_you_mean(name, allowed)
+                           + f"; allowed: {', '.join(sorted(allowed))}"))
             continue
         value = _hyper_value(ck, entry)
         if value is None:

@@ -156,6 +156,40 @@ def test_tune_asks_for_as_many_trials_as_run_at_once(tmp_path, monkeypatch, cpus
     assert os.environ.get("TUNE_MAX_PENDING_TRIALS_PG") == user
 
 
+@pytest.mark.parametrize("credentials, seen", [(None, {}), ("key", {"AWS_ACCESS_KEY_ID": "key"})])
+def test_trials_ask_for_the_workers_ray_started_with_the_cluster(tmp_path, monkeypatch, credentials, seen):
+    """Tune's own `PL_DISABLE_FORK` would make Ray start a fresh worker for every trial, which starts it
+    later (docs/results.md); a variable Tune passes on from the driver still goes with the trial."""
+    pytest.importorskip("ray.tune")
+    import ray
+    from ray import tune
+    from ray.tune.execution.class_cache import DEFAULT_ENV_VARS, _ActorClassCache
+
+    from amp_dsl.rl import on_ray
+
+    environments = {}
+
+    class Trainable:
+        pass
+
+    class Tuner:
+        def __init__(self, *args, **kwargs):
+            pass
+
+        def fit(self):
+            environments["fit"] = _ActorClassCache().get(Trainable)._default_options["runtime_env"]
+
+    monkeypatch.setattr(ray, "cluster_resources", lambda: {"CPU": 2})
+    monkeypatch.setattr(tune, "Tuner", Tuner)
+    monkeypatch.delenv("AWS_ACCESS_KEY_ID", raising=False)
+    if credentials:
+        monkeypatch.setenv("AWS_ACCESS_KEY_ID", credentials)
+    kept = dict(DEFAULT_ENV_VARS)
+    on_ray.run(han_plan(), tmp_path / "s", lambda *event: None)
+    assert environments["fit"].get("env_vars", {}) == seen
+    assert DEFAULT_ENV_VARS == kept  # Tune's own again after the sweep
+
+
 @pytest.mark.parametrize("address, says", [("headnode", "write HOST:PORT"),
                                            ("127.0.0.1:1", "nothing answers there"),
                                            ("a" * 300 + ":80", "nothing answers there (not a host name)")])

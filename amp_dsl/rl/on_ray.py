@@ -192,8 +192,28 @@ def run(plan: Plan, folder: Path, on_event: Callable[[Trial, str, dict], None],
         run_config=tune.RunConfig(storage_path=str((folder / "ray").resolve()), name="tune", verbose=0,
                                   callbacks=[_events()(folder, by_name, on_event)],
                                   failure_config=tune.FailureConfig(max_failures=0)))
-    with _sigterm_as_sigint(), _pending(at_once or max(1, int(cpus // plan.cpus_per_trial))):
+    with _sigterm_as_sigint(), _pending(at_once or max(1, int(cpus // plan.cpus_per_trial))), _started_workers():
         tuner.fit()
+
+
+@contextlib.contextmanager
+def _started_workers():
+    """Trials in the workers Ray starts with the cluster. Tune gives its trial actors a runtime environment
+    of their own (`PL_DISABLE_FORK`, for PyTorch Lightning, which no trial uses), and Ray serves a runtime
+    environment other than the job's with workers it starts for it: each trial began 1-2 s later
+    (docs/results.md). Variables Tune passes on from the driver's environment (cloud credentials) still
+    give the trials their own, as they must."""
+    try:
+        from ray.tune.execution.class_cache import DEFAULT_ENV_VARS
+    except ImportError:  # another Ray's layout: Tune's own behaviour
+        yield
+        return
+    kept = dict(DEFAULT_ENV_VARS)
+    DEFAULT_ENV_VARS.clear()
+    try:
+        yield
+    finally:
+        DEFAULT_ENV_VARS.update(kept)
 
 
 @contextlib.contextmanager

@@ -9,6 +9,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 from markdown.extensions.toc import slugify
 
@@ -102,4 +103,8 @@ def test_tutorial_3_records_its_demonstration_and_follows_it(tmp_path: Path):
     _amp_run("demo", "record", str(ROOT / "skills" / "gear_teach.mpnet"), "-o", str(tmp_path / "demos" / "gear.csv"))
     ran = json.loads(_amp_run("run", "first_demonstration.mpnet", "--episodes", "2", "--json", cwd=tmp_path))
     assert ran["success_rate"] == 1.0
-    assert (tmp_path / "demos" / "gear.csv").read_text() == (TUTORIALS / "demos" / "gear.csv").read_text()
+    recorded, committed = ((path / "demos" / "gear.csv").read_text().splitlines() for path in (tmp_path, TUTORIALS))
+    assert recorded[:2] == committed[:2] and len(recorded) == len(committed)  # the object line, the columns
+    # the same poses; their last digits follow the machine's floating point (numba compiles for the CPU)
+    numbers = [np.array([[float(v) for v in line.split(",")] for line in lines[2:]]) for lines in (recorded, committed)]
+    assert np.allclose(*numbers, rtol=0, atol=1e-9)

@@ -78,6 +78,15 @@ def test_completion_after_a_sensor_offers_its_axes(client):
     assert sorted(item["label"] for item in items["items"]) == ["x", "y", "z"]
 
 
+def test_completion_inside_a_sensors_parentheses_offers_frames_only(client):
+    text = PLUS.read_text()
+    assert "pose(seat).z" in text
+    text = text.replace("pose(seat).z", "pose(")
+    client.open(PLUS, text, version=7)
+    items = client.at("textDocument/completion", PLUS, *_position(text, "pose(", len("pose(")))["items"]
+    assert sorted(item["label"] for item in items) == ["base", "seat", "slot", "tcp", "world"]
+
+
 def test_completion_offers_keywords_the_grammar_allows_and_names_in_scope(client):
     text = PLUS.read_text()
     client.open(PLUS, text, version=6)
@@ -357,3 +366,13 @@ def test_a_change_to_a_document_never_opened_is_dropped_without_a_popup(tmp_path
         client.messages.get(timeout=2)  # no window/showMessage with a KeyError
     assert client.open(tmp_path / "plus.mpnet", PLUS.read_text())["diagnostics"] == []
     assert client.close() == 0
+
+
+def test_exit_without_shutdown_ends_the_server_with_1_and_a_second_initialize_is_refused():
+    client = Client()
+    client.initialize()
+    number = client.send("initialize", {"processId": None, "rootUri": None, "capabilities": {}}, request=True)
+    reply = client.wait_for(lambda m: m.get("id") == number, timeout=10)
+    assert reply["error"]["code"] == -32600 and "already initialized" in reply["error"]["message"]
+    client.send("exit")  # the protocol: exit code 1 when no shutdown came first
+    assert client.process.wait(timeout=10) == 1

@@ -18,7 +18,7 @@ from typing import Iterator, Optional
 from lark.exceptions import UnexpectedInput
 
 from amp_dsl.lang import nodes as n
-from amp_dsl.lang.checker.expressions import BUILTIN_FRAMES, FUNCTIONS, SEGMENTS
+from amp_dsl.lang.checker.expressions import BUILTIN_FRAMES, FRAMED_SIGNALS, FUNCTIONS, SEGMENTS
 from amp_dsl.lang.checker.skill import SkillChecker
 from amp_dsl.lang.diagnostics import Diagnostic, unique_sorted
 from amp_dsl.lang.lexer import scan, source_lines
@@ -355,6 +355,9 @@ def completions(analysis: Analysis, line: int, column: int) -> list[Completion]:
         return [Completion(d.name, d.kind.split()[-1], d.detail) for d in analysis.declarations.values()
                 if d.kind in ("primitive", "adaptive primitive", "call")] + [
             Completion("success", "keyword"), Completion("failure", "keyword", 'failure "reason"')]
+    if previous == "(" and len(written) > 1 and written[-2][1] in FRAMED_SIGNALS:  # `pose(F)`: a frame
+        return [Completion(d.name, "frame", d.detail) for d in analysis.declarations.values() if d.kind == "frame"
+                ] + [Completion(frame, "frame", WORDS[frame]) for frame in BUILTIN_FRAMES]
     if previous == "algorithm":
         from amp_dsl.lang.algorithms import ALGORITHMS
 

@@ -88,11 +88,16 @@ class _Protocol(LanguageServerProtocol):
     """pygls's protocol, answering a request whose params do not fit its method (`hover` with no position,
     a line of -1): pygls logs such a request and never answers it, and the editor waits for ever. Before
     `initialize`, requests get the protocol's -32002 and notifications but `exit` are dropped, as the
-    protocol asks (pygls answered hover with null and a didOpen with an error message)."""
+    protocol asks (pygls answered hover with null and a didOpen with an error message); a second
+    `initialize` is refused with -32600 (pygls answered it again)."""
 
     def _handle_request(self, msg_id, method_name: str, params):
         if self._workspace is None and method_name != t.INITIALIZE:
             self._send_response(msg_id, error=JsonRpcServerNotInitialized().to_response_error())
+            return
+        if self._workspace is not None and method_name == t.INITIALIZE:  # the protocol allows it once
+            self._send_response(msg_id, error=JsonRpcInvalidRequest("the server is already initialized")
+                                .to_response_error())
             return
         super()._handle_request(msg_id, method_name, params)
 
@@ -280,6 +285,9 @@ def _format(ls: SkillServer, params: t.DocumentFormattingParams) -> list[t.TextE
 
 
 def main() -> None:
+    """Serve until `exit`; the process ends with 0 after `shutdown`, else 1, as the protocol asks (pygls's
+    own exit code is lost in its event loop)."""
     import sys
 
     server.start_io(stdin=_Resynchronising(sys.stdin.buffer))
+    sys.exit(0 if server.protocol._shutdown else 1)

@@ -39,6 +39,7 @@ _SENSORS = {"force": LINEAR_AXES, "torque": ANGULAR_AXES, "pose": AXES, "velocit
 _POINTWISE = ("abs", "min", "max", "norm", "exp", "log", "sin", "cos", "sqrt")
 _WINDOWED = ("mean", "max_over", "min_over", "change", "lowpass", "holds_for")
 FUNCTIONS = _POINTWISE + _WINDOWED + tuple(_SENSORS)
+FRAMED_SIGNALS = tuple(_SENSORS)  #: the signals that read in a frame as `pose(F).z`
 
 
 @dataclass(slots=True)

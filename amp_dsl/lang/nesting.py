@@ -86,5 +86,5 @@ def message(depth_limit: int, signals: bool = False) -> str:
     if signals:
         return (f"this expression nests more than {depth_limit} levels deep counting the signals it reads, "
                 "which are computed as part of it; shorten the chain of signals or simplify them")
-    return (f"this expression nests more than {depth_limit} levels deep; split it into `signal`s "
-            "(`signal part = ...`) and combine those")
+    return (f"this expression nests more than {depth_limit} levels deep (each operator of a chain such as "
+            "`a + b + c` is a level); split it into `signal`s (`signal part = ...`) and combine those")

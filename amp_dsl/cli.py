@@ -316,8 +316,7 @@ def run_command(
         if report.suffix.lower() not in (".html", ".htm"):
             raise Fail(f"--report {report}: the file must end in .html")
         _writable(report, "--report")
-    if trace is not None:
-        _trace_folder(trace, episodes, file)
+    earlier = _trace_folder(trace, episodes, file) if trace is not None else []
     model = _runnable(file, _sets(set_))
     if trace is not None:
         try:
@@ -363,6 +362,10 @@ def run_command(
             raise Fail(f"--report {error}")
         if not json_out:
             reporting.console.print(f"wrote {report}", soft_wrap=True)
+    if earlier and not summary.interrupted:
+        ours = "episode_0" if episodes == 1 else f"episode_0 to episode_{episodes - 1}"
+        held = earlier[0] if len(earlier) == 1 else f"{earlier[0]} to {earlier[-1]}"
+        reporting.note(f"{trace} also holds {held} of an earlier, longer run; this run's are {ours}")
     if json_out:
         typer.echo(json.dumps(summary.as_json()))
     else:
@@ -382,20 +385,27 @@ def _video(path: Path) -> None:
     _writable(path, "--record")
 
 
-def _trace_folder(folder: Path, episodes: int, skill: Path) -> None:
+def _trace_folder(folder: Path, episodes: int, skill: Path) -> list[str]:
     """Refuse, before any episode runs, a trace folder that the episodes' files could not be written to
-    (or whose files would replace the skill file)."""
+    (or whose files would replace the skill file); the episodes (`episode_7`) whose files an earlier run
+    left there and this one will not replace. They are kept: they may be all that is left of that run."""
     from amp_dsl.files import WriteError, check_folder
 
     try:
         check_folder(folder)
     except WriteError as error:
         raise Fail(f"--trace {error}")
-    for path in sorted(folder.glob("episode_*")) if folder.is_dir() else ():
+    earlier: set[int] = set()
+    for path in folder.glob("episode_*") if folder.is_dir() else ():
         number, dot, suffix = path.name.removeprefix("episode_").partition(".")
-        if number.isdigit() and int(number) < episodes and dot and suffix in ("csv", "png"):
-            _not_the_input(path, skill, "--trace", "skill file being run")
-            _writable(path, "--trace")  # a file the run will replace
+        if not (number.isdigit() and dot and suffix in ("csv", "png")):
+            continue
+        if int(number) >= episodes:
+            earlier.add(int(number))
+            continue
+        _not_the_input(path, skill, "--trace", "skill file being run")
+        _writable(path, "--trace")  # a file the run will replace
+    return [f"episode_{number}" for number in sorted(earlier)]
 
 
 @app.command()

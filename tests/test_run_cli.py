@@ -87,6 +87,16 @@ def test_interrupt_keeps_the_finished_episodes(tmp_path: Path, monkeypatch, caps
     assert report.read_text() == "the report of a whole earlier run" and "report.html not written" in captured.err
 
 
+def test_a_trace_folder_with_more_episodes_of_an_earlier_run_says_so_and_keeps_them(tmp_path: Path, capsys):
+    folder = tmp_path / "t"
+    assert run(["run", str(SIM / "press.mpnet"), "--episodes", "3", "--trace", str(folder)]) == 0
+    assert "earlier" not in capsys.readouterr().err
+    assert run(["run", str(SIM / "press.mpnet"), "--episodes", "1", "--seed", "4", "--trace", str(folder)]) == 0
+    err = capsys.readouterr().err
+    assert "also holds episode_1 to episode_2 of an earlier, longer run; this run's are episode_0\n" in err
+    assert len(list(folder.glob("episode_*"))) == 6
+
+
 def test_record_writes_a_gif_framed_on_the_part_and_captioned(tmp_path: Path, capsys):
     import imageio.v3 as iio
     import numpy as np

@@ -31,6 +31,17 @@ def segment(result, state: str, last_s: float = None):
     return rows
 
 
+def test_windows_take_a_primitives_first_tick_as_their_first_sample_however_it_was_entered():
+    result = episode("window_starts")
+    assert result.outcome == "success", result.reason
+    states = list(result.trace.column("state"))
+    ticks = {state: states.count(state) for state in ("s1", "s2", "s3", "s4", "s5", "s6", "s7")}
+    # holds_for over 10 ms: true on the 10th sample (tick 9) in the start primitive and in an entered one;
+    # min_over / max_over see time = 0 and never fire (the timeout does, on tick 20); change over 10 ms
+    # first reaches 10 ms on tick 10; the mean of 0, 1, ... ms reaches 49.9 ms on tick 100
+    assert ticks == {"s1": 9, "s2": 9, "s3": 20, "s4": 10, "s5": 100, "s6": 20, "s7": 5}
+
+
 def test_position_is_held_within_a_tenth_of_a_millimetre_and_degree():
     result = episode("free_space")
     rows = segment(result, "hold", last_s=0.5)  # after settling

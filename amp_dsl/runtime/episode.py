@@ -128,7 +128,9 @@ class Episode:
         self._phase = _SENSE
         self.world.robot.read_tcp()
         self.controller.at_rest()
+        self._ticking = False  # the start primitive's first sample is the first tick's sensing
         self._enter(model.start)
+        self._ticking = True
 
     def advance(self, focus: Optional[str] = None, ignore_stops: bool = False,
                 max_ticks: Optional[int] = None) -> Event:
@@ -342,6 +344,9 @@ class Episode:
         if model.tool is not None:
             world.gripper.command(model.tool == "close")
         self._fill(self.active, frame_signals=True)
+        if self._ticking:  # entered by a stop condition: this tick, measured in its frame, is its first sample
+            for window in s.windows:
+                window.update(s)
 
     def _fire(self, active: Activation, t) -> None:
         self.fired = t

@@ -30,14 +30,16 @@ def test_the_tightest_of_the_stack_holds_and_the_defaults_fill_the_top_skills_ga
     assert reason(b, twist=[0.03, 0.041, 0.0, 0, 0, 0]).startswith("limit: velocity 50.8 mm/s > 50 mm/s")
     assert reason(b, wrench=[0, 0, 0, 10.0, 12.0, 0]) == ("limit: torque 15.62 Nm > 15 Nm "
                                                           "(the default; set `limits { torque Q }`)")
-    assert reason(b, t=60.5) == "limit: time 60 s (the default; set `limits { time Q }`)"
+    assert reason(b, t=60.001) == "limit: time 60.001 s > 60 s (the default; set `limits { time Q }`)"
 
 
-@pytest.mark.parametrize("tcp, inside", [((0.6, 0.0, 0.25), True), ((0.6, 0.0, 0.31), False),
-                                         ((0.39, 0.0, 0.25), False)])
-def test_workspaces_of_the_stack_intersect(tcp, inside):
+@pytest.mark.parametrize("tcp, broken", [((0.6, 0.0, 0.25), None), ((0.6, 0.0, 0.31), "z 310.0 mm > 300 mm"),
+                                         ((0.39, 0.0, 0.25), "x 390.0 mm < 400 mm")])
+def test_workspaces_of_the_stack_intersect_and_a_breach_names_its_axis_and_bound(tcp, broken):
     b = bounds([m.Limits.make(workspace=((0.4, -0.2, 0.2), (0.8, 0.2, 0.4))),
                 m.Limits.make(workspace=((0.3, -0.1, 0.1), (0.7, 0.1, 0.3)))])
-    assert (reason(b, tcp=tcp) is None) == inside
-    if not inside:
-        assert reason(b, tcp=tcp).startswith("limit: workspace (tcp at ")
+    if broken is None:
+        assert reason(b, tcp=tcp) is None
+    else:
+        at = ", ".join(f"{v * 1e3:.1f}" for v in tcp)
+        assert reason(b, tcp=tcp) == f"limit: workspace {broken} (tcp at {at} mm)"

@@ -90,8 +90,14 @@ def describe(b: Bounds, code: int, value: float, tcp) -> str:
     if code == 3:
         return f"limit: velocity {value * 1e3:.1f} mm/s > {b.velocity * 1e3:g} mm/s" + _default(b, "velocity")
     if code == 4:
-        return f"limit: time {b.time:g} s" + _default(b, "time")
-    return "limit: workspace (tcp at " + ", ".join(f"{v * 1e3:.1f}" for v in tcp) + " mm)"
+        return f"limit: time {value:.3f} s > {b.time:g} s" + _default(b, "time")
+    at = ", ".join(f"{v * 1e3:.1f}" for v in tcp)
+    for axis, v, low, high in zip("xyz", tcp, b.low, b.high):
+        if v < low:
+            return f"limit: workspace {axis} {v * 1e3:.1f} mm < {low * 1e3:g} mm (tcp at {at} mm)"
+        if v > high:
+            return f"limit: workspace {axis} {v * 1e3:.1f} mm > {high * 1e3:g} mm (tcp at {at} mm)"
+    return f"limit: workspace (tcp at {at} mm)"  # not finite
 
 
 def _default(b: Bounds, key: str) -> str:

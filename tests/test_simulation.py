@@ -42,6 +42,29 @@ def test_windows_take_a_primitives_first_tick_as_their_first_sample_however_it_w
     assert ticks == {"s1": 9, "s2": 9, "s3": 20, "s4": 10, "s5": 100, "s6": 20, "s7": 5}
 
 
+def test_velocity_and_force_axes_in_a_frame_that_moves_with_the_tool_move_as_commanded():
+    from amp_dsl.transforms import from_abc, rotvec
+
+    result = episode("moving_tool_frame")
+    assert result.outcome == "success", result.reason
+    t = result.trace
+    position = np.stack([t.column(c) for c in ("tcp_x", "tcp_y", "tcp_z")], axis=1)
+    turns = [from_abc(*row) for row in np.stack([t.column(c) for c in ("tcp_a", "tcp_b", "tcp_c")], axis=1)]
+
+    def rates(state):
+        rows = segment(result, state)[200:]  # after the start transient
+        speed = np.linalg.norm(np.diff(position[rows], axis=0), axis=1) / 1e-3
+        turn = [np.linalg.norm(rotvec(turns[k + 1] @ turns[k].T)) / 1e-3 for k in rows[:-1]]
+        return speed, np.degrees(turn)
+
+    speed, turn = rates("glide")  # 10 mm/s along the tool's x (it ran away before: 250 mm/s in 0.4 s)
+    assert abs(speed.mean() - 0.010) < 0.0005 and turn.max() < 0.1
+    speed, turn = rates("spin")  # 30 deg/s about the tool's z, pivoting about the TCP
+    assert abs(turn.mean() - 30.0) < 0.6 and speed.max() < 0.0005
+    speed, turn = rates("lift")  # a force axis in free space: at most its bound (10 mm/s)
+    assert 0.005 < speed.mean() and speed.max() < 0.011 and turn.max() < 0.1
+
+
 def test_position_is_held_within_a_tenth_of_a_millimetre_and_degree():
     result = episode("free_space")
     rows = segment(result, "hold", last_s=0.5)  # after settling

@@ -42,7 +42,7 @@ from amp_dsl.runtime.results import ContactStatistics, EpisodeResult
 from amp_dsl.runtime.setpoints import Setpoints
 from amp_dsl.runtime.trace import Trace
 from amp_dsl.sim.robot import REST_POSTURE
-from amp_dsl.transforms import Pose, coordinates, coordinates_kernel
+from amp_dsl.transforms import Pose, coordinates, coordinates_kernel, from_abc
 
 
 class Event(enum.Enum):
@@ -222,9 +222,11 @@ class Episode:
         if frame_signals:
             robot = self.world.robot
             if active.moving:
+                before = active.task
                 active.task = active.skill.frames.pose(active.primitive.model.frame,
                                                        Pose(robot.tcp_p, robot.tcp_r), self._site)
                 self.controller.move_frame(active.task.r)
+                self._carry_targets(active, before)
             kernels.task_signals(robot.tcp_p, robot.tcp_r, active.task.p, active.task.r, active.angle_ref,
                                  self.world.sensor.value, robot.twist, s.world_force, s.world_twist, s.task_force,
                                  s.task_velocity, s.task_pose)
@@ -235,6 +237,21 @@ class Episode:
         s.stamp = next(STAMPS)
         gripper = self.world.gripper
         s.tool_done, s.tool_closed = gripper.done, gripper.closed
+
+    def _carry_targets(self, active: Activation, before: Pose) -> None:
+        """The task frame moved from `before`: the targets its velocity and force axes move are points in the
+        world, re-expressed in the frame where it is now. Left in its coordinates, a target would move with
+        a frame that follows the tool, and the TCP would chase it ever faster."""
+        task = active.task
+        if np.array_equal(task.p, before.p) and np.array_equal(task.r, before.r):
+            return
+        gains = self.controller.gains
+        moved = (gains[kernels.VELOCITY_MASK] + gains[kernels.FORCE_MASK]) > 0.0
+        if moved.any():
+            x = active.setpoints.x
+            target = before.r @ from_abc(*x[3:]) @ active.angle_ref
+            carried = coordinates(before.p + before.r @ x[:3], target, task.p, task.r, active.angle_ref)
+            x[moved] = carried[moved]
 
     def _decide(self, action: np.ndarray) -> None:
         active = self.active

@@ -65,6 +65,21 @@ def test_velocity_and_force_axes_in_a_frame_that_moves_with_the_tool_move_as_com
     assert 0.005 < speed.mean() and speed.max() < 0.011 and turn.max() < 0.1
 
 
+def test_two_angles_turned_together_pivot_about_the_tcp_and_leave_the_third_angle():
+    result = episode("turn_two_axes")
+    assert result.outcome == "success", result.reason
+    t = result.trace
+    position = np.stack([t.column(c) for c in ("tcp_x", "tcp_y", "tcp_z")], axis=1)
+    start = segment(result, "turn")[0]
+    for state, final in (("turn", (0.0, -15.0, 20.0)), ("back", (0.0, 0.0, 0.0))):
+        rows = segment(result, state)
+        # before the angles' rates were taken for the angular velocity: 1.4 mm and 0.55 deg
+        assert np.linalg.norm(position[rows] - position[start], axis=1).max() < 0.0003
+        assert np.degrees(np.abs(t.column("task_a")[rows])).max() < 0.1
+        angles = [np.degrees(t.column(c)[rows[-1]]) for c in ("task_a", "task_b", "task_c")]
+        assert np.allclose(angles, final, atol=0.01)
+
+
 def test_position_is_held_within_a_tenth_of_a_millimetre_and_degree():
     result = episode("free_space")
     rows = segment(result, "hold", last_s=0.5)  # after settling

@@ -104,6 +104,24 @@ def _braked(brake, deceleration, dt, shift, change) -> None:
 
 
 @njit(cache=True)
+def _angular_target(target, target_v, target_a) -> None:
+    """The rotation target's rates of change of its angles a b c (`target_v[3:]`, `target_a[3:]`) as the
+    angular velocity and acceleration they make, in place: the damping compares them with the TCP's
+    angular velocity, and the two agree only while one angle changes alone. For R = Rz(c) Ry(b) Rx(a),
+    w = a' Rz Ry e_x + b' Rz e_y + c' e_z, and its derivative."""
+    b, c = target[4], target[5]
+    da, db, dc = target_v[3], target_v[4], target_v[5]
+    aa, ab, ac = target_a[3], target_a[4], target_a[5]
+    sb, cb, sc, cc = math.sin(b), math.cos(b), math.sin(c), math.cos(c)
+    target_v[3] = cc * cb * da - sc * db
+    target_v[4] = sc * cb * da + cc * db
+    target_v[5] = -sb * da + dc
+    target_a[3] = cc * cb * aa - sc * ab - sc * cb * da * dc - cc * sb * da * db - cc * db * dc
+    target_a[4] = sc * cb * aa + cc * ab + cc * cb * da * dc - sc * sb * da * db - sc * db * dc
+    target_a[5] = -sb * aa - cb * da * db + ac
+
+
+@njit(cache=True)
 def torques(x, twist, x_d, v_d, f_d, f_meas, extra, tcp_r, frame_r, angle_ref, gains, approach_limits, x_c, v_c,
             brake, jt, bias, dt, tau) -> None:
     """Joint torques `tau` of the hybrid law for one tick (`control.py` gives the law), updating in place
@@ -159,6 +177,7 @@ def torques(x, twist, x_d, v_d, f_d, f_meas, extra, tcp_r, frame_r, angle_ref, g
         target[i] = x_d[i]
         target_v[i] = v + shift[i] / dt
         target_a[i] += change[i]
+    _angular_target(target, target_v, target_a)
     error = np.empty(6)
     for i in range(3):
         error[i] = target[i] - x[i]

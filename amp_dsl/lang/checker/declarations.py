@@ -99,7 +99,12 @@ def check_world(ck: "SkillChecker") -> None:
         return
     ck.world_spec = spec
     values = {k: p.default for k, p in spec.params.items()}
+    given: set[str] = set()
     for kw in item.args:
+        if kw.name.name in given:
+            ck.r.report("E010", kw.name.span, f"world parameter `{kw.name.name}` is given twice")
+            continue
+        given.add(kw.name.name)
         param = spec.params.get(kw.name.name)
         if param is None:
             ck.r.report("E060", kw.name.span, f"world `{spec.name}` has no parameter `{kw.name.name}`"

@@ -98,6 +98,12 @@ def _range(ck, rng: n.Range, dim, what: str) -> Optional[tuple[float, float]]:
                     "a range lies in one dimension")
         return None
     dim_seen = next((d for d in dims if d is not None), None)
+    for bound, value, bound_dim in zip((rng.low, rng.high), values, dims):
+        if dim_seen is not None and bound_dim is None and value != 0:  # a bare 0 fits any dimension
+            ck.r.report("E022", bound.span, f"this bound has no unit, and the other is {dim_seen.describe()}; "
+                        f"write the unit on both bounds or once after the bracket, e.g. `[-10, 10] "
+                        f"{_example(dim)}`")
+            return None
     if dim_seen is None and not all(v == 0 for v in values):
         ck.r.report("E022", rng.span, f"{what} needs {dim.describe()}; write the unit after the bracket, "
                     f"e.g. `[-10, 10] {_example(dim)}`")
@@ -487,6 +493,11 @@ def check_against_limits(ck: "SkillChecker", axes: dict[str, m.AxisCommand], lea
                 checks.append(("velocity", bound * learn.rate, cmd.span, "step per decision at the decision rate"))
             else:
                 checks.append((cmd.learned_mode, bound, cmd.span, "learned range"))
+            constant_base = cmd.value is not None and isinstance(cmd.value.expr, m.Const)
+            if cmd.residual and cmd.learned_mode == cmd.mode and constant_base:
+                base = float(cmd.value.expr.value)  # the residual adds to it
+                checks.append((cmd.mode, max(abs(base + cmd.low), abs(base + cmd.high)), cmd.span,
+                               "set-point with its residual"))
         for mode, value, span, what in checks:
             kind = {"velocity": "velocity", "force": "force" if axis in LINEAR_AXES else "torque"}.get(mode)
             if kind is None or (kind == "velocity" and axis not in LINEAR_AXES):

@@ -151,8 +151,12 @@ class SkillChecker:
             path = self._used_path(item)
             if path is None:
                 continue
-            overrides = {}
+            overrides, given = {}, set()
             for kw in item.args:
+                if kw.name.name in given:
+                    self.r.report("E010", kw.name.span, f"`{kw.name.name}` is given twice")
+                    continue
+                given.add(kw.name.name)
                 info = self.expr.check(kw.value, Context())
                 value = self.expr.constant(kw.value, info, f"`{kw.name.name}`")
                 if value is not None:

@@ -157,7 +157,7 @@ def fmt(
     check_only: bool = typer.Option(False, "--check", help="Change nothing; exit 1 if a file would change."),
 ) -> int:
     """Rewrite skills in canonical layout (comments kept)."""
-    missing = [str(p) for p in files if not p.exists()]
+    missing = [str(p) for p in files if not p.exists() and not p.is_symlink()]
     if missing:  # a mistyped name: nothing is rewritten before the command line is right
         raise Fail(f"{', '.join(missing)}: no such file or folder; nothing was formatted")
     status = EXIT_OK
@@ -179,16 +179,17 @@ def _format_file(path: Path, check_only: bool) -> int:
     from amp_dsl.files import WriteError, check_writable, write_text
     from amp_dsl.lang import report
     from amp_dsl.lang.formatter import reformat
-    from amp_dsl.pipeline import read_source
+    from amp_dsl.pipeline import InputError, named_source
 
-    if not path.is_file():
-        raise Fail(f"{path}: no such file")
-    text, diagnostics = read_source(path, str(path))
+    try:
+        text, diagnostics = named_source(path, str(path))
+    except InputError as error:
+        raise Fail(str(error))
     formatted = None
     if text is not None:
         formatted, diagnostics = reformat(text, str(path))
-    if formatted is None:
-        typer.echo(report.format_text(diagnostics, {str(path): text}))
+    if formatted is None:  # on stderr, as `graph` reports them: what fmt writes are files
+        typer.echo(report.format_text(diagnostics, {str(path): text}), err=True)
         return EXIT_SKILL
     with open(path, "rb") as handle:
         if handle.read(3) == b"\xef\xbb\xbf":  # the byte-order mark some editors write stays

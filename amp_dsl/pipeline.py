@@ -132,22 +132,26 @@ def check_file(path: Union[str, Path], overrides: Optional[dict[str, str]] = Non
     A symbolic link to nothing is E002 (the name exists; what it points to does not).
     """
     display = str(path)
-    path = Path(path)
+    text, diagnostics = named_source(Path(path), display)
+    if text is None:
+        return Checked(display, None, None, None, diagnostics)
+    return check_text(text, display, parse_overrides(overrides or {}))
+
+
+def named_source(path: Path, display: str) -> tuple[Optional[str], list[Diagnostic]]:
+    """The text of a skill file named on the command line, as `read_source`; InputError for a name that is
+    no skill file (missing, a folder, a pipe or device), E002 for a symbolic link to nothing."""
     if path.is_symlink() and not path.exists():
         reason = files.problem(path)
         reason = "is a symbolic link to a file that does not exist" if reason == "does not exist" else reason
-        return Checked(display, None, None, None, [Diagnostic(display, _WHOLE_FILE, "E002",
-                                                              f"cannot read `{display}`: it {reason}")])
+        return None, [Diagnostic(display, _WHOLE_FILE, "E002", f"cannot read `{display}`: it {reason}")]
     if not path.exists():
         raise InputError(f"{display}: no such file")
     if path.is_dir():
         raise InputError(f"{display}: is a directory, not a skill file")
     if not path.is_file():
         raise InputError(f"{display}: not a regular file (a skill file is an ordinary file)")
-    text, diagnostics = read_source(path, display)
-    if text is None:
-        return Checked(display, None, None, None, diagnostics)
-    return check_text(text, display, parse_overrides(overrides or {}))
+    return read_source(path, display)
 
 
 def parse_overrides(raw: dict[str, str]) -> dict[str, Override]:

@@ -182,7 +182,7 @@ def test_fmt_with_a_missing_file_rewrites_nothing(tmp_path: Path, capsys):
 
 def test_fmt_of_a_file_with_a_syntax_error_exits_1(capsys):
     assert run(["fmt", "--check", str(DIAG / "E001_syntax.mpnet")]) == 1
-    assert "E001" in capsys.readouterr().out
+    assert "E001" in capsys.readouterr().err  # stdout is for what fmt did: `would reformat FILE`
 
 
 def test_console_script_exit_codes():

@@ -220,6 +220,17 @@ def test_a_fifo_is_never_opened(tmp_path: Path):
     assert [d.code for d in check_file(tmp_path / "world.mpnet").diagnostics] == ["E002"]
 
 
+@pytest.mark.parametrize("command", ["check", "fmt", "graph"])
+def test_check_fmt_and_graph_agree_on_a_link_to_nothing_and_a_fifo(tmp_path: Path, command, capsys):
+    os.symlink(tmp_path / "nowhere.mpnet", tmp_path / "dangling.mpnet")
+    os.mkfifo(tmp_path / "pipe.mpnet")
+    assert run([command, str(tmp_path / "dangling.mpnet")]) == 1
+    captured = capsys.readouterr()  # check prints its diagnostics on stdout, fmt and graph on stderr
+    assert "error E002: cannot read" in (captured.out if command == "check" else captured.err)
+    assert run([command, str(tmp_path / "pipe.mpnet")]) == 2
+    assert "pipe.mpnet: not a regular file" in capsys.readouterr().err
+
+
 def test_a_demonstration_that_is_a_fifo_is_e070_and_never_opened(tmp_path: Path):
     os.mkfifo(tmp_path / "demo.csv")
     trajectory = 'trajectory demo = demonstration "demo.csv" { via auto }'
@@ -314,6 +325,17 @@ def test_a_demonstration_relative_to_an_object_frame_needs_that_objects_pose(tmp
     assert sorted(d.code for d in found) == codes
     for d in (d for d in found if d.code == "E070"):  # on the frame it names, with the object it lacks
         assert d.span.line == 6 and "`# object table ...`" in d.message and "relative to above" in d.message
+
+
+@pytest.mark.parametrize("object_lines, message", [
+    ("# object table 0.6 0 0.1 0 0 0 7\n", "demo.csv:1: the quaternion is not of unit length"),
+    ("# object table 0.6 0 0.1 0 0 0 1\n# object table 0.7 0 0.1 0 0 0 1\n", "demo.csv:2: a second `# object table`")])
+def test_an_object_line_needs_a_unit_quaternion_and_names_each_object_once(tmp_path: Path, object_lines, message):
+    (tmp_path / "demo.csv").write_text(demonstration(12, object_lines))
+    (tmp_path / "main.mpnet").write_text(skill(declarations='trajectory demo = demonstration "demo.csv" { via auto }'))
+    found = check_file(tmp_path / "main.mpnet").diagnostics
+    assert sorted(d.code for d in found) == ["E070", "W105"]
+    assert message in next(d for d in found if d.code == "E070").message
 
 
 @pytest.mark.parametrize("kernels, codes", [("200", ["W105"]), ("201", ["E023", "W105"]), ("100000", ["E023", "W105"])])

@@ -52,6 +52,8 @@ def test_the_schedule_survives_formatting():
     ("noise gaussian(0.1) decay to 0.1 over 1.5 steps", "E023"),
     ("noise gaussian(0.1) decay to 0.1 over 0 steps", "E023"),
     ("noise gaussian(0.1) scale 1 mm", "E030"), ("noise gaussian(0.1) decay to 0.1 over 2 s steps", "E030"),
+    ("noise ornstein_uhlenbeck(theta = 0.15, theta = 0.3, sigma = 0.2)", "E010"),
+    ("noise ornstein_uhlenbeck(theta = 0.15, mu = 0.3, sigma = 0.2)", "E032"),
 ])
 def test_a_schedule_out_of_range_is_an_error_at_its_value(line, code):
     assert codes(skill(learn=f"algorithm td3\n            {line}")) == [code]

@@ -173,8 +173,9 @@ class ExpressionChecker:
         return info.type == NUM
 
     def quantity(self, node: n.Expr, dim: Dim, what: str, code: str = "E030") -> Optional[float]:
-        """The SI value of a constant expression of dimension `dim`, or None after reporting why not."""
-        info = self.check(node, Context())
+        """The SI value of a constant expression of dimension `dim`, or None after reporting why not (ground
+        truth is no constant: E031 says so, without W106's advice on where truth may be read)."""
+        info = self.check(node, Context(privileged_ok=True))
         if not self.expect_dim(node, info, dim, code, what):
             return None
         return self.constant(node, info, what)

@@ -198,7 +198,10 @@ def _noise(ck, item: n.LearnNoise) -> Optional[m.Noise]:
     allowed = ("std",) if item.kind == "gaussian" else ("theta", "sigma")
     got = {}
     for kw in item.args:
-        if kw.name.name not in allowed or kw.name.name in got:
+        if kw.name.name in got:
+            ck.r.report("E010", kw.name.span, f"noise `{kw.name.name}` is given twice")
+            return None
+        if kw.name.name not in allowed:
             ck.r.report("E032", kw.name.span, f"`{item.kind}` takes {one_of(allowed)}, not `{kw.name.name}`")
             return None
         value = ck.expr.quantity(kw.value, DIMENSIONLESS, f"noise `{kw.name.name}`")

@@ -409,7 +409,7 @@ def check_primitive(ck: "SkillChecker", prim: n.Primitive, defaults: Defaults) -
         learn = check_learn(ck, prim, learns[0], ctx, transitions)
         ok = ok and learn is not None
     if ok:
-        check_against_limits(ck, axes, learn)
+        check_against_limits(ck, axes, learn, in_world=frame in ("world", "base"))
     if not ok or checked is None:
         return None
     speed = {a: v for a, v in values["speed"].items() if axes[a].mode != "velocity"}
@@ -436,6 +436,10 @@ def check_transitions(ck: "SkillChecker", prim: n.Primitive, items: list[n.Trans
         info = ck.expr.check(item.condition, ctx)
         if item.kind == "timeout":
             good = ck.expr.expect_dim(item.condition, info, TIME, "E030", "a timeout")
+            if good and info.const is None:  # a duration that moves would be no time bound
+                ck.r.report("E031", item.condition.span, "a timeout must be a constant (numbers and params only); "
+                            "write a condition that reads signals as `until ... -> TARGET`")
+                good = False
             if good and info.const is not None and float(info.const) <= 0:
                 ck.r.report("E023", item.condition.span, "a timeout must be positive")
                 good = False
@@ -478,12 +482,16 @@ def check_call(ck: "SkillChecker", call: n.CallState) -> Optional[m.CallState]:
                        failure_reason=fail[1], span=call.span)
 
 
-def check_against_limits(ck: "SkillChecker", axes: dict[str, m.AxisCommand], learn) -> None:
-    """E050: a constant set-point or a learned range beyond the skill's limits (defaults where it gives none)."""
+def check_against_limits(ck: "SkillChecker", axes: dict[str, m.AxisCommand], learn, in_world: bool) -> None:
+    """E050: a constant set-point or a learned range beyond the skill's limits (defaults where it gives none);
+    with `in_world` (the task frame is the world's, the robot's base at its origin), a position set-point
+    outside the workspace too."""
     limits = ck.limits.with_defaults()
     for axis, cmd in axes.items():
         if cmd is None:
             continue
+        if in_world and limits.workspace is not None and axis in LINEAR_AXES and cmd.mode == "position":
+            _check_workspace(ck, cmd, LINEAR_AXES.index(axis), limits.workspace)
         checks = []
         if cmd.value is not None and isinstance(cmd.value.expr, m.Const) and cmd.mode in ("velocity", "force"):
             checks.append((cmd.mode, abs(float(cmd.value.expr.value)), cmd.value.span, "set-point"))
@@ -506,6 +514,19 @@ def check_against_limits(ck: "SkillChecker", axes: dict[str, m.AxisCommand], lea
             if value > limit:
                 ck.r.report("E050", span, f"the {what} on axis {axis} reaches {_limit_text(kind, value)}, beyond "
                             + _limit_source(ck, kind, limit))
+
+
+def _check_workspace(ck, cmd: m.AxisCommand, i: int, workspace) -> None:
+    low, high = workspace[0][i], workspace[1][i]
+    values = [float(cmd.value.expr.value)] if cmd.value is not None and isinstance(cmd.value.expr, m.Const) else []
+    if cmd.learned and not cmd.residual:
+        values += [cmd.low, cmd.high]
+    for value in values:
+        if not low <= value <= high:
+            axis = LINEAR_AXES[i]
+            ck.r.report("E050", cmd.span, f"the position on axis {axis} reaches {value * 1e3:g} mm in the world "
+                        f"frame, outside the workspace limit ({low * 1e3:g} to {high * 1e3:g} mm on {axis})")
+            return
 
 
 _LIMIT_UNITS = {"force": ("N", 1.0), "torque": ("Nm", 1.0), "velocity": ("mm/s", 1e3)}

@@ -47,7 +47,11 @@ def read_demonstration(path: Path) -> tuple[list[tuple[float, ...]], dict[str, t
             if words and words[0] == "object":
                 if len(words) != 9:
                     raise DemonstrationError(f"{path.name}:{number}: `# object NAME x y z qx qy qz qw` needs 8 numbers")
-                objects[words[1]] = _floats(words[2:], path, number)
+                if words[1] in objects:
+                    raise DemonstrationError(f"{path.name}:{number}: a second `# object {words[1]}` line")
+                pose = _floats(words[2:], path, number)
+                _unit_quaternion(pose[3:], path, number)
+                objects[words[1]] = pose
             continue
         cells = [c.strip() for c in stripped.split(",")]
         if not header_seen:
@@ -58,8 +62,7 @@ def read_demonstration(path: Path) -> tuple[list[tuple[float, ...]], dict[str, t
         if len(cells) != len(HEADER):
             raise DemonstrationError(f"{path.name}:{number}: expected {len(HEADER)} values, got {len(cells)}")
         row = _floats(cells, path, number)
-        if abs(math.sqrt(sum(q * q for q in row[4:])) - 1.0) > 1e-3:
-            raise DemonstrationError(f"{path.name}:{number}: the quaternion is not of unit length")
+        _unit_quaternion(row[4:], path, number)
         if rows and row[0] <= rows[-1][0]:
             raise DemonstrationError(f"{path.name}:{number}: time must increase from row to row")
         rows.append(row)
@@ -69,6 +72,11 @@ def read_demonstration(path: Path) -> tuple[list[tuple[float, ...]], dict[str, t
         raise DemonstrationError(f"demonstration file `{path.name}` has {len(rows)} samples; it needs at least "
                                  f"{MIN_SAMPLES}")
     return rows, objects
+
+
+def _unit_quaternion(q: tuple[float, ...], path: Path, number: int) -> None:
+    if abs(math.sqrt(sum(v * v for v in q)) - 1.0) > 1e-3:
+        raise DemonstrationError(f"{path.name}:{number}: the quaternion is not of unit length")
 
 
 def _floats(cells, path: Path, number: int) -> tuple[float, ...]:

@@ -338,6 +338,15 @@ def test_an_object_line_needs_a_unit_quaternion_and_names_each_object_once(tmp_p
     assert message in next(d for d in found if d.code == "E070").message
 
 
+def test_relative_to_a_built_in_frame_says_what_relative_to_takes(tmp_path: Path):
+    (tmp_path / "demo.csv").write_text(demonstration(12))
+    (tmp_path / "main.mpnet").write_text(skill(declarations='trajectory demo = demonstration "demo.csv" { '
+                                                            'relative to world }'))
+    found = check_file(tmp_path / "main.mpnet").diagnostics
+    (e011,) = [d for d in found if d.code == "E011"]
+    assert "not the built-in `world`" in e011.message and "unknown" not in e011.message
+
+
 @pytest.mark.parametrize("kernels, codes", [("200", ["W105"]), ("201", ["E023", "W105"]), ("100000", ["E023", "W105"])])
 def test_kernels_are_bounded_so_that_a_fit_never_exhausts_memory(tmp_path: Path, kernels, codes):
     (tmp_path / "demo.csv").write_text(demonstration(12))

@@ -9,6 +9,7 @@ from typing import TYPE_CHECKING, Optional
 from amp_dsl.lang import model as m
 from amp_dsl.lang import nodes as n
 from amp_dsl.lang.checker import declarations
+from amp_dsl.lang.checker.expressions import BUILTIN_FRAMES
 from amp_dsl.lang.diagnostics import did_you_mean
 from amp_dsl.lang.files import FileProblem, read_bytes
 from amp_dsl.lang.lexer import source_lines
@@ -115,7 +116,11 @@ def _trajectory(ck: "SkillChecker", item: n.Trajectory) -> Optional[m.Trajectory
     for option in item.options:
         if option.kind == "relative":
             name = option.frame.name
-            if name not in ck.scope.frames:
+            if name in BUILTIN_FRAMES:
+                ck.r.report("E011", option.frame.span, f"`relative to` names a declared frame, not the built-in "
+                            f"`{name}`; a demonstration without `relative to` is replayed in world coordinates")
+                ok = False
+            elif name not in ck.scope.frames:
                 ck.r.report("E011", option.frame.span, f"unknown frame `{name}`" + did_you_mean(name, ck.scope.frames)
                             + "; `relative to` names a declared frame")
                 ok = False

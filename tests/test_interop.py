@@ -107,14 +107,16 @@ def test_the_zip_export_loads_in_sb3_and_predicts_the_same(trained, tmp_path):
                                model.predict(observations, deterministic=True)[0], atol=1e-6)
 
 
-@pytest.mark.parametrize("algorithm", ["TD3", "DDPG"])
-def test_a_policy_of_an_algorithm_without_gsde_exports_as_a_zip(algorithm, tmp_path):
+@pytest.mark.parametrize("algorithm", ["TD3", "DDPG", "A2C"])
+def test_a_policy_of_td3_ddpg_or_a2c_imports_and_exports_as_a_zip(algorithm, tmp_path):
+    """TD3 and DDPG have no gSDE, A2C no batch size, and A2C's default optimizer (RMSprop) is a class, which
+    SB3 pickles with the policy's settings."""
     import stable_baselines3
 
     cls = getattr(stable_baselines3, algorithm)
     skill = tmp_path / "first_learned.mpnet"
     skill.write_text(TUTORIAL.read_text().replace("algorithm ppo", f"algorithm {algorithm.lower()}")
-                     .replace("n_steps = 200,", ""))
+                     .replace("n_steps = 200,", "").replace("batch_size = 100,", ""))
     env = AdaptivePrimitiveEnv(skill)
     model = cls("MlpPolicy", env, policy_kwargs={"net_arch": [64, 64]}, seed=3, verbose=0, device="cpu")
     env.close()
@@ -161,6 +163,7 @@ def test_normalisation_statistics_come_from_the_named_vecnormalize_file(tmp_path
 @pytest.mark.parametrize("problem, words", [
     ("not a zip", "not a model saved by stable-baselines3"),
     ("other spaces", "trained on observations of shape (3,)"),
+    ("other bounds", "trained for actions from [-5.0, -5.0] to [5.0, 5.0], but a policy acts in [-1, 1]"),
 ])
 def test_a_model_that_does_not_fit_is_refused_in_one_line(tmp_path, capsys, problem, words):
     skill = tmp_path / "first_learned.mpnet"
@@ -172,12 +175,14 @@ def test_a_model_that_does_not_fit_is_refused_in_one_line(tmp_path, capsys, prob
         import gymnasium
         from stable_baselines3 import PPO
 
+        bound, size = (5, 8) if problem == "other bounds" else (1, 3)
+
         class Small(gymnasium.Env):
-            observation_space = gymnasium.spaces.Box(-1, 1, (3,))
-            action_space = gymnasium.spaces.Box(-1, 1, (2,))
+            observation_space = gymnasium.spaces.Box(-1, 1, (size,))
+            action_space = gymnasium.spaces.Box(-bound, bound, (2,))
 
             def reset(self, seed=None, options=None):
-                return np.zeros(3, dtype=np.float32), {}
+                return np.zeros(size, dtype=np.float32), {}
 
         PPO("MlpPolicy", Small(), n_steps=8, batch_size=8, device="cpu").save(model)
     capsys.readouterr()

@@ -178,6 +178,41 @@ def test_a_policy_trained_with_another_algorithm_is_accepted_and_tells_which(tmp
     assert TrainedPolicy(path, owner, prim).algorithm == "sac"
 
 
+def test_a_policy_is_refused_where_a_param_its_observations_read_has_changed(tmp_path):
+    path = write_trained(tmp_path, "ppo", False, True).path
+    text = (tmp_path / "small_ppo.mpnet").read_text()
+    edited = tmp_path / "scaled.mpnet"
+    edited.write_text(text.replace(f"observe {OBSERVE}", f"observe {OBSERVE.replace('pose.z', 'pose.z / depth_scale')}")
+                      .replace("param contact = 2 N", "param contact = 2 N\n    param depth_scale = 1 mm"))
+    owner, prim = check_file(edited).model, check_file(edited).model.states["insert"]
+    trained = policy_file.fingerprint(owner, prim)
+    assert policy_file.differences(trained, policy_file.fingerprint(owner, prim)) is None
+    changed = check_file(edited, {"depth_scale": "2mm"}).model
+    found = policy_file.differences(trained, policy_file.fingerprint(changed, changed.states["insert"]))
+    assert found == "observe: `pose.z / depth_scale` now computes other values (a param it reads has changed)"
+    old_file = {k: v for k, v in trained.items() if k != "observe_meaning"}  # written before it was recorded
+    assert policy_file.differences(old_file, policy_file.fingerprint(changed, changed.states["insert"])) is None
+    tensors = {name: torch.as_tensor(array) for name, array in policy_file.load(path)[0].items()}
+    policy_file.save(path, tensors, policy_file.header(owner, prim, "ppo", False, 0, 0))  # trained for `edited`
+    assert TrainedPolicy(path, owner, prim)
+    with pytest.raises(PolicyFileError, match="now computes other values"):
+        TrainedPolicy(path, changed, changed.states["insert"])
+
+
+def test_the_same_policy_is_written_as_the_same_bytes_every_time(tmp_path):
+    """safetensors orders the metadata as a hash map does: differently from one write to the next."""
+    from safetensors.numpy import load_file
+
+    written = set()
+    for k in range(12):
+        path = tmp_path / f"p{k}.safetensors"
+        policy_file.save(path, {"b": torch.ones(3), "a": torch.zeros(2, 2)},
+                         {"fingerprint": {"primitive": "p"}, "seed": 0, "episodes": 3})
+        written.add(path.read_bytes())
+    assert len(written) == 1
+    assert load_file(tmp_path / "p0.safetensors")["b"].tolist() == [1.0, 1.0, 1.0]
+
+
 def test_a_policy_file_gets_the_mode_of_a_new_file_and_keeps_the_one_it_replaces(tmp_path):
     """Readable by whoever may read the folder's other files (the umask's mode), not the writer alone."""
     import os

@@ -152,9 +152,13 @@ def test_resume_continues_the_interrupted_runs_budget_and_algorithm(tmp_path):
     assert policy_file.load(Path(second.policy))[1]["fingerprint"]["algorithm"] == "recurrent_ppo"
 
 
-def test_resume_refuses_a_checkpoint_trained_for_other_learned_ranges(tmp_path):
-    import pytest
-
+@pytest.mark.parametrize("old, new, message", [
+    ("velocity in [-10, 10] mm/s", "velocity in [-8, 8] mm/s", r"\(learned_axes: trained for"),
+    ("net = [256, 256]", "net = [32]", r"\(net: trained for \[256, 256\], the skill has \[32\]"),
+    ("net = [256, 256]", "net = [256, 256], normalize = false", r"\(normalize: trained for True"),
+    ("net = [256, 256]", "net = [256, 256], use_sde = true", r"trained with use_sde = false"),
+])
+def test_resume_refuses_a_checkpoint_of_another_interface_network_or_normalisation(tmp_path, old, new, message):
     from amp_dsl.rl.train import TrainingError
 
     skill = tmp_path / "han.mpnet"
@@ -165,8 +169,9 @@ def test_resume_refuses_a_checkpoint_trained_for_other_learned_ranges(tmp_path):
             raise KeyboardInterrupt
 
     assert train(skill, "insert", episodes=3, out=tmp_path / "o", progress=interrupt_after_one).interrupted
-    skill.write_text(HAN.read_text().replace("velocity in [-10, 10] mm/s", "velocity in [-8, 8] mm/s"))
-    with pytest.raises(TrainingError, match=r"was trained for a different `insert` \(learned_axes: trained for"):
+    assert HAN.read_text().count(old) == 1
+    skill.write_text(HAN.read_text().replace(old, new))
+    with pytest.raises(TrainingError, match=r"--resume: the checkpoint in .* " + message):
         train(skill, "insert", out=tmp_path / "o", resume=True)
 
 

@@ -56,9 +56,12 @@ MAX_IMPORT_BYTES = policy_file.MAX_POLICY_BYTES
 
 
 #: policy_kwargs that leave the deterministic actor as the runtime computes it (the rest of the network is
-#: checked tensor by tensor); an activation function or feature extractor is serialized, and refused
+#: checked tensor by tensor; the optimizer only trains it); an activation function or feature extractor is
+#: refused. A dict holding a class (A2C's default RMSprop) is pickled whole, with a readable copy beside
+#: the pickle, which is what is read here.
 _KWARGS = {"net_arch", "log_std_init", "use_sde", "n_critics", "ortho_init", "use_expln", "full_std",
-           "share_features_extractor"}
+           "share_features_extractor", "optimizer_class", "optimizer_kwargs"}
+_PICKLE_KEYS = {":type:", ":serialized:"}
 
 
 class InteropError(Exception):
@@ -119,6 +122,16 @@ def _zip_parts(model_zip: Path) -> tuple[dict, dict]:
 def _shape(space: dict) -> Optional[tuple[int, ...]]:
     shape = space.get("_shape") if isinstance(space, dict) else None
     return tuple(shape) if isinstance(shape, list) and all(map(_whole, shape)) else None
+
+
+def _bounds(space: dict) -> Optional[tuple[np.ndarray, np.ndarray]]:
+    """The low and high bounds of a saved Box, read from their text (`'[-1. -1.]'`), or None."""
+    number = r"[-+]?(?:inf|(?:\d+\.?\d*|\.\d+)(?:e[-+]?\d+)?)"
+    try:
+        low, high = (np.array(re.findall(number, space[key]), float) for key in ("low", "high"))
+    except (KeyError, TypeError, ValueError):
+        return None
+    return (low, high) if low.size and low.shape == high.shape else None
 
 
 def _whole(value) -> bool:
@@ -204,13 +217,25 @@ def import_model(model_zip: Union[str, Path], skill: Union[str, Path, "m.Skill"]
     if found != _POLICY_CLASSES[algorithm]:
         raise InteropError(f"{model_zip}: its policy is {found}, but `{instance.name}` learns with {algorithm} "
                            f"({_POLICY_CLASSES[algorithm]}); train it with {algorithm} or change the learn block")
+    bounds = _bounds(data.get("action_space"))
+    if bounds is None or not (np.all(bounds[0] == -1.0) and np.all(bounds[1] == 1.0)):
+        shown = "actions of unreadable bounds" if bounds is None else \
+            f"actions from {bounds[0].tolist()} to {bounds[1].tolist()}"
+        raise InteropError(f"{model_zip}: trained for {shown}, but a policy acts in [-1, 1] on each learned axis "
+                           "(the environment's action space, which the runtime maps onto the learned ranges)")
     kwargs = data.get("policy_kwargs") or {}
-    if not isinstance(kwargs, dict) or ":serialized:" in kwargs or set(kwargs) - _KWARGS:
+    if not isinstance(kwargs, dict) or set(kwargs) - _KWARGS - _PICKLE_KEYS:
         raise InteropError(f"{model_zip}: its policy_kwargs hold more than `net_arch` (an activation function, a "
                            "feature extractor, ...), which the policy file's actor does not reproduce; train with "
                            "net_arch only")
-    if "net_arch" in kwargs and not (isinstance(kwargs["net_arch"], list) and kwargs["net_arch"]
-                                     and all(isinstance(v, int) for v in kwargs["net_arch"])):
+    net_arch = kwargs.get("net_arch")
+    if isinstance(net_arch, str):  # the readable copy beside a pickled dict
+        try:
+            net_arch = json.loads(net_arch)
+        except ValueError:
+            pass
+    if "net_arch" in kwargs and not (isinstance(net_arch, list) and net_arch
+                                     and all(isinstance(v, int) for v in net_arch)):
         raise InteropError(f"{model_zip}: its net_arch {kwargs['net_arch']!r} is not one list of layer sizes shared "
                            "by actor and critic, the network a policy file holds")
     use_sde = data.get("use_sde", False) is True
@@ -299,8 +324,8 @@ def sb3_model(tensors: dict, header: dict):
     kwargs: dict = {"policy_kwargs": {"net_arch": list(fp["net"])}, "device": "cpu"}
     if "use_sde" in ALGORITHMS[algorithm].arguments:  # DDPG and TD3 have no gSDE
         kwargs["use_sde"] = header["use_sde"]
-    if ALGORITHMS[algorithm].family == ON_POLICY:
-        kwargs |= {"n_steps": 8, "batch_size": 8}
+    if ALGORITHMS[algorithm].family == ON_POLICY:  # a small rollout buffer: the model is not trained
+        kwargs |= {"n_steps": 8} | ({"batch_size": 8} if "batch_size" in ALGORITHMS[algorithm].arguments else {})
     model = algorithm_class(algorithm)(policy_file.policy_class(algorithm), DummyVecEnv([Spaces]), **kwargs)
     state = {name: torch.as_tensor(value) for name, value in tensors.items() if not name.startswith("normalize.")}
     model.policy.load_state_dict(state, strict=True)

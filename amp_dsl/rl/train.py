@@ -144,7 +144,9 @@ def train(skill_path: Path, primitive: Optional[str] = None, algorithm: Optional
     checkpoint, state_file, statistics_file = work / "checkpoint.zip", work / "state.json", work / "normalize.npz"
     state = _resumed_state(work, algorithm) if resume else {"episodes": 0, "curve": [], "spread": None}
     trained_for, interface = state.get("fingerprint"), policy_file.fingerprint(skill, prim)
-    if trained_for is not None and (changed := policy_file.differences(trained_for, interface)) is not None:
+    # the network and its inputs' normalisation too: the checkpoint's model goes on training as it was built
+    resumable = (*policy_file.INTERFACE, "net", "normalize")
+    if trained_for is not None and (changed := policy_file.differences(trained_for, interface, resumable)):
         raise TrainingError(f"--resume: the checkpoint in {work} was trained for a different `{instance.name}` "
                             f"({changed}); train without --resume to start afresh")
     algorithm = algorithm or state.get("algorithm") or learn.algorithm
@@ -176,7 +178,11 @@ def train(skill_path: Path, primitive: Optional[str] = None, algorithm: Optional
                 raise TrainingError(f"`{instance.name}`: {cls.__name__} refuses the learn block's settings with "
                                     f"{envs} environment{'s' * (envs > 1)}: {reason}")
             if resume:
-                model = _resumed_model(model, vec, checkpoint, statistics_file)
+                fresh, model = model, _resumed_model(model, vec, checkpoint, statistics_file)
+                if bool(getattr(model, "use_sde", False)) != bool(getattr(fresh, "use_sde", False)):
+                    raise TrainingError(f"--resume: the checkpoint in {work} was trained with use_sde = "
+                                        f"{str(bool(model.use_sde)).lower()}, the learn block now says otherwise; "
+                                        "train without --resume to start afresh")
                 model.set_random_seed(_episode_stream(seed, state["episodes"]))  # loading re-seeds with `seed`
         except BaseException:
             vec.close()

@@ -12,6 +12,7 @@ refused, one trained with another algorithm is not.
 
 from __future__ import annotations
 
+import hashlib
 import json
 import zipfile
 from pathlib import Path
@@ -59,10 +60,17 @@ def fingerprint(skill: m.Skill, prim: m.Primitive) -> dict:
                           "high": prim.axes[a].high, "residual": prim.axes[a].residual}
                          for a in prim.learned_axes],
         "observe": [e.text for e in learn.observe],
+        "observe_meaning": [_meaning(e) for e in learn.observe],
         "rate_hz": learn.rate,
         "net": list(learn.net),
         "normalize": learn.normalize,
     }
+
+
+def _meaning(expression: m.Expression) -> str:
+    """A digest of what an observation computes, its params' values included (in SI): the same text with a
+    param changed (`time / tnorm`) observes something else."""
+    return hashlib.sha256(expression.expr.model_dump_json().encode()).hexdigest()[:16]
 
 
 def header(skill: m.Skill, prim: m.Primitive, algorithm: str, use_sde: bool, episodes: int, seed: int) -> dict:
@@ -120,15 +128,28 @@ def _sequential(layers: list[str], sizes: list[int]) -> dict[str, tuple[int, ...
 
 
 def save(path: Path, tensors: dict, header: dict) -> None:
-    """Write `tensors` (name -> torch tensor) with `header` (JSON-able) as safetensors metadata."""
-    from safetensors.torch import save_file
+    """Write `tensors` (name -> torch tensor) with `header` (JSON-able) as safetensors metadata; the same
+    policy gives the same bytes (`_in_order`)."""
+    from safetensors.torch import save
 
     from amp_dsl import files
 
+    blob = save({k: v.detach().contiguous().cpu() for k, v in tensors.items()},
+                metadata={"format": FORMAT, "header": json.dumps(header, sort_keys=True)})
     path.parent.mkdir(parents=True, exist_ok=True)
     with files.replacing(path) as temporary:  # synced, renamed whole, with the mode a new file gets
-        save_file({k: v.detach().contiguous().cpu() for k, v in tensors.items()}, str(temporary),
-                  metadata={"format": FORMAT, "header": json.dumps(header, sort_keys=True)})
+        temporary.write_bytes(_in_order(blob))
+
+
+def _in_order(blob: bytes) -> bytes:
+    """A safetensors file with its JSON header's keys sorted: safetensors writes the metadata in the order of
+    a hash map, which differs from process to process. The header (its length first, 8 bytes little-endian,
+    padded with spaces to a multiple of 8) precedes the tensors' bytes, which it addresses relative to its
+    end, so they stay as they are."""
+    size = int.from_bytes(blob[:8], "little")
+    text = json.dumps(json.loads(blob[8:8 + size]), sort_keys=True, separators=(",", ":")).encode()
+    text += b" " * (-len(text) % 8)
+    return len(text).to_bytes(8, "little") + text + blob[8 + size:]
 
 
 def load(path: Union[str, Path], expected: Optional[dict] = None) -> tuple[dict, dict]:
@@ -259,12 +280,17 @@ def _check_tensors(path: Path, head: dict, tensors: dict) -> None:
 INTERFACE = ("primitive", "learned_axes", "observe", "rate_hz")
 
 
-def differences(found: dict, expected: dict) -> Optional[str]:
-    """What of the interface a fingerprint `found` has differs from the skill's `expected`, or None."""
-    changed = [key for key in INTERFACE if found.get(key) != expected[key]]
-    if not changed:
-        return None
-    return "; ".join(f"{key}: trained for {found.get(key)!r}, the skill has {expected[key]!r}" for key in changed)
+def differences(found: dict, expected: dict, keys: tuple[str, ...] = INTERFACE) -> Optional[str]:
+    """What of `keys` (the interface) a fingerprint `found` has differs from the skill's `expected`, or None."""
+    changed = [f"{key}: trained for {found.get(key)!r}, the skill has {expected[key]!r}" for key in keys
+               if found.get(key) != expected[key]]
+    # what the observations compute, where the file records it (files written before it did are not compared)
+    if not changed and "observe_meaning" in found and found["observe_meaning"] != expected["observe_meaning"]:
+        moved = [text for text, was, now in zip(expected["observe"], found["observe_meaning"],
+                                                expected["observe_meaning"]) if was != now]
+        changed.append("observe: " + ", ".join(f"`{text}`" for text in moved) + " now computes other values "
+                       "(a param it reads has changed)")
+    return "; ".join(changed) or None
 
 
 def compare(path: Path, found: dict, expected: dict) -> None:

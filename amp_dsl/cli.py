@@ -591,7 +591,7 @@ def sweep(
         raise Fail(f"-o {error}")
     interrupted = interrupted or len(records) < len(trials)
     if json_out:
-        typer.echo(json.dumps(document))
+        typer.echo(json.dumps(document | ({"interrupted": True} if interrupted else {})))
     else:
         reporting.sweep_tables(document, sweeps.describe, folder)
         reporting.console.print(f"{len(records)} of {len(trials)} trials in {reporting.escape(str(folder))}"

@@ -82,7 +82,7 @@ def test_interrupt_keeps_the_finished_episodes(tmp_path: Path, monkeypatch, caps
                 str(report), "--json"]) == 130
     captured = capsys.readouterr()
     data = json.loads(captured.out)
-    assert len(data["episodes"]) == 1
+    assert len(data["episodes"]) == 1 and data["interrupted"] is True  # a part of the run, and it says so
     assert sorted(p.name for p in (tmp_path / "t").iterdir()) == ["episode_0.csv", "episode_0.png"]
     assert report.read_text() == "the report of a whole earlier run" and "report.html not written" in captured.err
 

@@ -144,11 +144,12 @@ def test_resume_continues_the_interrupted_runs_budget_and_algorithm(tmp_path):
             raise KeyboardInterrupt
 
     first = train(HAN, "insert", algorithm="recurrent_ppo", episodes=3, out=tmp_path, progress=interrupt_after_one)
-    assert first.interrupted and first.episodes == 1
+    assert first.interrupted and first.episodes == 1 and first.as_json()["interrupted"] is True
     state = json.loads((tmp_path / "han_modular_insert.insert.training" / "state.json").read_text())
     assert state["budget"] == 3 and state["algorithm"] == "recurrent_ppo"
     second = train(HAN, "insert", out=tmp_path, resume=True)  # neither --episodes nor --algo
     assert not second.interrupted and second.episodes == 3 and second.previous is None
+    assert "interrupted" not in second.as_json()
     assert policy_file.load(Path(second.policy))[1]["fingerprint"]["algorithm"] == "recurrent_ppo"
 
 

@@ -64,7 +64,7 @@ class TrainResult:
     def as_json(self) -> dict:
         return {"primitive": self.primitive, "episodes": self.episodes, "env_steps": self.env_steps,
                 "wall_s": round(self.wall_s, 3), "final_success_rate": self.final_success_rate,
-                "policy": self.policy, "previous": self.previous}
+                "policy": self.policy, "previous": self.previous} | ({"interrupted": True} if self.interrupted else {})
 
 
 def algorithm_class(name: str):

@@ -100,7 +100,7 @@ class RunSummary:
         mean = self.mean_duration_s
         return {"skill": self.skill, "world": self.world, "episodes": [e.as_json() for e in self.episodes],
                 "success_rate": self.success_rate, "mean_duration_s": None if mean is None else round(mean, 6),
-                "ticks_per_s": round(self.ticks_per_s, 1)}
+                "ticks_per_s": round(self.ticks_per_s, 1)} | ({"interrupted": True} if self.interrupted else {})
 
 
 @dataclass(frozen=True)

@@ -92,6 +92,13 @@ def test_a_grid_value_the_algorithm_rejects_is_refused_before_any_trial(value, w
         han_plan(grid={"learning_rate": ("1e-4", value)})
 
 
+def test_a_whole_grid_value_stays_an_integer_in_the_plan_and_the_trial_names():
+    plan = han_plan(grid={"n_steps": ("64", "128")})
+    assert plan.grid["n_steps"] == (64, 128) and all(type(v) is int for v in plan.grid["n_steps"])
+    assert plan.trials()[0].name == "n_steps=64_seed0"
+    assert sweeps.Plan.from_json(json.loads(json.dumps(plan.as_json()))).grid["n_steps"] == (64, 128)
+
+
 def test_a_trial_that_fails_records_why(tmp_path):
     """A failure only training finds (here a value the plan's check would refuse, put in by hand)."""
     import dataclasses

@@ -228,6 +228,24 @@ def test_resuming_unpickles_nothing_from_the_checkpoint(tmp_path):
     with pytest.raises(TrainingError, match="Python objects a training does not write: a_callable_of_its_own"):
         train(HAN, "insert", episodes=4, out=tmp_path, resume=True)
     assert not planted.exists()
+    import io
+    import zipfile
+
+    import torch
+
+    with zipfile.ZipFile(checkpoint) as archive:
+        entries = {name: archive.read(name) for name in archive.namelist()}
+    pickled = io.BytesIO()
+    torch.save({"state": _Planted(planted)}, pickled)  # tensors' file with a pickled object in it
+    entries["policy.optimizer.pth"] = pickled.getvalue()
+    entries["data"] = json.dumps({k: v for k, v in json.loads(entries["data"]).items()
+                                  if k != "a_callable_of_its_own"}).encode()
+    with zipfile.ZipFile(checkpoint, "w") as archive:
+        for name, content in entries.items():
+            archive.writestr(name, content)
+    with pytest.raises(TrainingError, match=r"\(its tensors hold pickled Python objects, which are not loaded\)"):
+        train(HAN, "insert", episodes=4, out=tmp_path, resume=True)
+    assert not planted.exists()
 
 
 def test_a_failed_checkpoint_write_keeps_the_previous_checkpoint(tmp_path, monkeypatch, capsys):

@@ -143,7 +143,7 @@ CASES = [
     ("train-out-in-read-only-folder", ["train", "{han}", "--out", "{w}/ro/out"], "read-only"),
     ("train-folder-is-a-file", ["train", "{han}", "--out", "{w}/work_is_a_file"], "is a file, not a folder"),
     ("algo-with-foreign-hyperparameters", ["train", "{han}", "--algo", "sac", "--out", "{w}/out"],
-     "sac takes no clip_range"),
+     "sac takes no clip_range (the learn block's hyperparameters for ppo); the learn block's n_steps is ppo's"),
     ("algo-taking-a-hyperparameter-in-another-sense", ["train", "{learned}", "--algo", "sac", "--out", "{w}/out"],
      "n_steps is ppo's rollout length, and sac would take it as its n-step return"),
     ("resume-without-checkpoint", ["train", "{han}", "--resume", "--out", "{w}/empty"], "no checkpoint"),

@@ -28,7 +28,7 @@ from amp_dsl.lang import model as m
 EVAL_SEED = 100_000
 PLAN_FILE, TRIALS, RECORD, ERROR = "sweep_plan.json", "trials", "trial.json", "error.json"
 
-GridValue = Union[bool, float, str]
+GridValue = Union[bool, int, float, str]
 
 
 class SweepError(Exception):
@@ -101,17 +101,20 @@ class Trial:
 
 
 def _text(value: GridValue) -> str:
-    return str(value).lower() if isinstance(value, bool) else f"{value:g}" if isinstance(value, float) else value
+    return str(value).lower() if isinstance(value, bool) else f"{value:g}" if isinstance(value, float) else str(value)
 
 
 def grid_value(text: str) -> GridValue:
-    """A grid value as a hyperparameter takes it: a number, `true`/`false`, or a word (`auto`)."""
+    """A grid value as a hyperparameter takes it: a number (a whole one written without a point or exponent
+    stays an integer: `n_steps=64`), `true`/`false`, or a word (`auto`)."""
     if text in ("true", "false"):
         return text == "true"
-    try:
-        return float(text)
-    except ValueError:
-        return text
+    for kind in (int, float):
+        try:
+            return kind(text)
+        except ValueError:
+            pass
+    return text
 
 
 def plan(skill: m.Skill, primitive: Optional[str], seeds: tuple[int, ...], grid: dict[str, tuple[str, ...]],

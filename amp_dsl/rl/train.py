@@ -419,23 +419,23 @@ FAMILY_MEANINGS = {"n_steps": {ON_POLICY: "rollout length", OFF_POLICY: "its n-s
 
 
 def _check_hyperparameters(learn: m.Learn, algorithm: str) -> None:
-    """`--algo` with a learn block written for another algorithm: its hyperparameters must fit."""
+    """`--algo` with a learn block written for another algorithm: its hyperparameters must fit (every one that
+    does not is named at once)."""
+    problems = []
     foreign = sorted(set(learn.hyper) - ALGORITHMS[algorithm].hyperparameters)
     if foreign:
-        raise TrainingError(f"--algo {algorithm}: {algorithm} takes no {', '.join(foreign)} (the learn block's "
-                            f"hyperparameters for {learn.algorithm}); remove them or train with --algo "
-                            f"{learn.algorithm}")
+        problems.append(f"{algorithm} takes no {', '.join(foreign)} (the learn block's hyperparameters for "
+                        f"{learn.algorithm})")
     family, own = ALGORITHMS[algorithm].family, ALGORITHMS[learn.algorithm].family
-    renamed = sorted(set(learn.hyper) & FAMILY_MEANINGS.keys()) if family != own else []
-    if renamed:
-        name = renamed[0]
-        raise TrainingError(f"--algo {algorithm}: the learn block's {name} is {learn.algorithm}'s "
-                            f"{FAMILY_MEANINGS[name][own]}, and {algorithm} would take it as "
-                            f"{FAMILY_MEANINGS[name][family]}; remove it or train with --algo {learn.algorithm}")
+    for name in sorted(set(learn.hyper) & FAMILY_MEANINGS.keys()) if family != own else []:
+        problems.append(f"the learn block's {name} is {learn.algorithm}'s {FAMILY_MEANINGS[name][own]}, and "
+                        f"{algorithm} would take it as {FAMILY_MEANINGS[name][family]}")
     if learn.noise is not None and ALGORITHMS[algorithm].family == ON_POLICY:
-        raise TrainingError(f"--algo {algorithm}: the learn block's `noise` is action noise for off-policy "
-                            f"algorithms, and {algorithm} explores with its own policy's spread; remove "
-                            f"`noise` or train with --algo {learn.algorithm}")
+        problems.append(f"the learn block's `noise` is action noise for off-policy algorithms, and {algorithm} "
+                        "explores with its own policy's spread")
+    if problems:
+        raise TrainingError(f"--algo {algorithm}: " + "; ".join(problems) + f"; remove them or train with --algo "
+                            f"{learn.algorithm}")
 
 
 def _with_hyperparameters(learn: m.Learn, algorithm: str, hyper: dict[str, Hyper]) -> m.Learn:
@@ -499,6 +499,8 @@ def _resumed_model(fresh, vec, checkpoint: Path, statistics_file: Path):
                                 custom_objects={key: getattr(fresh, key) for key in pickled})
     except Exception as error:  # SB3 and numpy raise many kinds for a file that does not fit
         first = (str(error).strip() or type(error).__name__).splitlines()[0]
+        if "weights only load failed" in str(error).lower():  # torch's advice would be to unpickle it anyway
+            first = "its tensors hold pickled Python objects, which are not loaded"
         raise TrainingError(f"--resume: the checkpoint in {checkpoint.parent} cannot be loaded for this skill "
                             f"({first}); train without --resume to start afresh")
 

@@ -277,22 +277,23 @@ def train(skill_path: Path, primitive: Optional[str] = None, algorithm: Optional
 
 
 def _first_update(model, algorithm: str) -> tuple[int, str, str]:
-    """(environment steps before the first update, why, the hyperparameter that sets it), by SB3's rules:
-    on-policy algorithms update after each rollout of `n_steps` per environment, off-policy ones start
-    after `learning_starts` steps."""
+    """(environment steps before the first update, when that is, the hyperparameter that sets it), by SB3's
+    rules: on-policy algorithms update after each whole rollout of `n_steps` per environment, off-policy
+    ones start after `learning_starts` steps."""
     if ALGORITHMS[algorithm].family == ON_POLICY:
-        what = f"a rollout of n_steps = {model.n_steps}" + (f" x {model.n_envs} environments" if model.n_envs > 1 else "")
-        return model.n_steps * model.n_envs, what, "n_steps"
-    return model.learning_starts + 1, f"learning_starts = {model.learning_starts}", "learning_starts"
+        when = f"a whole rollout of n_steps = {model.n_steps} steps" + (
+            f" in each of its {model.n_envs} environments" if model.n_envs > 1 else "")
+        return model.n_steps * model.n_envs, when, "n_steps"
+    return model.learning_starts + 1, f"learning_starts = {model.learning_starts} steps", "learning_starts"
 
 
 def first_update_missed(model, most_steps: int, algorithm: str, budget: int) -> Optional[str]:
     """Why a budget of at most `most_steps` environment steps trains nothing, or None if it may update."""
-    first, what, knob = _first_update(model, algorithm)
+    first, when, knob = _first_update(model, algorithm)
     if most_steps >= first:
         return None
     return (f"{budget} episodes to train are at most {most_steps} environment steps, but {algorithm} first "
-            f"updates its policy after {what} steps: this run will not learn; give more episodes or a smaller "
+            f"updates its policy after {when}: this run will not learn; give more episodes or a smaller "
             f"{knob} in `hyper`")
 
 
@@ -300,10 +301,11 @@ def never_updated(model, algorithm: str) -> Optional[str]:
     """After training: that the policy written is the untrained one, if no update ever ran."""
     if getattr(model, "_n_updates", 1) > 0:
         return None
-    first, what, knob = _first_update(model, algorithm)
-    return (f"the policy was never updated: the episodes took {model.num_timesteps} environment steps, and "
-            f"{algorithm} first updates after {what}; the policy written is the untrained one (give more "
-            f"episodes or a smaller {knob})")
+    first, when, knob = _first_update(model, algorithm)
+    return (f"the policy was never updated: {algorithm} first updates after {when}, and the "
+            f"{model.num_timesteps} environment steps taken did not complete that (a rollout cut short by an "
+            f"interruption is not learned from); the policy written is the untrained one (give more episodes "
+            f"or a smaller {knob})")
 
 
 def _episode_stream(seed: int, done: int) -> int:

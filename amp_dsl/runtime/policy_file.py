@@ -282,8 +282,9 @@ INTERFACE = ("primitive", "learned_axes", "observe", "rate_hz")
 
 def differences(found: dict, expected: dict, keys: tuple[str, ...] = INTERFACE) -> Optional[str]:
     """What of `keys` (the interface) a fingerprint `found` has differs from the skill's `expected`, or None."""
-    changed = [f"{key}: trained for {found.get(key)!r}, the skill has {expected[key]!r}" for key in keys
-               if found.get(key) != expected[key]]
+    changed = [_learned_axes_change(found.get(key), expected[key]) if key == "learned_axes" else
+               f"{key}: trained for {found.get(key)!r}, the skill has {expected[key]!r}"
+               for key in keys if found.get(key) != expected[key]]
     # what the observations compute, where the file records it (files written before it did are not compared)
     if not changed and "observe_meaning" in found and found["observe_meaning"] != expected["observe_meaning"]:
         moved = [text for text, was, now in zip(expected["observe"], found["observe_meaning"],
@@ -291,6 +292,24 @@ def differences(found: dict, expected: dict, keys: tuple[str, ...] = INTERFACE) 
         changed.append("observe: " + ", ".join(f"`{text}`" for text in moved) + " now computes other values "
                        "(a param it reads has changed)")
     return "; ".join(changed) or None
+
+
+def _learned_axes_change(found, expected: list[dict]) -> str:
+    """Which learned axes differ and how, in SI (`x: trained for velocity in [-0.01, 0.01], ...`)."""
+    def described(axis: dict) -> str:
+        return (f"{'residual ' if axis.get('residual') else ''}{axis.get('kind')} in [{axis.get('low'):g}, "
+                f"{axis.get('high'):g}]") if isinstance(axis.get("low"), (int, float)) and isinstance(
+            axis.get("high"), (int, float)) else repr(axis)
+
+    try:
+        was = {a["axis"]: a for a in found}
+    except (TypeError, KeyError):
+        return f"learned_axes: trained for {found!r}, the skill has {expected!r}"
+    now = {a["axis"]: a for a in expected}
+    if list(was) != list(now):
+        return f"learned axes: trained for {', '.join(was) or 'none'}, the skill learns {', '.join(now)}"
+    return "; ".join(f"learned axis {axis}: trained for {described(was[axis])}, the skill has "
+                     f"{described(now[axis])} (SI)" for axis in now if was[axis] != now[axis])
 
 
 def compare(path: Path, found: dict, expected: dict) -> None:

@@ -338,6 +338,13 @@ def test_an_object_line_needs_a_unit_quaternion_and_names_each_object_once(tmp_p
     assert message in next(d for d in found if d.code == "E070").message
 
 
+def test_a_misspelt_unit_read_as_the_next_axis_names_the_unit_it_may_mean():
+    text = skill().replace("x, y, z: velocity 0 mm/s", "x, y: velocity 0 mm/s\n        z: position 5 Mm")
+    found = {d.code: d for d in check_text(text).diagnostics}
+    assert set(found) == {"E011", "E022"}
+    assert "unknown axis `Mm`; if it is the unit of the number before it, the unit is `mm`" in found["E011"].message
+
+
 def test_relative_to_a_built_in_frame_says_what_relative_to_takes(tmp_path: Path):
     (tmp_path / "demo.csv").write_text(demonstration(12))
     (tmp_path / "main.mpnet").write_text(skill(declarations='trajectory demo = demonstration "demo.csv" { '

@@ -36,13 +36,13 @@ from amp_dsl.runtime.expressions import STAMPS, Signals
 from amp_dsl.runtime.following import fit_movements, followed_path, followed_segments
 from amp_dsl.runtime.limits import Bounds, bounds, describe
 from amp_dsl.runtime.policy import Policy
-from amp_dsl.runtime.program import AXES, DT, CompiledPrimitive, CompiledSkill
+from amp_dsl.runtime.program import AXES, DT, CompiledPrimitive, CompiledSkill, learned_columns
 from amp_dsl.runtime.randomize import sample
 from amp_dsl.runtime.results import ContactStatistics, EpisodeResult
 from amp_dsl.runtime.setpoints import Setpoints
 from amp_dsl.runtime.trace import Trace
 from amp_dsl.sim.robot import REST_POSTURE
-from amp_dsl.transforms import Pose, coordinates, coordinates_kernel, from_abc
+from amp_dsl.transforms import Pose, coordinates, coordinates_kernel
 
 
 class Event(enum.Enum):
@@ -97,7 +97,7 @@ class Episode:
         self.observer = observer   # called after every tick (recording)
         robot = world.robot
         self.controller = HybridController(REST_POSTURE, robot.lower, robot.upper)
-        self.learned_columns = _learned_columns(program)
+        self.learned_columns = learned_columns(program)
         self.movements = fit_movements(program, world)
         self._part_offset = world.tcp_local.r @ world.part_in_tcp.p
         self.outcome: Optional[str] = None
@@ -226,7 +226,7 @@ class Episode:
                 active.task = active.skill.frames.pose(active.primitive.model.frame,
                                                        Pose(robot.tcp_p, robot.tcp_r), self._site)
                 self.controller.move_frame(active.task.r)
-                self._carry_targets(active, before)
+                active.setpoints.carry(before, active.task, active.angle_ref)
             kernels.task_signals(robot.tcp_p, robot.tcp_r, active.task.p, active.task.r, active.angle_ref,
                                  self.world.sensor.value, robot.twist, s.world_force, s.world_twist, s.task_force,
                                  s.task_velocity, s.task_pose)
@@ -237,21 +237,6 @@ class Episode:
         s.stamp = next(STAMPS)
         gripper = self.world.gripper
         s.tool_done, s.tool_closed = gripper.done, gripper.closed
-
-    def _carry_targets(self, active: Activation, before: Pose) -> None:
-        """The task frame moved from `before`: the targets its velocity and force axes move are points in the
-        world, re-expressed in the frame where it is now. Left in its coordinates, a target would move with
-        a frame that follows the tool, and the TCP would chase it ever faster."""
-        task = active.task
-        if np.array_equal(task.p, before.p) and np.array_equal(task.r, before.r):
-            return
-        gains = self.controller.gains
-        moved = (gains[kernels.VELOCITY_MASK] + gains[kernels.FORCE_MASK]) > 0.0
-        if moved.any():
-            x = active.setpoints.x
-            target = before.r @ from_abc(*x[3:]) @ active.angle_ref
-            carried = coordinates(before.p + before.r @ x[:3], target, task.p, task.r, active.angle_ref)
-            x[moved] = carried[moved]
 
     def _decide(self, action: np.ndarray) -> None:
         active = self.active
@@ -405,18 +390,3 @@ class Episode:
         learned = active.primitive.model.learned_axes
         action = active.signals.action
         return [action[axis] if axis in learned else math.nan for axis in self.learned_columns]
-
-
-def _learned_columns(program: CompiledSkill) -> list[str]:
-    """Every learned axis of the net, for the trace's `action_<axis>` columns."""
-    axes: set[str] = set()
-    seen: set[int] = set()
-
-    def visit(skill: CompiledSkill) -> None:
-        if id(skill) not in seen:
-            seen.add(id(skill))
-            axes.update(skill.learned_axes)
-            for sub in skill.calls.values():
-                visit(sub)
-    visit(program)
-    return sorted(axes, key=AXES.index)

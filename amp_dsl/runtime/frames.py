@@ -7,7 +7,7 @@ from typing import Callable, Optional
 import numpy as np
 
 from amp_dsl.lang import model as m
-from amp_dsl.transforms import FLIP_X, Pose, from_abc
+from amp_dsl.transforms import FLIP_X, Pose, coordinates, from_abc
 
 IDENTITY = np.eye(3)
 BUILTIN = ("world", "base", "tcp")
@@ -48,3 +48,9 @@ class FrameResolver:
         if frame.offset == (0.0, 0.0, 0.0) and frame.rotate == (0.0, 0.0, 0.0):
             return parent
         return parent.compose(Pose(np.array(frame.offset), from_abc(*frame.rotate)))
+
+
+def carried(x: np.ndarray, before: Pose, after: Pose, angle_ref: np.ndarray) -> np.ndarray:
+    """Coordinates `x` (x y z, a b c) in frame `before`, of the same pose in the world, in frame `after`."""
+    target = before.r @ from_abc(*x[3:]) @ angle_ref
+    return coordinates(before.p + before.r @ x[:3], target, after.p, after.r, angle_ref)

@@ -164,3 +164,18 @@ def _learning(prim: m.Primitive, compiler: Compiler) -> Learning:
                     compiler.compile(learn.reward.expr), terminal,
                     compiler.compile(learn.success.expr) if learn.success is not None else None,
                     max(1, int(round(CONTROL_RATE_HZ / learn.rate))))
+
+
+def learned_columns(program: CompiledSkill) -> list[str]:
+    """Every learned axis of the net, for the trace's `action_<axis>` columns."""
+    axes: set[str] = set()
+    seen: set[int] = set()
+
+    def visit(skill: CompiledSkill) -> None:
+        if id(skill) not in seen:
+            seen.add(id(skill))
+            axes.update(skill.learned_axes)
+            for sub in skill.calls.values():
+                visit(sub)
+    visit(program)
+    return sorted(axes, key=AXES.index)

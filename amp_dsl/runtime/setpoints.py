@@ -16,7 +16,9 @@ from typing import Optional
 import numpy as np
 
 from amp_dsl.runtime.expressions import Signals
+from amp_dsl.runtime.frames import carried
 from amp_dsl.runtime.program import AXES, DT, CompiledPrimitive
+from amp_dsl.transforms import Pose
 
 
 #: the four target arrays in one record, which the control loop's compiled command takes whole
@@ -46,6 +48,7 @@ class Setpoints:
         self.x[:] = current
         self.offset = np.zeros(6)          # a residual's accumulated or held offset of a motion target
         self.modes = [model.axes[a].mode for a in AXES]
+        self._moving_targets = np.array([mode in ("velocity", "force") for mode in self.modes])
         self.learning = prim.learning
         self.learned: list[Optional[float]] = [None] * 6
         # constant set-points are written once; time-dependent ones every tick (`expression_axes`); learned
@@ -69,6 +72,14 @@ class Setpoints:
             else:
                 self.expression_axes.append((targets[mode], i, value))
         self.changing = bool(self.expression_axes or self.learned_axes)  # whether `update` has work
+
+    def carry(self, before: Pose, after: Pose, angle_ref: np.ndarray) -> None:
+        """The task frame moved from `before` to `after` (a `moving` frame): the targets that velocity and force
+        axes move are points in the world, re-expressed in the frame where it is now. Left in its coordinates,
+        a target would move with a frame that follows the tool, and the TCP would chase it ever faster."""
+        moved = self._moving_targets
+        if moved.any() and not (np.array_equal(before.p, after.p) and np.array_equal(before.r, after.r)):
+            self.x[moved] = carried(self.x, before, after, angle_ref)[moved]
 
     def follow(self, path: FollowedPath) -> None:
         """Follow a trajectory segment on `path.axes` from this tick on."""

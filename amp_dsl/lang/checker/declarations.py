@@ -37,13 +37,12 @@ if TYPE_CHECKING:
     from amp_dsl.lang.checker.skill import SkillChecker
 
 RESERVED_STATES = ("success", "failure")
-#: names expressions read as built-ins, alone (a param or signal of the name could not be read) and before
-#: a dot (nor could a frame or trajectory: `force.z`)
+#: built-ins a declaration would silently shadow: a param or signal named like a built-in read alone could
+#: not be read, and a frame named like a sensor would turn every `force.z` into a frame coordinate
 BUILTIN_NAMES = {"time": "the primitive's clock", "steps": "the decisions taken", "pi": "the constant",
                  "contact_force_n": "the ground-truth contact force", "true": "a truth value",
                  "false": "a truth value"}
-BUILTIN_HEADS = {"force": "a sensor", "torque": "a sensor", "pose": "a sensor", "velocity": "a sensor",
-                 "action": "the last action", "tool": "the tool's state", "net": "the net's clock"}
+SENSOR_NAMES = {"force": "a sensor", "torque": "a sensor", "pose": "a sensor", "velocity": "a sensor"}
 
 
 def collect_names(ck: "SkillChecker") -> None:
@@ -62,7 +61,7 @@ def collect_names(ck: "SkillChecker") -> None:
             ck.r.report("E010", ident.span, f"`{ident.name}` is a built-in frame; choose another name")
             continue
         builtin = (BUILTIN_NAMES if isinstance(item, (n.Signal, n.Param)) else
-                   BUILTIN_HEADS if isinstance(item, (n.FrameDecl, n.Trajectory)) else {}).get(ident.name)
+                   SENSOR_NAMES if isinstance(item, n.FrameDecl) else {}).get(ident.name)
         if builtin is not None:
             ck.r.report("E010", ident.span, f"`{ident.name}` is a built-in name ({builtin}), which expressions "
                         "would read instead; choose another name")

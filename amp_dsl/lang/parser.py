@@ -61,17 +61,23 @@ _KEYWORD_RULES = frozenset({"expr", "limit_kind", "distribution", "adaptive", "t
                             "setpoint_kind", "outcome", "reward_event", "fixed"})
 
 
+class Keyword(str):
+    """The word a keyword rule matched (`adaptive`, `moving`, ...), with where it was written."""
+
+    span: n.Span
+
+
 def _children_span(children) -> Optional[n.Span]:
-    """From the first positioned child to the last (keyword rules yield plain strings)."""
+    """From the first positioned child to the last."""
     first = last = None
     for child in children:
-        if isinstance(child, Token) or isinstance(child, n.Node):
+        if isinstance(child, (Token, n.Node, Keyword)):
             first = child
             break
     if first is None:
         return None
     for child in reversed(children):
-        if isinstance(child, Token) or isinstance(child, n.Node):
+        if isinstance(child, (Token, n.Node, Keyword)):
             last = child
             break
     if isinstance(first, Token):
@@ -285,7 +291,9 @@ class _Build(Transformer):
         return n.Target.make(span=span, kind="failure", reason=reason)
 
     def _keyword(self, span, c):
-        return str(c[0])
+        word = Keyword(c[0])
+        word.span = span
+        return word
 
     limit_kind = distribution = adaptive = tracking = tool_action = _keyword
     setpoint_kind = outcome = reward_event = fixed = _keyword
@@ -394,7 +402,7 @@ class _Build(Transformer):
 
     # ---- primitives
     def primitive(self, span, c):
-        adaptive = c[0] == "adaptive" and not isinstance(c[0], Token)
+        adaptive = isinstance(c[0], Keyword)
         name = c[1] if adaptive else c[0]
         rest = c[2:] if adaptive else c[1:]
         desc = None

@@ -347,9 +347,10 @@ def test_a_misspelt_unit_read_as_the_next_axis_names_the_unit_it_may_mean():
 
 def test_a_diagnostic_on_a_whole_adaptive_primitive_spans_it_from_adaptive():
     text = skill().replace("    primitive p {", "    adaptive primitive p {")
-    (found,) = [d for d in check_text(text).diagnostics if d.code == "E025"]
-    line = text.splitlines()[found.span.line - 1]
-    assert line[found.span.column - 1:].startswith("adaptive primitive p {")
+    found = [d for d in check_text(text).diagnostics if d.code == "E025"]  # no learned axis, no learn block
+    assert len(found) == 2
+    for d in found:
+        assert text.splitlines()[d.span.line - 1][d.span.column - 1:].startswith("adaptive primitive p {")
 
 
 def test_relative_to_a_built_in_frame_says_what_relative_to_takes(tmp_path: Path):

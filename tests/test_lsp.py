@@ -343,7 +343,9 @@ def test_after_shutdown_a_request_is_refused_not_left_waiting(tmp_path):
                                         (b'{"jsonrpc":"2.0","id":77,"method":"textDocument/hover",', -32700),
                                         (b"\xff\xfe", -32700), (b'{"id": 5, "method": "x"}', -32600),
                                         (b'{"jsonrpc":"2.0","id":78}', -32600),
-                                        (b'{"jsonrpc":"2.0","id":{"a":1},"method":"shutdown"}', -32600)])
+                                        (b'{"jsonrpc":"2.0","id":{"a":1},"method":"shutdown"}', -32600),
+                                        (b'{"jsonrpc":"2.0","id":[1],"method":"x"}', -32600),
+                                        (b'{"jsonrpc":"2.0","id":true,"method":"shutdown"}', -32600)])
 def test_a_message_that_cannot_be_read_is_answered_with_a_json_rpc_error(body, code, tmp_path):
     client = Client()
     client.initialize()

@@ -84,6 +84,11 @@ def _diagnostic(d, document) -> t.Diagnostic:
 _ANSWERED = object()  # a request refused while it was read: its error is sent, nothing more to handle
 
 
+def _valid_id(value) -> bool:
+    """A JSON-RPC id: a string, a whole number (not a truth value) or null."""
+    return value is None or isinstance(value, str) or (isinstance(value, int) and not isinstance(value, bool))
+
+
 class _Protocol(LanguageServerProtocol):
     """pygls's protocol, answering a request whose params do not fit its method (`hover` with no position,
     a line of -1): pygls logs such a request and never answers it, and the editor waits for ever. Before
@@ -115,6 +120,9 @@ class _Protocol(LanguageServerProtocol):
         self._send_data({"jsonrpc": "2.0", "id": None, "error": {"code": error.CODE, "message": error.message}})
 
     def structure_message(self, data):
+        if isinstance(data, dict) and "id" in data and not _valid_id(data["id"]):
+            self.send_unattributed(JsonRpcInvalidRequest("a message's id is a number or a string"))
+            return _ANSWERED
         try:
             return super().structure_message(data)
         except JsonRpcException as error:
@@ -125,9 +133,6 @@ class _Protocol(LanguageServerProtocol):
 
     def handle_message(self, message):
         if message is _ANSWERED:
-            return
-        if not isinstance(getattr(message, "id", None), (int, str, type(None))):  # JSON-RPC: a number or a string
-            self.send_unattributed(JsonRpcInvalidRequest("a message's id is a number or a string"))
             return
         request = getattr(message, "id", None) is not None and getattr(message, "method", t.EXIT) != t.EXIT
         if self._shutdown and request:  # pygls drops it without a word, and the editor would wait for ever

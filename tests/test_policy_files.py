@@ -189,7 +189,17 @@ def test_a_policy_is_refused_where_a_param_its_observations_read_has_changed(tmp
     assert policy_file.differences(trained, policy_file.fingerprint(owner, prim)) is None
     changed = check_file(edited, {"depth_scale": "2mm"}).model
     found = policy_file.differences(trained, policy_file.fingerprint(changed, changed.states["insert"]))
-    assert found == "observe: `pose.z / depth_scale` now computes other values (a param it reads has changed)"
+    assert found == ("observe: `pose.z / depth_scale` now computes other values (a param, signal or frame it "
+                     "reads has changed)")
+    # a frame it reads in, moved by a param: `pose(seat).z` reads another height
+    framed = tmp_path / "framed.mpnet"
+    framed.write_text(edited.read_text().replace("frame seat = object frame.seat",
+                                                 "frame seat = object frame.seat offset (0 mm, 0 mm, lift)")
+                      .replace("param depth_scale = 1 mm", "param depth_scale = 1 mm\n    param lift = 0 mm")
+                      .replace("pose.z / depth_scale", "pose(seat).z / depth_scale"))
+    before, after = (check_file(framed, sets).model for sets in ({}, {"lift": "20mm"}))
+    assert "`pose(seat).z / depth_scale` now computes other values" in policy_file.differences(
+        policy_file.fingerprint(before, before.states["insert"]), policy_file.fingerprint(after, after.states["insert"]))
     old_file = {k: v for k, v in trained.items() if k != "observe_meaning"}  # written before it was recorded
     assert policy_file.differences(old_file, policy_file.fingerprint(changed, changed.states["insert"])) is None
     tensors = {name: torch.as_tensor(array) for name, array in policy_file.load(path)[0].items()}

@@ -60,17 +60,32 @@ def fingerprint(skill: m.Skill, prim: m.Primitive) -> dict:
                           "high": prim.axes[a].high, "residual": prim.axes[a].residual}
                          for a in prim.learned_axes],
         "observe": [e.text for e in learn.observe],
-        "observe_meaning": [_meaning(e) for e in learn.observe],
+        "observe_meaning": [_meaning(e, skill) for e in learn.observe],
         "rate_hz": learn.rate,
         "net": list(learn.net),
         "normalize": learn.normalize,
     }
 
 
-def _meaning(expression: m.Expression) -> str:
-    """A digest of what an observation computes, its params' values included (in SI): the same text with a
-    param changed (`time / tnorm`) observes something else."""
-    return hashlib.sha256(expression.expr.model_dump_json().encode()).hexdigest()[:16]
+def _meaning(expression: m.Expression, skill: m.Skill) -> str:
+    """A digest of what an observation computes: its expression with its params' values and signals'
+    definitions (in SI), and the definitions of the frames it reads in (offsets included), so that the same
+    text with a param, signal or frame changed (`time / tnorm`, `pose(top).z`) observes something else."""
+    tree = json.loads(expression.expr.model_dump_json())
+    frames, pending = {}, [tree]
+    while pending:
+        node = pending.pop()
+        if isinstance(node, dict):
+            name = node.get("frame") if node.get("kind") in ("sensor", "frame_coord") else None
+            while name in skill.frames and name not in frames:
+                frame = skill.frames[name]
+                frames[name] = frame.model_dump(mode="json", exclude={"span"})
+                name = frame.parent
+            pending.extend(node.values())
+        elif isinstance(node, list):
+            pending.extend(node)
+    text = json.dumps({"expression": tree, "frames": frames}, sort_keys=True)
+    return hashlib.sha256(text.encode()).hexdigest()[:16]
 
 
 def header(skill: m.Skill, prim: m.Primitive, algorithm: str, use_sde: bool, episodes: int, seed: int) -> dict:
@@ -290,7 +305,7 @@ def differences(found: dict, expected: dict, keys: tuple[str, ...] = INTERFACE) 
         moved = [text for text, was, now in zip(expected["observe"], found["observe_meaning"],
                                                 expected["observe_meaning"]) if was != now]
         changed.append("observe: " + ", ".join(f"`{text}`" for text in moved) + " now computes other values "
-                       "(a param it reads has changed)")
+                       "(a param, signal or frame it reads has changed)")
     return "; ".join(changed) or None
 
 

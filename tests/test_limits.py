@@ -33,13 +33,14 @@ def test_the_tightest_of_the_stack_holds_and_the_defaults_fill_the_top_skills_ga
     assert reason(b, t=60.001) == "limit: time 60.001 s > 60 s (the default; set `limits { time Q }`)"
 
 
-@pytest.mark.parametrize("tcp, broken", [((0.6, 0.0, 0.25), None), ((0.6, 0.0, 0.31), "z 310.0 mm > 300 mm"),
-                                         ((0.39, 0.0, 0.25), "x 390.0 mm < 400 mm")])
+@pytest.mark.parametrize("tcp, broken", [((0.6, 0.0, 0.25), None), ((0.6, 0.0, 0.31), "z 310.0000 mm > 300 mm"),
+                                         ((0.39, 0.0, 0.25), "x 390.0000 mm < 400 mm"),
+                                         ((0.6, -0.00001, 0.3000004), "z 300.0004 mm > 300 mm")])
 def test_workspaces_of_the_stack_intersect_and_a_breach_names_its_axis_and_bound(tcp, broken):
     b = bounds([m.Limits.make(workspace=((0.4, -0.2, 0.2), (0.8, 0.2, 0.4))),
                 m.Limits.make(workspace=((0.3, -0.1, 0.1), (0.7, 0.1, 0.3)))])
     if broken is None:
         assert reason(b, tcp=tcp) is None
     else:
-        at = ", ".join(f"{v * 1e3:.1f}" for v in tcp)
+        at = ", ".join(f"{v * 1e3:.1f}" for v in tcp).replace("-0.0", "0.0")  # no `-0.0`
         assert reason(b, tcp=tcp) == f"limit: workspace {broken} (tcp at {at} mm)"

@@ -159,7 +159,7 @@ def test_resume_continues_the_interrupted_runs_budget_and_algorithm(tmp_path):
      r"\(learned axis x: trained for velocity in \[-0.01, 0.01\], the skill has velocity in \[-0.008, 0.008\] \(SI\); "
      r"learned axis y"),
     ("net = [256, 256]", "net = [32]", r"\(net: trained for \[256, 256\], the skill has \[32\]"),
-    ("net = [256, 256]", "net = [256, 256], normalize = false", r"\(normalize: trained for True"),
+    ("net = [256, 256]", "net = [256, 256], normalize = false", r"\(normalize: trained for true, the skill has false"),
     ("net = [256, 256]", "net = [256, 256], use_sde = true", r"trained with use_sde = false"),
 ])
 def test_resume_refuses_a_checkpoint_of_another_interface_network_or_normalisation(tmp_path, old, new, message):

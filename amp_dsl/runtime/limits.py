@@ -91,13 +91,18 @@ def describe(b: Bounds, code: int, value: float, tcp) -> str:
         return f"limit: velocity {value * 1e3:.1f} mm/s > {b.velocity * 1e3:g} mm/s" + _default(b, "velocity")
     if code == 4:
         return f"limit: time {value:.3f} s > {b.time:g} s" + _default(b, "time")
-    at = ", ".join(f"{v * 1e3:.1f}" for v in tcp)
-    for axis, v, low, high in zip("xyz", tcp, b.low, b.high):
+    at = ", ".join(_millimetres(v) for v in tcp)
+    for axis, v, low, high in zip("xyz", tcp, b.low, b.high):  # the value to 0.1 um: it is just past
         if v < low:
-            return f"limit: workspace {axis} {v * 1e3:.1f} mm < {low * 1e3:g} mm (tcp at {at} mm)"
+            return f"limit: workspace {axis} {v * 1e3:.4f} mm < {low * 1e3:g} mm (tcp at {at} mm)"
         if v > high:
-            return f"limit: workspace {axis} {v * 1e3:.1f} mm > {high * 1e3:g} mm (tcp at {at} mm)"
+            return f"limit: workspace {axis} {v * 1e3:.4f} mm > {high * 1e3:g} mm (tcp at {at} mm)"
     return f"limit: workspace (tcp at {at} mm)"  # not finite
+
+
+def _millimetres(v: float) -> str:
+    text = f"{v * 1e3:.1f}"
+    return "0.0" if text == "-0.0" else text
 
 
 def _default(b: Bounds, key: str) -> str:

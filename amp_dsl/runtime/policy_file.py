@@ -298,7 +298,7 @@ INTERFACE = ("primitive", "learned_axes", "observe", "rate_hz")
 def differences(found: dict, expected: dict, keys: tuple[str, ...] = INTERFACE) -> Optional[str]:
     """What of `keys` (the interface) a fingerprint `found` has differs from the skill's `expected`, or None."""
     changed = [_learned_axes_change(found.get(key), expected[key]) if key == "learned_axes" else
-               f"{key}: trained for {found.get(key)!r}, the skill has {expected[key]!r}"
+               f"{key}: trained for {json.dumps(found.get(key))}, the skill has {json.dumps(expected[key])}"
                for key in keys if found.get(key) != expected[key]]
     # what the observations compute, where the file records it (files written before it did are not compared)
     if not changed and "observe_meaning" in found and found["observe_meaning"] != expected["observe_meaning"]:

@@ -414,7 +414,7 @@ def check_primitive(ck: "SkillChecker", prim: n.Primitive, defaults: Defaults) -
         learn = check_learn(ck, prim, learns[0], ctx, transitions)
         ok = ok and learn is not None
     if ok:
-        check_against_limits(ck, axes, learn, in_world=frame in ("world", "base"))
+        check_against_limits(ck, axes, learn, in_world=_is_world(ck, frame))
     if not ok or checked is None:
         return None
     speed = {a: v for a, v in values["speed"].items() if axes[a].mode != "velocity"}
@@ -521,11 +521,26 @@ def check_against_limits(ck: "SkillChecker", axes: dict[str, m.AxisCommand], lea
                             + _limit_source(ck, kind, limit))
 
 
+def _is_world(ck, frame: str) -> bool:
+    """Whether a frame is the world's (the robot's base at its origin): `world`, `base`, or declared on them
+    without an offset or turn."""
+    seen = set()
+    while frame in ck.frames and frame not in seen:
+        seen.add(frame)
+        declared = ck.frames[frame]
+        if any(declared.offset) or any(declared.rotate) or declared.ref not in ("frame", "world", "base"):
+            return False
+        frame = declared.parent if declared.ref == "frame" else declared.ref
+    return frame in ("world", "base")
+
+
 def _check_workspace(ck, cmd: m.AxisCommand, i: int, workspace) -> None:
     low, high = workspace[0][i], workspace[1][i]
-    values = [float(cmd.value.expr.value)] if cmd.value is not None and isinstance(cmd.value.expr, m.Const) else []
-    if cmd.learned and not cmd.residual:
-        values += [cmd.low, cmd.high]
+    base = float(cmd.value.expr.value) if cmd.value is not None and isinstance(cmd.value.expr, m.Const) else None
+    values = [] if base is None else [base]
+    if cmd.learned:  # a residual moves its constant base
+        values += [cmd.low, cmd.high] if not cmd.residual else [] if base is None else [base + cmd.low,
+                                                                                        base + cmd.high]
     for value in values:
         if not low <= value <= high:
             axis = LINEAR_AXES[i]

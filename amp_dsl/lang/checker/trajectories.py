@@ -47,7 +47,7 @@ def read_demonstration(path: Path) -> tuple[list[tuple[float, ...]], dict[str, t
             words = stripped[1:].split()
             if words and words[0] == "object":
                 if len(words) != 9:
-                    raise DemonstrationError(f"{path.name}:{number}: `# object NAME x y z qx qy qz qw` needs 8 numbers")
+                    raise DemonstrationError(f"{path.name}:{number}: `# object NAME x y z qx qy qz qw` needs a name and 7 numbers")
                 if words[1] in objects:
                     raise DemonstrationError(f"{path.name}:{number}: a second `# object {words[1]}` line")
                 pose = _floats(words[2:], path, number)

@@ -312,9 +312,10 @@ def differences(found: dict, expected: dict, keys: tuple[str, ...] = INTERFACE) 
 def _learned_axes_change(found, expected: list[dict]) -> str:
     """Which learned axes differ and how, in SI (`x: trained for velocity in [-0.01, 0.01], ...`)."""
     def described(axis: dict) -> str:
-        return (f"{'residual ' if axis.get('residual') else ''}{axis.get('kind')} in [{axis.get('low'):g}, "
-                f"{axis.get('high'):g}]") if isinstance(axis.get("low"), (int, float)) and isinstance(
-            axis.get("high"), (int, float)) else repr(axis)
+        low, high = axis.get("low"), axis.get("high")
+        numbers = all(isinstance(v, (int, float)) for v in (low, high))
+        bounds = f"[{low:g}, {high:g}]" if numbers else f"[{low}, {high}]"
+        return f"{'residual ' if axis.get('residual') else ''}{axis.get('kind')} in {bounds}"
 
     try:
         was = {a["axis"]: a for a in found}

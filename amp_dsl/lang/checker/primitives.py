@@ -498,17 +498,16 @@ def check_against_limits(ck: "SkillChecker", axes: dict[str, m.AxisCommand], lea
         if in_world and limits.workspace is not None and axis in LINEAR_AXES and cmd.mode == "position":
             _check_workspace(ck, cmd, LINEAR_AXES.index(axis), limits.workspace)
         checks = []
-        if cmd.value is not None and isinstance(cmd.value.expr, m.Const) and cmd.mode in ("velocity", "force"):
-            checks.append((cmd.mode, abs(float(cmd.value.expr.value)), cmd.value.span, "set-point"))
+        base = _constant(cmd)
+        if base is not None and cmd.mode in ("velocity", "force"):
+            checks.append((cmd.mode, abs(base), cmd.value.span, "set-point"))
         if cmd.learned:
             bound = max(abs(cmd.low), abs(cmd.high))
             if cmd.learned_mode == "step" and learn is not None:
                 checks.append(("velocity", bound * learn.rate, cmd.span, "step per decision at the decision rate"))
             else:
                 checks.append((cmd.learned_mode, bound, cmd.span, "learned range"))
-            constant_base = cmd.value is not None and isinstance(cmd.value.expr, m.Const)
-            if cmd.residual and cmd.learned_mode == cmd.mode and constant_base:
-                base = float(cmd.value.expr.value)  # the residual adds to it
+            if cmd.residual and cmd.learned_mode == cmd.mode and base is not None:  # the residual adds to it
                 checks.append((cmd.mode, max(abs(base + cmd.low), abs(base + cmd.high)), cmd.span,
                                "set-point with its residual"))
         for mode, value, span, what in checks:
@@ -534,13 +533,19 @@ def _is_world(ck, frame: str) -> bool:
     return frame in ("world", "base")
 
 
+def _constant(cmd: m.AxisCommand) -> Optional[float]:
+    """The set-point's value if it is a constant (a residual's base too), else None."""
+    return float(cmd.value.expr.value) if cmd.value is not None and isinstance(cmd.value.expr, m.Const) else None
+
+
 def _check_workspace(ck, cmd: m.AxisCommand, i: int, workspace) -> None:
     low, high = workspace[0][i], workspace[1][i]
-    base = float(cmd.value.expr.value) if cmd.value is not None and isinstance(cmd.value.expr, m.Const) else None
+    base = _constant(cmd)
     values = [] if base is None else [base]
-    if cmd.learned:  # a residual moves its constant base
-        values += [cmd.low, cmd.high] if not cmd.residual else [] if base is None else [base + cmd.low,
-                                                                                        base + cmd.high]
+    if cmd.learned and not cmd.residual:
+        values += [cmd.low, cmd.high]
+    elif cmd.learned and base is not None:  # a residual moves its constant base
+        values += [base + cmd.low, base + cmd.high]
     for value in values:
         if not low <= value <= high:
             axis = LINEAR_AXES[i]

@@ -80,6 +80,18 @@ def test_two_angles_turned_together_pivot_about_the_tcp_and_leave_the_third_angl
         assert np.allclose(angles, final, atol=0.01)
 
 
+def test_a_hold_after_a_turn_keeps_the_tcp_within_a_fifth_of_a_millimetre():
+    result = episode("hold_after_turn")
+    assert result.outcome == "success", result.reason
+    t = result.trace
+    position = np.stack([t.column(c) for c in ("tcp_x", "tcp_y", "tcp_z")], axis=1)
+    rows = segment(result, "hold")
+    # left to the impedance, stopping the 20 deg/s turn moved the TCP 1.24 mm within 50 ms
+    assert np.linalg.norm(position[rows] - position[rows[0]], axis=1).max() < 2e-4
+    angles = np.degrees(np.stack([t.column(c)[rows] for c in ("task_a", "task_b", "task_c")], axis=1))
+    assert np.abs(angles[-1] - angles[-100]).max() < 0.01  # and the tool stopped turning
+
+
 def test_position_is_held_within_a_tenth_of_a_millimetre_and_degree():
     result = episode("free_space")
     rows = segment(result, "hold", last_s=0.5)  # after settling
@@ -228,25 +240,28 @@ def test_moving_the_task_frame_keeps_the_targets_motion_and_a_new_primitive_star
     controller = HybridController(np.zeros(7), -np.full(7, 3.0), np.full(7, 3.0))
     modes = np.array([MOTION, MOTION, FORCE, MOTION, MOTION, MOTION])
     speeds = axis_speeds(modes, np.full(6, np.nan), 0.25)
-    controller.begin(np.eye(3), np.eye(3), modes, np.full(6, 1000.0), np.zeros(6), speeds, np.zeros(3))
+    controller.begin(np.eye(3), np.eye(3), modes, np.full(6, 1000.0), np.zeros(6), speeds, np.zeros(6))
     controller.commanded_velocity[2] = -0.004  # a force axis under way
     turned = from_abc(0.0, 0.0, 0.3)
     controller.move_frame(turned)
     assert controller.commanded_velocity[2] == -0.004 and controller.needs_dynamics
     assert np.allclose(controller.r6[3:, 3:], turned) and np.allclose(controller.frame_rt, turned.T)
-    controller.begin(np.eye(3), np.eye(3), modes, np.full(6, 1000.0), np.zeros(6), speeds, np.zeros(3))
+    controller.begin(np.eye(3), np.eye(3), modes, np.full(6, 1000.0), np.zeros(6), speeds, np.zeros(6))
     assert not controller.commanded_velocity.any() and not controller.brake.any()
     # begun while the TCP moves as the last primitive commanded: that motion is braked on the motion axes
     # (the smaller of the two where they agree in direction), not on the force axis
     controller.commanded_velocity[:3] = (0.03, 0.01, -0.02)
-    controller.begin(np.eye(3), np.eye(3), modes, np.full(6, 1000.0), np.zeros(6), speeds, np.array([0.025, -0.01, -0.02]))
-    assert controller.brake.tolist() == [0.025, 0.0, 0.0, 0.0, 0.0, 0.0]
+    controller.turn[:] = (0.0, 0.0, 0.3)  # and a turn about z at 0.3 rad/s that it still makes in part
+    controller.begin(np.eye(3), np.eye(3), modes, np.full(6, 1000.0), np.zeros(6), speeds,
+                     np.array([0.025, -0.01, -0.02, 0.01, 0.0, 0.2]))
+    assert controller.brake.tolist() == [0.025, 0.0, 0.0, 0.0, 0.0, 0.2]
     for commanded, measured in (((0.0, 0.0, 0.0), (0.03, 0.0, 0.0)),     # a contact pushes the TCP
                                 ((0.03, 0.0, 0.0), (0.0, 0.0, 0.0)),     # a blocked axis
                                 ((0.004, 0.0, 0.0), (0.004, 0.0, 0.0))):  # slow: the impedance's own stop
         controller.at_rest()
         controller.commanded_velocity[:3] = commanded
-        controller.begin(np.eye(3), np.eye(3), modes, np.full(6, 1000.0), np.zeros(6), speeds, np.array(measured))
+        controller.begin(np.eye(3), np.eye(3), modes, np.full(6, 1000.0), np.zeros(6), speeds,
+                         np.array([*measured, 0.0, 0.0, 0.0]))
         assert not controller.brake.any(), (commanded, measured)
 
 

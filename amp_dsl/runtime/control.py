@@ -12,7 +12,9 @@ that depends on the axis's kind:
     braking:  a primitive begun while the TCP translates as the last one commanded (v_0, per axis the
               smaller of the two where they agree, if faster than BRAKE_FROM) adds to its position and
               velocity axes' targets the motion b, b(0) = v_0, |b| falling at STOP_DECELERATION to 0:
-              x_t += b dt, v_t += b, a_t += db/dt (a controlled stop)
+              x_t += b dt, v_t += b, a_t += db/dt (a controlled stop); a turn it commanded the same way
+              (faster than BRAKE_TURN_FROM), its angular velocity falling at STOP_ANGULAR_DECELERATION,
+              as rates of the angles a b c
 
     F   = K (x_t - x) + L (d (v_t - v) + a_t)          d_i = 2 z sqrt(K_i / L_ii)
     tau = J^T (R F + W_p) + g(q) + c(q, dq) + N M (k_n (q_rest - q) - d_n dq)
@@ -66,6 +68,10 @@ APPROACH_ANGULAR_ACCELERATION = math.radians(300.0)  # rad/s^2
 #: the smaller of the two where they agree in direction
 STOP_DECELERATION = 20.0            # m/s^2
 BRAKE_FROM = 0.005                  # m/s
+#: a turn the last primitive commanded is braked the same way, faster than BRAKE_TURN_FROM, at the
+#: approach's angular acceleration: left to the impedance, stopping 20 deg/s moved a held TCP 0.6 mm
+STOP_ANGULAR_DECELERATION = math.radians(300.0)      # rad/s^2
+BRAKE_TURN_FROM = math.radians(2.0)                  # rad/s
 #: force axes: the speed at which they cross free space (a first contact at it stays below 20 N), the
 #: time constant of the force loop in contact (s), and how much harder than its set-point a force axis
 #: may push while it cannot reach it (N, Nm)
@@ -109,8 +115,9 @@ class ControlFault(Exception):
 #: dynamics terms (`kernels.dynamics_terms`: the 7x12 torque map and the bias torques), the torques of
 #: the last tick (Nm), the effort limit (Nm) and the ticks since the dynamics were refreshed
 CONTROLLER_STATE = np.dtype([("frame_r", "f8", (3, 3)), ("angle_ref", "f8", (3, 3)),
-                             ("gains", "f8", (kernels.GAIN_ROWS, 6)), ("approach", "f8", 3),
+                             ("gains", "f8", (kernels.GAIN_ROWS, 6)), ("approach", "f8", 4),
                              ("commanded", "f8", 6), ("commanded_velocity", "f8", 6), ("brake", "f8", 6),
+                             ("turn", "f8", 3),
                              ("jt", "f8", (7, 12)),
                              ("bias", "f8", 7), ("tau", "f8", 7), ("effort", "f8"), ("age", "i8")])
 
@@ -141,11 +148,12 @@ class HybridController:
         self.stiffness = DEFAULT_STIFFNESS.copy()
         self.state = np.zeros(1, CONTROLLER_STATE)
         (self.frame_r, self.angle_ref, self.gains, self.approach, self.commanded, self.commanded_velocity, self.brake,
-         self.jt, self.bias, self.tau) = (self.state[name][0] for name in CONTROLLER_STATE.names[:-2])
+         self.turn, self.jt, self.bias, self.tau) = (self.state[name][0] for name in CONTROLLER_STATE.names[:-2])
         self.age = self.state["age"]  # a view of one entry: age[0]
         self.frame_r[:] = np.eye(3)
         self.angle_ref[:] = np.eye(3)
-        self.approach[:] = (APPROACH_ACCELERATION, APPROACH_ANGULAR_ACCELERATION, STOP_DECELERATION)
+        self.approach[:] = (APPROACH_ACCELERATION, APPROACH_ANGULAR_ACCELERATION, STOP_DECELERATION,
+                            STOP_ANGULAR_DECELERATION)
         self.age[0] = self.DYNAMICS_PERIOD
         self.state["effort"] = EFFORT_LIMIT_NM
         self._no_extra = np.zeros(6)
@@ -154,20 +162,24 @@ class HybridController:
     def begin(self, frame_r: np.ndarray, angle_ref: np.ndarray, modes: np.ndarray, stiffness: np.ndarray,
               current: np.ndarray, speeds: np.ndarray, velocity: np.ndarray) -> None:
         """A new task frame, axis modes, stiffness and speed bounds (`axis_speeds`), starting at the TCP's
-        coordinates `current` and translational `velocity` in the frame (m, rad; m/s); the next tick
+        coordinates `current` and twist `velocity` in the frame (m, rad; m/s, rad/s); the next tick
         refreshes the dynamics. The motion the last primitive commanded and the TCP still makes is
-        braked (`STOP_DECELERATION`)."""
+        braked (`STOP_DECELERATION`, `STOP_ANGULAR_DECELERATION`)."""
         commanded = frame_r.T @ (self.frame_r @ (self.commanded_velocity[:3] + self.brake[:3]))
+        turned = frame_r.T @ (self.frame_r @ self.turn)
         self.angle_ref[:] = angle_ref
         self.move_frame(frame_r)
         self.stiffness[:] = stiffness
         self.commanded[:] = current
         self.commanded_velocity[:] = 0.0
         self.brake[:] = 0.0
-        moving = ((modes == MOTION) | (modes == VELOCITY))[:3] & (commanded * velocity > 0.0)
-        carried = np.where(moving, np.sign(velocity) * np.minimum(abs(commanded), abs(velocity)), 0.0)
-        if np.linalg.norm(carried) > BRAKE_FROM:
-            self.brake[:3] = carried
+        self.turn[:] = 0.0
+        held = (modes == MOTION) | (modes == VELOCITY)
+        for part, last, threshold in ((slice(0, 3), commanded, BRAKE_FROM), (slice(3, 6), turned, BRAKE_TURN_FROM)):
+            now = velocity[part]
+            carried = np.where(held[part] & (last * now > 0.0), np.sign(now) * np.minimum(abs(last), abs(now)), 0.0)
+            if np.linalg.norm(carried) > threshold:
+                self.brake[part] = carried
         force = modes == FORCE
         gains = self.gains
         gains[:] = 0.0
@@ -187,6 +199,7 @@ class HybridController:
         """An episode starts: no commanded motion carries over from the last one."""
         self.commanded_velocity[:] = 0.0
         self.brake[:] = 0.0
+        self.turn[:] = 0.0
 
     def move_frame(self, frame_r: np.ndarray) -> None:
         """The task frame turned (a `moving` frame): new axes, the same gains and force integrators;

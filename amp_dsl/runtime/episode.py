@@ -338,7 +338,8 @@ class Episode:
             policy.reset()
         controller, sensor = self.controller, world.sensor
         controller.begin(task.r, angle_ref, prim.modes, prim.stiffness, current,
-                         axis_speeds(prim.modes, prim.speeds, self.bounds.velocity), task.r.T @ robot.twist[:3])
+                         axis_speeds(prim.modes, prim.speeds, self.bounds.velocity),
+                         np.concatenate((task.r.T @ robot.twist[:3], task.r.T @ robot.twist[3:])))
         sensing = (robot.tcp, sensor.state, self.contacts.values, s.state, frames, self.bounds.packed)
         commanding = (s.state, setpoints.state, robot.tcp, controller.state, DT)
         self.active = Activation(name, skill, prim, s, setpoints, task, angle_ref, model.tracking == "moving",

@@ -25,8 +25,8 @@ from amp_dsl.transforms import coordinates_kernel, matrix_kernel, rotvec_kernel
  FORCE_MARGIN, FOLLOW_MASK) = range(11)
 GAIN_ROWS = 11
 #: entries of the `approach` array: acceleration of the translation (m/s^2) and of each rotation
-#: angle (rad/s^2), and the deceleration that brakes the motion a primitive starts in (m/s^2)
-ACCELERATION, ANGULAR_ACCELERATION, STOP_DECELERATION = range(3)
+#: angle (rad/s^2), and the decelerations that brake the motion a primitive starts in (m/s^2, rad/s^2)
+ACCELERATION, ANGULAR_ACCELERATION, STOP_DECELERATION, STOP_ANGULAR_DECELERATION = range(4)
 
 
 @njit(cache=True)
@@ -91,16 +91,37 @@ def approach(x_d, x_c, v_c, a_c, position_mask, speed, limits, dt) -> None:
 
 
 @njit(cache=True)
-def _braked(brake, deceleration, dt, shift, change) -> None:
-    """One tick of braking the translation `brake` (m/s, in place) at `deceleration`: how far the targets
-    move meanwhile (`shift`, m) and the velocity's rate of change (`change`, m/s^2, fed forward)."""
-    speed = math.sqrt(brake[0] * brake[0] + brake[1] * brake[1] + brake[2] * brake[2])
-    scale = max(0.0, speed - deceleration * dt) / speed
-    for i in range(3):
-        after = brake[i] * scale
-        shift[i] = 0.5 * (brake[i] + after) * dt
-        change[i] = (after - brake[i]) / dt
-        brake[i] = after
+def _braked(brake, limits, angles, dt, shift, change) -> None:
+    """One tick of braking the translation `brake[:3]` (m/s) and the turn `brake[3:]` (angular velocity,
+    rad/s, task axes) in place at the stop decelerations of `limits`: how far the targets move meanwhile
+    (`shift`: m, and rad of the angles a b c at `angles`, the TCP's) and the rate of change fed forward
+    (`change`: m/s^2, rad/s^2 of the angles)."""
+    for first, deceleration in ((0, limits[STOP_DECELERATION]), (3, limits[STOP_ANGULAR_DECELERATION])):
+        size = math.sqrt(brake[first] ** 2 + brake[first + 1] ** 2 + brake[first + 2] ** 2)
+        if size == 0.0:
+            continue
+        scale = max(0.0, size - deceleration * dt) / size
+        for i in range(first, first + 3):
+            after = brake[i] * scale
+            shift[i] = 0.5 * (brake[i] + after) * dt
+            change[i] = (after - brake[i]) / dt
+            brake[i] = after
+    _angle_rates(shift, angles)
+    _angle_rates(change, angles)
+
+
+@njit(cache=True)
+def _angle_rates(v, angles) -> None:
+    """An angular quantity `v[3:]` (task axes) as the rates of the angles a b c at `angles` it makes, in
+    place: the inverse of `_angular_target`'s map (none at gimbal lock, b = +-90 deg)."""
+    b, c = angles[4], angles[5]
+    sb, cb, sc, cc = math.sin(b), math.cos(b), math.sin(c), math.cos(c)
+    if abs(cb) < 1e-6:
+        return
+    w0, w1, w2 = v[3], v[4], v[5]
+    v[3] = (cc * w0 + sc * w1) / cb
+    v[4] = -sc * w0 + cc * w1
+    v[5] = w2 + sb * v[3]
 
 
 @njit(cache=True)
@@ -123,11 +144,12 @@ def _angular_target(target, target_v, target_a) -> None:
 
 @njit(cache=True)
 def torques(x, twist, x_d, v_d, f_d, f_meas, extra, tcp_r, frame_r, angle_ref, gains, approach_limits, x_c, v_c,
-            brake, jt, bias, dt, tau) -> None:
+            brake, turn, jt, bias, dt, tau) -> None:
     """Joint torques `tau` of the hybrid law for one tick (`control.py` gives the law), updating in place
     the commanded pose `x_c` and velocity `v_c` of the position axes (`approach`), the moving targets
-    `x_d` of velocity and force axes, and the motion being braked (`brake`, nonzero on position and
-    velocity axes only): while it lasts, the targets of those axes carry it on as it slows down.
+    `x_d` of velocity and force axes, and the motion being braked (`brake`: the translation and the turn,
+    nonzero on position and velocity axes only): while it lasts, the targets of those axes carry it on as
+    it slows down. `turn` gets the angular velocity the rotation targets make (task axes, rad/s).
 
     `gains` rows are indexed by the constants above; `jt` is the 7x12 matrix
     [J^T R Lambda | J^T R] mapping task-space accelerations (damping) and task
@@ -138,8 +160,10 @@ def torques(x, twist, x_d, v_d, f_d, f_meas, extra, tcp_r, frame_r, angle_ref, g
     approach(x_d, x_c, v_c, a_c, gains[POSITION_MASK], gains[SPEED], approach_limits, dt)
     shift = np.zeros(6)
     change = np.zeros(6)
-    if brake[0] != 0.0 or brake[1] != 0.0 or brake[2] != 0.0:
-        _braked(brake, approach_limits[STOP_DECELERATION], dt, shift, change)
+    for i in range(6):
+        if brake[i] != 0.0:
+            _braked(brake, approach_limits, x, dt, shift, change)
+            break
     target = np.empty(6)      # the pose the spring pulls towards, the velocity the damping tracks, and the
     target_v = np.empty(6)    # acceleration fed forward (the approach's, through the task-space inertia)
     target_a = np.zeros(6)
@@ -178,6 +202,7 @@ def torques(x, twist, x_d, v_d, f_d, f_meas, extra, tcp_r, frame_r, angle_ref, g
         target_v[i] = v + shift[i] / dt
         target_a[i] += change[i]
     _angular_target(target, target_v, target_a)
+    turn[:] = target_v[3:]  # the angular velocity commanded: what a next primitive brakes
     error = np.empty(6)
     for i in range(3):
         error[i] = target[i] - x[i]

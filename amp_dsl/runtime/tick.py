@@ -83,7 +83,7 @@ def command(signals, setpoints, tcp, controller, dt) -> bool:
     s, p, c = signals[0], setpoints[0], controller[0]
     c.age += 1
     kernels.torques(s.task_pose, s.task_velocity, p.x, p.v, p.f, s.task_force, p.extra, tcp[0].r, c.frame_r,
-                    c.angle_ref, c.gains, c.approach, c.commanded, c.commanded_velocity, c.brake, c.jt, c.bias, dt,
+                    c.angle_ref, c.gains, c.approach, c.commanded, c.commanded_velocity, c.brake, c.turn, c.jt, c.bias, dt,
                     c.tau)
     effort = c.effort
     tau = c.tau

@@ -87,6 +87,17 @@ def test_completion_inside_a_sensors_parentheses_offers_frames_only(client):
     assert sorted(item["label"] for item in items) == ["base", "seat", "slot", "tcp", "world"]
 
 
+def test_a_file_opened_while_it_does_not_parse_offers_its_written_frames(tmp_path):
+    client = Client()
+    client.initialize()
+    text = PLUS.read_text().replace("pose(seat).z", "pose(")
+    path = tmp_path / "broken.mpnet"
+    client.open(path, text)  # never parsed in this server
+    items = client.at("textDocument/completion", path, *_position(text, "pose(", len("pose(")))["items"]
+    assert sorted(item["label"] for item in items) == ["base", "seat", "slot", "tcp", "world"]
+    assert client.close() == 0
+
+
 def test_completion_offers_keywords_the_grammar_allows_and_names_in_scope(client):
     text = PLUS.read_text()
     client.open(PLUS, text, version=6)

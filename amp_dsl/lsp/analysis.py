@@ -86,8 +86,8 @@ def analyse(text: str, path: str) -> Analysis:
     """Parse and check `text` as the file `path` (its `use`, world and trajectory files are read from
     beside it)."""
     source, diagnostics = parse(text.removeprefix("\ufeff"), path)
-    if source is None:
-        return Analysis(text, path, diagnostics)
+    if source is None:  # the declarations as written, for a file opened while it does not parse
+        return Analysis(text, path, diagnostics, ordered=written_declarations(text))
     checker = SkillChecker(source.skill, path, {}, UsedSkills(), (Path(path).absolute(),))
     _, diagnostics = checker.run()
     ordered = sorted(_declarations(source.skill, text), key=lambda d: (d.span.line, d.span.column))

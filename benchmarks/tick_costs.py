@@ -58,7 +58,7 @@ def main() -> None:
 
     def sense():
         sensor.cursor[0] = 0  # the same noise row every call
-        tick.sense(link, contact, sensor.noise, sensor.cursor, True, 1.0, *active.sensing)
+        active.sense(link, contact, True, 1.0, *active.sensing)
 
     def transitions():
         for window in s.windows:
@@ -78,7 +78,7 @@ def main() -> None:
         "compiled sensing (TCP, wrench, sensor, signals, limits)": best_us(sense),
         "clocks and tool state": best_us(lambda: episode._fill(active, frame_signals=False)),
         "windows and stop conditions": best_us(transitions),
-        "compiled command (torque law, saturation)": best_us(lambda: tick.command(*active.commanding)),
+        "compiled command (torque law, saturation)": best_us(lambda: active.command(*active.commanding)),
         "torque command (list, send)": best_us(lambda: robot.send(controller.tau.tolist())),
         "scene forces and gripper": best_us(lambda: (world.external_force(robot.tcp_p),
                                                      world.gripper.update(world.physics.timestep))),

@@ -162,6 +162,26 @@ def test_same_seed_same_trace():
     assert not np.array_equal(traces[0][:100, 1:3], other.rows[:100, 1:3])  # another seed starts elsewhere
 
 
+def test_the_ticks_bound_kernels_compute_what_numbas_dispatch_does(monkeypatch):
+    """The sensing and command are called through entries bound to their argument types once per
+    activation (`tick.entry`); an episode through numba's own dispatch is the same, tick for tick."""
+    from amp_dsl.runtime import tick
+
+    model = check_file(SKILLS / "push_chamfered.mpnet").model
+    runs = []
+    for bound in (True, False):
+        if not bound:
+            monkeypatch.setattr(tick, "entry", lambda kernel, *example: kernel)
+        world = open_world(model)
+        runner = Episode(compile_skill(model), world, choose_policies(model, "zero"), record=True)
+        result = runner.run(3)
+        assert (runner.active.sense is tick.sense) != bound
+        runs.append((result.outcome, result.reason, result.peak_force_n, result.trace.rows[: result.trace.n].copy()))
+        world.close()
+    assert runs[0][:3] == runs[1][:3]
+    assert np.array_equal(runs[0][3], runs[1][3])
+
+
 def test_an_external_caller_can_drive_the_decisions():
     """The stepping interface the learning environment uses gives the same episode as a policy."""
     model = check_file(Path(__file__).parent.parent / "skills" / "han_modular.mpnet").model

@@ -67,6 +67,8 @@ class Activation:
     policy: Optional[Policy]
     sensing: tuple = ()       # the arrays `tick.sense` and `tick.command` read and write for it
     commanding: tuple = ()
+    sense: Callable = tick.sense  # the two, bound to the types of these arrays (`tick.entry`)
+    command: Callable = tick.command
     tick: int = 0
 
     def observation(self) -> np.ndarray:
@@ -198,8 +200,8 @@ class Episode:
         if sensor.cursor[0] == sensor.BLOCK:
             sensor.refill()
         moving = active.moving
-        code, value = tick.sense(world.robot.link(), world.contact_sum(), sensor.noise, sensor.cursor, not moving,
-                                 self.net_tick * DT, *active.sensing)
+        code, value = active.sense(world.robot.link(), world.contact_sum(), not moving, self.net_tick * DT,
+                                   *active.sensing)
         self._fill(active, frame_signals=moving)
         if code:
             self.fired = None  # a limit, not a stop condition, ended it
@@ -261,7 +263,7 @@ class Episode:
         except ControlFault as fault:
             self._end("failure", f"control: {fault} (in `{active.name}`)")
             return
-        if not tick.command(*active.commanding):
+        if not active.command(*active.commanding):
             self._end("failure", f"control: non-finite torques (in `{active.name}`)")
             return
         robot.send(controller.tau.tolist())
@@ -340,10 +342,13 @@ class Episode:
         controller.begin(task.r, angle_ref, prim.modes, prim.stiffness, current,
                          axis_speeds(prim.modes, prim.speeds, self.bounds.velocity),
                          np.concatenate((task.r.T @ robot.twist[:3], task.r.T @ robot.twist[3:])))
-        sensing = (robot.tcp, sensor.state, self.contacts.values, s.state, frames, self.bounds.packed)
+        sensing = (sensor.noise, sensor.cursor, robot.tcp, sensor.state, self.contacts.values, s.state, frames,
+                   self.bounds.packed)
         commanding = (s.state, setpoints.state, robot.tcp, controller.state, DT)
         self.active = Activation(name, skill, prim, s, setpoints, task, angle_ref, model.tracking == "moving",
-                                 policy, sensing, commanding)
+                                 policy, sensing, commanding,
+                                 tick.entry(tick.sense, *tick.SENSE_TICK_EXAMPLE, *sensing),
+                                 tick.entry(tick.command, *commanding))
         if model.tool is not None:
             world.gripper.command(model.tool == "close")
         self._fill(self.active, frame_signals=True)

@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import math
 
+import numba
 from numba import njit
 
 from amp_dsl.runtime import kernels
@@ -33,6 +34,10 @@ from amp_dsl.sim.robot import tcp_motion
 from amp_dsl.sim.wrench import sensor_filter, wrench_at
 from amp_dsl.transforms import coordinates_kernel
 
+#: example values of `sense`'s per-tick arguments before its records: the link state (`robot.link`), the
+#: contact wrench (`world.contact_sum`), whether to fill the task signals, the net's time
+SENSE_TICK_EXAMPLE = ((0.0,) * 16, (0.0,) * 6, True, 0.0)
+
 #: the columns of a row of `sense`'s `frames`: the frame's position, rotation and angle reference, and the
 #: TCP's coordinates in it
 FRAME_COLUMNS = 27
@@ -40,7 +45,7 @@ FRAME_POSE = slice(21, 27)
 
 
 @njit(cache=True)
-def sense(link, contact, noise, cursor, fill, net_time, tcp, sensor, statistics, signals, frames, bounds):
+def sense(link, contact, fill, net_time, noise, cursor, tcp, sensor, statistics, signals, frames, bounds):
     """One tick's sensing, written in place; returns the broken limit (`limits.check`'s code and value).
 
     `link`: the last link's state packed as in `robot.tcp_motion`; `contact`: the contact wrench on the
@@ -93,3 +98,11 @@ def command(signals, setpoints, tcp, controller, dt) -> bool:
             return False
         tau[j] = min(max(v, -effort), effort)
     return True
+
+
+def entry(kernel, *example):
+    """`kernel` compiled for arguments of the types of `example`, as a call that skips numba's dispatch
+    (its type resolution costs about 1 us a call: docs/results.md, "Control loop speed"). The entry does
+    not check what it is given, so every call must pass exactly these types: the records and arrays an
+    activation binds once, and per tick the values `SENSE_TICK_EXAMPLE` stands for."""
+    return kernel.compile(tuple(numba.typeof(value) for value in example))

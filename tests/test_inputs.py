@@ -345,6 +345,24 @@ def test_a_misspelt_unit_read_as_the_next_axis_names_the_unit_it_may_mean():
     assert "unknown axis `Mm`; if it is the unit of the number before it, the unit is `mm`" in found["E011"].message
 
 
+@pytest.mark.parametrize("setpoint, code, hint", [
+    ("z: position 5 kN", "E011", "the language has no `kN`: write the number in `N` (1 kN = 1000 N)"),
+    ("z: position 5 KN", "E011", "the language has no `KN`: write the number in `N` (1 KN = 1000 N)"),
+    ("z: velocity 5 Mm/s", "E001", "if `Mm/s` is the unit of the number before it, the unit is `mm/s`"),
+    ("z: velocity 5 mm/s\n        until force.z > 0.005 kN -> success",
+     "E001", "if `kN` is the unit of the number before it, the language has no `kN`: write the number in `N`"),
+    ("z: velocity 5 mm/s\n        until velocity.z > 5 mms -> success", "E001", "the unit is `mm/s`"),
+    ("z: velocity 5 mm/s\n        until force.z > 5 mN -> success", "E001", "(1 mN = 0.001 N)"),
+])
+def test_a_unit_the_language_does_not_spell_is_named_with_how_to_write_it(setpoint, code, hint):
+    """A prefixed unit is never answered with its base (`5 kN` read as `5 N` would be a thousandfold
+    error), and the parser's stops at a unit-like word say so too."""
+    text = skill().replace("x, y, z: velocity 0 mm/s", f"x, y: velocity 0 mm/s\n        {setpoint}")
+    found = [d for d in check_text(text).diagnostics if d.code == code]
+    assert found and hint in found[0].message, [d.message for d in check_text(text).diagnostics]
+    assert "the unit is `N`" not in found[0].message
+
+
 def test_a_diagnostic_on_a_whole_adaptive_primitive_spans_it_from_adaptive():
     text = skill().replace("    primitive p {", "    adaptive primitive p {")
     found = [d for d in check_text(text).diagnostics if d.code == "E025"]  # no learned axis, no learn block

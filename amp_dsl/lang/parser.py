@@ -22,6 +22,7 @@ from amp_dsl.lang.lexer import ContextualLexer, scan_comments, source_lines
 from amp_dsl.lang.nesting import MAX_WRITTEN_DEPTH, expression_roots, too_deep
 from amp_dsl.lang.nesting import message as nesting_message
 from amp_dsl.lang.slips import explain
+from amp_dsl.lang.units import unit_meant
 
 GRAMMAR_PACKAGE = "amp_dsl.grammars"
 GRAMMAR_FILE = "mpnet.lark"
@@ -564,6 +565,33 @@ def _token_text(tok: Token) -> str:
     return f"`{tok}`"
 
 
+_NUMBER_THEN_WORD = re.compile(r"\d\s*([A-Za-z\u00b5]+)$")
+_PER_WORD = re.compile(r"/([A-Za-z]+)")
+
+
+def _unit_slip(text: str, tok: Token) -> str:
+    """A hint where the parser stops at a unit the language does not spell: at the word after a number
+    (`5 kN`), or at the `/` of one (`5 Mm/s`)."""
+    if tok.type == "$END" or not tok.line:
+        return ""
+    line = source_lines(text)[tok.line - 1]
+    before, after = line[:tok.column - 1], line[tok.column - 1:]
+    if str(tok) == "/":
+        number_then_word, rest = _NUMBER_THEN_WORD.search(before), after
+    elif re.fullmatch(r"[A-Za-z\u00b5]+", str(tok)) and re.search(r"\d\s+$", before):
+        number_then_word, rest = re.match(r"[A-Za-z\u00b5]+", after), after[len(str(tok)):]
+    else:
+        return ""
+    if number_then_word is None:
+        return ""
+    word = number_then_word.group(1) if str(tok) == "/" else number_then_word.group(0)
+    per = _PER_WORD.match(rest)
+    if per:
+        word += per.group(0)
+    meant = unit_meant(word)
+    return f"; if `{word}` is the unit of the number before it, {meant}" if meant else ""
+
+
 def _syntax_diagnostic(path: str, error: UnexpectedInput, text: str) -> Diagnostic:
     line = max(getattr(error, "line", 1) or 1, 1)
     column = max(getattr(error, "column", 1) or 1, 1)
@@ -575,7 +603,7 @@ def _syntax_diagnostic(path: str, error: UnexpectedInput, text: str) -> Diagnost
             span = n.Span(line=line, column=column, end_line=line, end_column=column + 1)
         else:
             span = _span_of_token(tok)
-        message = f"unexpected {_token_text(tok)}; expected {_expected(error.expected)}"
+        message = f"unexpected {_token_text(tok)}; expected {_expected(error.expected)}" + _unit_slip(text, tok)
     elif isinstance(error, UnexpectedCharacters):
         char = text[error.pos_in_stream] if error.pos_in_stream < len(text) else ""
         span = n.Span(line=line, column=column, end_line=line, end_column=column + 1)

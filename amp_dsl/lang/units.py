@@ -9,6 +9,7 @@ because its start-up alone exceeds the checker's whole budget.
 
 from __future__ import annotations
 
+import difflib
 from dataclasses import dataclass
 
 
@@ -129,6 +130,29 @@ UNITS: dict[str, tuple[float, Dim]] = {
     "g": (1e-3, MASS),
     "%": (1e-2, DIMENSIONLESS),
 }
+
+#: SI prefixes a person may put before one of the language's unprefixed units (`K` for `k` too)
+_PREFIXES = {"G": 1e9, "M": 1e6, "k": 1e3, "K": 1e3, "d": 1e-1, "c": 1e-2, "m": 1e-3, "u": 1e-6, "\u00b5": 1e-6,
+             "n": 1e-9}
+_UNPREFIXED = ("m", "rad", "s", "Hz", "m/s", "rad/s", "N", "Nm", "N/m", "Nm/rad", "g")
+
+
+def unit_meant(word: str) -> "str | None":
+    """How to write `word`, a word that is no unit of the language but reads like one, as a phrase
+    ("the unit is `mm`"), or None: a unit in another case (`MM/s`), a unit behind a prefix the
+    language does not spell (`kN`: in N, with the factor, so that nobody writes `5 N` for 5 kN), a near
+    spelling (`mms`)."""
+    if word in UNITS:
+        return None
+    same = next((u for u in UNITS if u.lower() == word.lower()), None)
+    if same is not None:
+        return f"the unit is `{same}` (units are written as the language spells them)"
+    if word[:1] in _PREFIXES and word[1:] in _UNPREFIXED:
+        base = word[1:]
+        return f"the language has no `{word}`: write the number in `{base}` (1 {word} = {_PREFIXES[word[0]]:g} {base})"
+    near = difflib.get_close_matches(word, list(UNITS), n=1, cutoff=0.6)
+    return f"the unit is `{near[0]}` (units are written as the language spells them)" if near else None
+
 
 LINEAR_AXES = ("x", "y", "z")
 ANGULAR_AXES = ("a", "b", "c")

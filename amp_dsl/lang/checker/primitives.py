@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import difflib
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Callable, Optional
 
@@ -24,6 +23,7 @@ from amp_dsl.lang.units import (
     setpoint_dim,
     speed_dim,
     stiffness_dim,
+    unit_meant,
 )
 
 if TYPE_CHECKING:
@@ -55,10 +55,8 @@ def _axis_names(ck, axes: tuple[n.Ident, ...], seen: dict[str, n.Ident], what: s
     out = []
     for ident in axes:
         if ident.name not in AXES:
-            unit = next((u for u in UNITS if u.lower() == ident.name.lower()), None) or next(
-                iter(difflib.get_close_matches(ident.name, list(UNITS), n=1, cutoff=0.6)), None)
-            meant = (f"; if it is the unit of the number before it, the unit is `{unit}` (units are written as "
-                     "the language spells them)") if unit and ident.name not in UNITS else ""
+            unit = unit_meant(ident.name)
+            meant = f"; if it is the unit of the number before it, {unit}" if unit else ""
             ck.r.report("E011", ident.span, f"unknown axis `{ident.name}`" + (meant or did_you_mean(ident.name, AXES))
                         + "; axes are x y z (translations) and a b c (rotations)")
             continue

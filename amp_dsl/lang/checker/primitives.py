@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Callable, Optional
 
@@ -495,6 +496,8 @@ def check_against_limits(ck: "SkillChecker", axes: dict[str, m.AxisCommand], lea
             continue
         if in_world and limits.workspace is not None and axis in LINEAR_AXES and cmd.mode == "position":
             _check_workspace(ck, cmd, LINEAR_AXES.index(axis), limits.workspace)
+        if axis in ANGULAR_AXES and cmd.mode == "position":
+            _check_angle(ck, cmd, axis)
         checks = []
         base = _constant(cmd)
         if base is not None and cmd.mode in ("velocity", "force"):
@@ -536,15 +539,33 @@ def _constant(cmd: m.AxisCommand) -> Optional[float]:
     return float(cmd.value.expr.value) if cmd.value is not None and isinstance(cmd.value.expr, m.Const) else None
 
 
-def _check_workspace(ck, cmd: m.AxisCommand, i: int, workspace) -> None:
-    low, high = workspace[0][i], workspace[1][i]
+def _positions(cmd: m.AxisCommand) -> list[float]:
+    """The constant positions a position set-point can command: its value, a learned range's ends, or its
+    constant base moved by its residual's ends."""
     base = _constant(cmd)
     values = [] if base is None else [base]
     if cmd.learned and not cmd.residual:
         values += [cmd.low, cmd.high]
     elif cmd.learned and base is not None:  # a residual moves its constant base
         values += [base + cmd.low, base + cmd.high]
-    for value in values:
+    return values
+
+
+def _check_angle(ck, cmd: m.AxisCommand, axis: str) -> None:
+    """E050 for an angle beyond the (-180 deg, 180 deg] the language gives angles in: the runtime turns to
+    a target the short way, so `270 deg` would turn by -90 deg, against what was written."""
+    for value in _positions(cmd):
+        if abs(value) > math.pi + 1e-9:
+            same = math.degrees(math.remainder(value, 2.0 * math.pi))
+            ck.r.report("E050", cmd.span, f"the angle on axis {axis} reaches {math.degrees(value):g} deg, outside "
+                        f"the (-180 deg, 180 deg] angles are given in; it is the orientation of {same:g} deg, which a "
+                        "position target reaches the short way")
+            return
+
+
+def _check_workspace(ck, cmd: m.AxisCommand, i: int, workspace) -> None:
+    low, high = workspace[0][i], workspace[1][i]
+    for value in _positions(cmd):
         if not low <= value <= high:
             axis = LINEAR_AXES[i]
             ck.r.report("E050", cmd.span, f"the position on axis {axis} reaches {value * 1e3:g} mm in the world "

@@ -430,18 +430,24 @@ def verify(
     count = runs or model.verify.runs
     _check_seed(seed, count, "run")
     summary = _episodes(model, count, seed, policy, False, False, lambda result: None, json_out)
-    if summary.interrupted:
-        return EXIT_INTERRUPTED
+    # an interrupted verify shows what its finished runs measured, and exits 130 whatever they show
     checks, reasons = verify_checks(model.verify, summary), failure_reasons(summary)
     holds = all(c.holds for c in checks)
     if json_out:
         typer.echo(json.dumps({"skill": model.name, "runs": count, "bounds": [c.as_json() for c in checks],
                                "failure_reasons": reasons, "holds": holds,
-                               "episodes": [e.as_json() for e in summary.episodes]}))
+                               "episodes": [e.as_json() for e in summary.episodes]}
+                              | ({"interrupted": True} if summary.interrupted else {})))
     else:
         reporting.run_table(summary)
         reporting.verify_table(checks, reasons)
-        reporting.console.print(f"{count} runs: " + ("all bounds hold" if holds else "a bound fails"))
+        if summary.interrupted:
+            reporting.console.print(f"interrupted after {len(summary.episodes)} of {count} runs: the bounds "
+                                    "count the finished runs only, and are not judged")
+        else:
+            reporting.console.print(f"{count} runs: " + ("all bounds hold" if holds else "a bound fails"))
+    if summary.interrupted:
+        return EXIT_INTERRUPTED
     return EXIT_OK if holds else EXIT_SKILL
 
 

@@ -87,6 +87,44 @@ def test_interrupt_keeps_the_finished_episodes(tmp_path: Path, monkeypatch, caps
     assert report.read_text() == "the report of a whole earlier run" and "report.html not written" in captured.err
 
 
+def test_an_interrupted_verify_shows_its_finished_runs_and_exits_130(monkeypatch, capsys):
+    original = session.Episode.run
+    calls = []
+
+    def interrupted(self, seed):
+        calls.append(seed)
+        if len(calls) == 3:
+            raise KeyboardInterrupt
+        return original(self, seed)
+
+    monkeypatch.setattr(session.Episode, "run", interrupted)
+    skill = str(ROOT / "docs" / "tutorials" / "first_insertion.mpnet")
+    assert run(["verify", skill, "--runs", "6", "--json"]) == 130
+    data = json.loads(capsys.readouterr().out)
+    assert data["runs"] == 6 and len(data["episodes"]) == 2 and data["interrupted"] is True
+    assert [b["bound"] for b in data["bounds"]] and "holds" in data
+    calls.clear()
+    assert run(["verify", skill, "--runs", "6"]) == 130
+    err = capsys.readouterr().err
+    assert "interrupted after 2 of 6 runs: the bounds count the finished runs only" in err
+    assert "all bounds hold" not in err and "a bound fails" not in err
+
+
+def test_the_trips_of_one_limit_count_as_one_failure_reason_with_the_range_measured():
+    from amp_dsl.runtime.results import EpisodeResult, RunSummary, failure_reasons
+
+    reasons = ["limit: force 44.1 N > 30 N", "limit: force 38.0 N > 30 N", "hole not found",
+               "limit: force 43.9 N > 30 N", None,
+               "limit: velocity 51.0 mm/s > 50 mm/s (the default; set `limits { velocity Q }`)",
+               "limit: workspace z 99.9876 mm < 100 mm (tcp at 1.0, 2.0, 99.9 mm)",
+               "limit: workspace z 99.5000 mm < 100 mm (tcp at 1.0, 2.0, 99.5 mm)"]
+    episodes = [EpisodeResult(k, "success" if r is None else "failure", r, 1.0, [], 0.0, 1000)
+                for k, r in enumerate(reasons)]
+    assert failure_reasons(RunSummary("s", "surface", episodes)) == {
+        "limit: force 38.0 to 44.1 N > 30 N": 3, "limit: workspace z 99.5000 to 99.9876 mm < 100 mm": 2,
+        "hole not found": 1, "limit: velocity 51.0 mm/s > 50 mm/s (the default; set `limits { velocity Q }`)": 1}
+
+
 def test_a_trace_folder_with_more_episodes_of_an_earlier_run_says_so_and_keeps_them(tmp_path: Path, capsys):
     folder = tmp_path / "t"
     assert run(["run", str(SIM / "press.mpnet"), "--episodes", "3", "--trace", str(folder)]) == 0

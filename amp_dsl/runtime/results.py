@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import re
 from collections import Counter
 from dataclasses import dataclass, field
 from typing import Optional
@@ -133,6 +134,31 @@ def verify_checks(v: m.Verify, summary: RunSummary) -> list[BoundCheck]:
     return checks
 
 
+#: a limit's reason (`limits.describe`): its measured value apart, and a workspace trip's TCP position left
+#: out, so that the trips of one limit count together
+_LIMIT_VALUE = re.compile(r"^(limit: (?:force|torque|velocity|time|workspace [xyz]) )(-?[\d.]+)( \S+ [<>] .*?)"
+                          r"(?: \(tcp at .*\))?$")
+
+
 def failure_reasons(summary: RunSummary) -> dict[str, int]:
-    """How often each failure reason ended a run, most frequent first."""
-    return dict(Counter(e.reason or "failure" for e in summary.episodes if e.outcome != "success").most_common())
+    """How often each failure reason ended a run, most frequent first; the trips of one limit count as one
+    reason, with the range of the values measured (`limit: force 38.0 to 44.1 N > 30 N`)."""
+    counts: Counter = Counter()
+    values: dict[str, list[str]] = {}
+    for e in summary.episodes:
+        if e.outcome == "success":
+            continue
+        reason = e.reason or "failure"
+        match = _LIMIT_VALUE.match(reason)
+        if match:
+            key = match.group(1) + "\0" + match.group(3)
+            values.setdefault(key, []).append(match.group(2))
+            reason = key
+        counts[reason] += 1
+    out = {}
+    for reason, count in counts.most_common():
+        if reason in values:
+            seen = sorted(set(values[reason]), key=float)
+            reason = reason.replace("\0", seen[0] if len(seen) == 1 else f"{seen[0]} to {seen[-1]}")
+        out[reason] = count
+    return out

@@ -97,6 +97,31 @@ def test_a_followed_demonstration_passes_its_bottleneck_and_ends_at_its_goal(tmp
     assert time_in_transfer == pytest.approx(vmp.t_m * 3.0, abs=0.01)  # the segment's share of 3 s
 
 
+@pytest.mark.parametrize("stiffness, within_mm", [(300, 0.5), (5000, 0.05)])
+def test_a_compliant_axis_tracks_its_followed_path_because_the_paths_acceleration_is_fed_forward(
+        tmp_path, stiffness, within_mm):
+    """Without the path's acceleration fed forward through the task-space inertia, an axis lags a path that
+    speeds up or slows down by m a / k: 2.5-3.0 mm at 300 N/m, 0.27 mm at 5000 N/m, where a gear's bore
+    has 0.05 mm of radial clearance."""
+    write_demonstration(tmp_path / "demo.csv")
+    text = skill(0.0)
+    for segment in ("transfer", "assembly"):
+        line = f"x, y, z, a, b, c: follow demo.{segment}"
+        text = text.replace(line, f"{line}\n        stiffness x, y, z: {stiffness} N/m")
+    (tmp_path / "follower.mpnet").write_text(text)
+    model = check_file(tmp_path / "follower.mpnet").model
+    world = open_world(model)
+    lag = []  # the TCP's distance from the path's point this tick (task frame: the world)
+    try:
+        episode = Episode(compile_skill(model), world, choose_policies(model, "zero"),
+                          observer=lambda e: lag.append(np.linalg.norm(e.world.robot.tcp_p - e.active.setpoints.x[:3])))
+        result = episode.run(0)
+    finally:
+        world.close()
+    assert result.outcome == "success", result.reason
+    assert max(lag) < within_mm * 1e-3
+
+
 def test_follow_and_the_phase_signals_check_clean(tmp_path):
     write_demonstration(tmp_path / "demo.csv")
     (tmp_path / "follower.mpnet").write_text(skill(0.0))

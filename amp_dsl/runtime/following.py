@@ -74,4 +74,9 @@ def followed_path(plan: Plan, segment: str, axes: tuple[int, ...], task: Pose, a
         coordinates_kernel(positions[k], rotation, task.p, task.r, angle_ref, poses[k])
     velocities = np.zeros((ticks, 6))
     velocities[:, :3] = world_velocities @ task.r
-    return FollowedPath(axes, poses, velocities, duration, phase)
+    # fed forward through the task-space inertia: without it a compliant axis lags its path by m a / k (at
+    # 300 N/m, 1.2 mm where a demonstration slows down at its bottleneck)
+    accelerations = np.zeros((ticks, 6))
+    if ticks > 1:
+        accelerations[:-1, :3] = np.gradient(velocities[:, :3], DT, axis=0)[:-1]  # at rest once at its end
+    return FollowedPath(axes, poses, velocities, accelerations, duration, phase)

@@ -143,11 +143,12 @@ def _angular_target(target, target_v, target_a) -> None:
 
 
 @njit(cache=True)
-def torques(x, twist, x_d, v_d, f_d, f_meas, extra, tcp_r, frame_r, angle_ref, gains, approach_limits, x_c, v_c,
-            brake, turn, jt, bias, dt, tau) -> None:
+def torques(x, twist, x_d, v_d, a_d, f_d, f_meas, extra, tcp_r, frame_r, angle_ref, gains, approach_limits, x_c,
+            v_c, brake, turn, jt, bias, dt, tau) -> None:
     """Joint torques `tau` of the hybrid law for one tick (`control.py` gives the law), updating in place
     the commanded pose `x_c` and velocity `v_c` of the position axes (`approach`), the moving targets
-    `x_d` of velocity and force axes, and the motion being braked (`brake`: the translation and the turn,
+    `x_d` of velocity and force axes (`v_d`, `a_d`: a followed path's velocity and acceleration), and the
+    motion being braked (`brake`: the translation and the turn,
     nonzero on position and velocity axes only): while it lasts, the targets of those axes carry it on as
     it slows down. `turn` gets the angular velocity the rotation targets make (task axes, rad/s).
 
@@ -175,9 +176,11 @@ def torques(x, twist, x_d, v_d, f_d, f_meas, extra, tcp_r, frame_r, angle_ref, g
             target_a[i] = a_c[i] + change[i]
             continue
         if gains[FOLLOW_MASK, i]:
-            # a followed trajectory: its pose and its velocity (feed-forward) are the target, as they come
+            # a followed trajectory: its pose, its velocity and its acceleration (feed-forward) are the target,
+            # as they come
             target[i] = x_d[i]
             target_v[i] = v_d[i]
+            target_a[i] = a_d[i]
             v_c[i] = v_d[i]  # the commanded motion a next primitive brakes
             continue
         if gains[VELOCITY_MASK, i]:

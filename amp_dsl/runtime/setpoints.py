@@ -3,8 +3,9 @@
 Arrays in task-frame axes: `x` position targets (on velocity axes, the
 moving target the controller advances; on followed axes the segment's pose),
 `v` velocity targets (on followed axes the segment's velocity, fed forward),
-`f` force and torque targets, `extra` a feed-forward wrench (a learned force
-on a motion axis). Every target starts at the TCP's coordinates in the
+`a` accelerations fed forward (on followed axes the segment's), `f` force and
+torque targets, `extra` a feed-forward wrench (a learned force on a motion
+axis). Every target starts at the TCP's coordinates in the
 primitive's own frame, so a primitive starts from where the TCP is.
 """
 
@@ -21,20 +22,21 @@ from amp_dsl.runtime.program import AXES, DT, CompiledPrimitive
 from amp_dsl.transforms import Pose
 
 
-#: the four target arrays in one record, which the control loop's compiled command takes whole
-SETPOINT_STATE = np.dtype([("x", "f8", 6), ("v", "f8", 6), ("f", "f8", 6), ("extra", "f8", 6)])
+#: the five target arrays in one record, which the control loop's compiled command takes whole
+SETPOINT_STATE = np.dtype([("x", "f8", 6), ("v", "f8", 6), ("a", "f8", 6), ("f", "f8", 6), ("extra", "f8", 6)])
 
 
 @dataclass
 class FollowedPath:
     """A trajectory segment as one primitive follows it: per control tick from the primitive's start, the
-    pose (`coordinates`, n x 6, task frame: m, rad) and velocity (`velocities`, n x 6, m/s; rotations 0)
-    of the segment, the axes that follow it, its duration (s) and its phase (a one-entry list shared
-    with the signals, `Signals.segments`)."""
+    pose (`coordinates`, n x 6, task frame: m, rad), velocity (`velocities`, n x 6, m/s; rotations 0)
+    and acceleration (`accelerations`, likewise, m/s^2) of the segment, the axes that follow it, its
+    duration (s) and its phase (a one-entry list shared with the signals, `Signals.segments`)."""
 
     axes: tuple[int, ...]
     coordinates: np.ndarray
     velocities: np.ndarray
+    accelerations: np.ndarray
     duration: float
     phase: list
 
@@ -44,7 +46,7 @@ class Setpoints:
         """`current`: the TCP's coordinates in the task frame (m, rad) when the primitive starts."""
         model = prim.model
         self.state = np.zeros(1, SETPOINT_STATE)
-        self.x, self.v, self.f, self.extra = (self.state[name][0] for name in ("x", "v", "f", "extra"))
+        self.x, self.v, self.a, self.f, self.extra = (self.state[name][0] for name in ("x", "v", "a", "f", "extra"))
         self.x[:] = current
         self.offset = np.zeros(6)          # a residual's accumulated or held offset of a motion target
         self.modes = [model.axes[a].mode for a in AXES]
@@ -107,6 +109,7 @@ class Setpoints:
             for i in path.axes:
                 self.followed[i] = self.x[i] = path.coordinates[k, i]
                 self.v[i] = path.velocities[k, i]
+                self.a[i] = path.accelerations[k, i]
         for target, i, value in self.expression_axes:
             target[i] = value(s)
         for i, kind, residual, base in self.learned_axes:

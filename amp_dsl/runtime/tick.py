@@ -87,9 +87,9 @@ def command(signals, setpoints, tcp, controller, dt) -> bool:
     `control.CONTROLLER_STATE`; `dt` is the control period (s)."""
     s, p, c = signals[0], setpoints[0], controller[0]
     c.age += 1
-    kernels.torques(s.task_pose, s.task_velocity, p.x, p.v, p.f, s.task_force, p.extra, tcp[0].r, c.frame_r,
-                    c.angle_ref, c.gains, c.approach, c.commanded, c.commanded_velocity, c.brake, c.turn, c.jt, c.bias, dt,
-                    c.tau)
+    kernels.torques(s.task_pose, s.task_velocity, p.x, p.v, p.a, p.f, s.task_force, p.extra, tcp[0].r,
+                    c.frame_r, c.angle_ref, c.gains, c.approach, c.commanded, c.commanded_velocity, c.brake, c.turn,
+                    c.jt, c.bias, dt, c.tau)
     effort = c.effort
     tau = c.tau
     for j in range(tau.shape[0]):

@@ -103,6 +103,24 @@ def test_tutorial_3_records_its_demonstration_and_follows_it(tmp_path: Path):
     _amp_run("demo", "record", str(ROOT / "skills" / "gear_teach.mpnet"), "-o", str(tmp_path / "demos" / "gear.csv"))
     ran = json.loads(_amp_run("run", "first_demonstration.mpnet", "--episodes", "2", "--json", cwd=tmp_path))
     assert ran["success_rate"] == 1.0
+    # on the shaft where it truly stands: a base believed at its nominal pose let the gear "succeed" in mid-air
+    from amp_dsl.runtime.episode import Episode
+    from amp_dsl.runtime.policy import choose_policies
+    from amp_dsl.runtime.program import compile_skill
+    from amp_dsl.runtime.session import open_world
+
+    model = check_file(tmp_path / "first_demonstration.mpnet").model
+    world = open_world(model)
+    try:
+        episode = Episode(compile_skill(model), world, choose_policies(model, "zero"))
+        for seed in (0, 1):
+            assert episode.run(seed).outcome == "success"
+            base = world.objects["gear_base"]
+            seat = base.site("seat", base.true_pose)
+            tcp = seat.r.T @ (world.robot.tcp_p - seat.p)
+            assert np.hypot(tcp[0], tcp[1]) < 1e-4 and tcp[2] < 1e-3, tcp
+    finally:
+        world.close()
     recorded, committed = ((path / "demos" / "gear.csv").read_text().splitlines() for path in (tmp_path, TUTORIALS))
     assert recorded[:2] == committed[:2] and len(recorded) == len(committed)  # the object line, the columns
     # the same poses; their last digits follow the machine's floating point (numba compiles for the CPU)

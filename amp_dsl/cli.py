@@ -621,8 +621,10 @@ def policy_import(
     file: Path = typer.Argument(..., help="The skill file."),
     primitive: Optional[str] = typer.Option(None, "--primitive", help="The adaptive primitive (if several)."),
     vecnormalize: Optional[Path] = typer.Option(None, "--vecnormalize", help="VecNormalize statistics (SB3's file)."),
+    set_: Optional[List[str]] = SetOption,
 ) -> int:
-    """Write the primitive's policy file from an SB3 model, fingerprinted like a trained one."""
+    """Write the primitive's policy file from an SB3 model, fingerprinted like a trained one (with the params
+    it was trained with: `--set` as the training had them)."""
     from amp_dsl import reporting
     from amp_dsl.files import WriteError
     from amp_dsl.rl.interop import InteropError, import_model
@@ -630,7 +632,7 @@ def policy_import(
     from amp_dsl.runtime.policy import choose_primitive, policy_path
     from amp_dsl.runtime.policy_file import kept_previous
 
-    model = _runnable(file, {})
+    model = _runnable(file, _sets(set_))
     try:
         replaces = policy_path(model, choose_primitive(model, primitive)).exists()
     except ValueError:  # a --primitive that is not there: import_model says so
@@ -660,6 +662,8 @@ def policy_export(
 
     from amp_dsl.runtime.policy_file import PolicyFileError, check_readable
 
+    statistics = out.with_suffix(".vecnormalize.pkl")
+    stale = out.suffix.lower() == ".zip" and statistics.exists()
     try:
         check_readable(policy)
         _writable(out, "-o")
@@ -667,6 +671,9 @@ def policy_export(
     except (InteropError, WriteError, PolicyFileError) as error:
         raise Fail(str(error))
     reporting.console.print("wrote " + ", ".join(str(p) for p in written), soft_wrap=True)
+    if stale and not statistics.exists():
+        reporting.note(f"removed {statistics} of an earlier export: this policy takes its observations as they "
+                       "are, and VecNormalize.load would normalise them")
     return EXIT_OK
 
 

@@ -3,8 +3,10 @@
 from __future__ import annotations
 
 import csv
+import re
 
 import numpy as np
+import pytest
 from conftest import ROOT
 
 from amp_dsl.lang import model as m
@@ -47,6 +49,18 @@ def test_the_environment_samples_the_spread_it_is_given():
         env.set_spread("frame.x", 0.002)
         env.reset(seed=3)
         assert abs(env.world.objects["frame"].true_pose.p[0] - nominal[0]) > 1e-6
+    finally:
+        env.close()
+
+
+@pytest.mark.parametrize("target, spread, words", [
+    ("nope.x", 0.001, "`nope.x` is not a randomize entry of han_modular_insert; its entries are `frame.x`, `frame.y`"),
+    ("frame.x", -0.001, "must be a finite number >= 0"), ("frame.x", float("nan"), "must be a finite number >= 0")])
+def test_a_spread_for_no_entry_or_of_no_size_is_refused_when_set(target, spread, words):
+    env = AdaptivePrimitiveEnv(HAN, "insert")
+    try:
+        with pytest.raises(ValueError, match=re.escape(words)):
+            env.set_spread(target, spread)
     finally:
         env.close()
 

@@ -339,6 +339,16 @@ def test_a_closed_environment_says_so_and_closes_once():
     env.reset(seed=0)
     env.close()
     env.close()  # nothing more to do
-    for use in (lambda: env.reset(seed=1), lambda: env.step(np.zeros(2))):
+    for use in (lambda: env.reset(seed=1), lambda: env.step(np.zeros(2)), env.render):
         with pytest.raises(RuntimeError, match="the environment of `search` is closed; make a new one"):
             use()
+
+
+def test_a_directly_made_environments_spec_is_json():
+    import json
+
+    env = AdaptivePrimitiveEnv(TUTORIAL)
+    try:
+        assert json.loads(env.spec.to_json())["kwargs"]["skill"] == str(TUTORIAL)
+    finally:
+        env.close()

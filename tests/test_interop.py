@@ -336,19 +336,84 @@ def test_sb3s_default_network_of_an_off_policy_algorithm_imports(tmp_path, capsy
     assert run(["run", str(skill), "--episodes", "1", "--json"]) == 0
 
 
-def test_statistics_saved_with_other_settings_are_refused(tmp_path, capsys):
+@pytest.mark.parametrize("setting, words", [({"clip_obs": 1.0}, "clip_obs=1"), ({"epsilon": 1e-2}, "epsilon=0.01")])
+def test_statistics_saved_with_other_settings_are_refused(tmp_path, capsys, setting, words):
+    """A policy file divides by sqrt(var + 1e-8); statistics kept with another epsilon would act otherwise
+    (a pose observation's std of 1e-3 divided by 0.1 instead)."""
     from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
 
     skill = tmp_path / "first_learned.mpnet"
     shutil.copy(TUTORIAL, skill)
-    venv = VecNormalize(DummyVecEnv([lambda: AdaptivePrimitiveEnv(skill)]), clip_obs=1.0)
+    venv = VecNormalize(DummyVecEnv([lambda: AdaptivePrimitiveEnv(skill)]), **setting)
     _ppo(venv, tmp_path / "model.zip")
     venv.save(str(tmp_path / "stats.pkl"))
     venv.close()
     capsys.readouterr()
     assert run(["policy", "import", str(tmp_path / "model.zip"), str(skill), "--vecnormalize",
                 str(tmp_path / "stats.pkl")]) == 2
-    assert "clip_obs=1" in capsys.readouterr().err
+    assert words in capsys.readouterr().err
+    assert not (tmp_path / "policies").exists()
+
+
+def test_statistics_that_are_not_numpy_arrays_are_refused_before_they_unfold(tmp_path):
+    """Nested lists sharing their rows pickle small and unfold into any size: refused as they are."""
+    import pickle
+
+    import gymnasium
+    from stable_baselines3.common.running_mean_std import RunningMeanStd
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    from amp_dsl.rl.interop import InteropError, _statistics
+
+    normalizer = VecNormalize.__new__(VecNormalize)
+    row = [0.5] * 50
+    normalizer.obs_rms, normalizer.clip_obs, normalizer.norm_obs = RunningMeanStd(shape=(1,)), 10.0, True
+    normalizer.venv = normalizer.class_attributes = normalizer.returns = None  # what pickling leaves out
+    normalizer.observation_space = gymnasium.spaces.Box(-1.0, 1.0, (1,))
+    normalizer.obs_rms.mean = normalizer.obs_rms.var = [[row] * 50] * 50  # 125,000 numbers in a small file
+    (tmp_path / "stats.pkl").write_bytes(pickle.dumps(normalizer))
+    assert (tmp_path / "stats.pkl").stat().st_size < 2000
+    with pytest.raises(InteropError, match="not numpy arrays"):
+        _statistics(tmp_path / "stats.pkl")
+
+
+def test_import_takes_the_params_the_model_was_trained_with(trained, tmp_path, capsys):
+    """An observation reading a param is fingerprinted with its value: a model trained with `--set` is
+    imported with the same `--set`, and then runs under it (and only under it)."""
+    folder, _, _ = trained
+    skill = tmp_path / "first_learned.mpnet"
+    skill.write_text(TUTORIAL.read_text().replace("time / 4 s,", "time / horizon_time,").replace(
+        "    start approach", "    param horizon_time = 4 s\n\n    start approach", 1))
+    assert run(["check", str(skill)]) == 0
+    assert run(["policy", "import", str(folder / "model.zip"), str(skill), "--set", "horizon_time=2s"]) == 0
+    policy = str(tmp_path / "policies" / "first_learned.search.safetensors")
+    capsys.readouterr()
+    assert run(["eval", str(skill), "--set", "horizon_time=2s", "--policy", policy, "--episodes", "1"]) == 0
+    assert run(["eval", str(skill), "--policy", policy, "--episodes", "1"]) == 2
+    assert "time / horizon_time" in capsys.readouterr().err
+
+
+def test_import_refuses_to_replace_a_file_that_is_not_a_policy_and_export_drops_stale_statistics(tmp_path, capsys):
+    skill = tmp_path / "first_learned.mpnet"
+    shutil.copy(TUTORIAL, skill)
+    normalising = tmp_path / "trained"
+    assert run(["train", str(skill), "--episodes", "1", "--out", str(normalising)]) == 0
+    exported = tmp_path / "x.zip"
+    assert run(["policy", "export", str(next(normalising.glob("*.safetensors"))), "-o", str(exported)]) == 0
+    statistics = exported.with_suffix(".vecnormalize.pkl")
+    assert statistics.is_file()
+    # imported without statistics: a policy taking raw observations, exported to the same name
+    foreign = tmp_path / "policies" / "first_learned.search.safetensors"
+    foreign.parent.mkdir()
+    foreign.write_bytes(b"not a policy")
+    capsys.readouterr()
+    assert run(["policy", "import", str(exported), str(skill)]) == 2
+    assert "exists and is not a policy file" in capsys.readouterr().err and foreign.read_bytes() == b"not a policy"
+    foreign.unlink()
+    assert run(["policy", "import", str(exported), str(skill)]) == 0
+    capsys.readouterr()
+    assert run(["policy", "export", str(foreign), "-o", str(exported)]) == 0
+    assert not statistics.exists() and f"removed {statistics}" in capsys.readouterr().err
 
 
 def test_an_onnx_file_that_does_not_fit_its_header_or_is_broken_is_refused(trained, tmp_path, capsys):

@@ -205,6 +205,30 @@ def test_an_external_caller_can_drive_the_decisions():
     assert decisions == -(-inserting // 100)  # one decision every 100 ticks (10 Hz) of `insert`
 
 
+def test_a_policy_that_acts_with_nan_ends_the_run_on_its_fault_at_that_decision():
+    """Before, np.clip let NaN through and the run ended on `control: non-finite torques`."""
+    model = check_file(Path(__file__).parent.parent / "skills" / "han_modular.mpnet").model
+
+    class Broken:
+        decisions = 0
+
+        def reset(self):
+            pass
+
+        def act(self, observation, rng):
+            self.decisions += 1
+            return np.array([0.1, np.nan]) if self.decisions == 3 else np.zeros(2)
+
+    world = open_world(model)
+    try:
+        episode = Episode(compile_skill(model), world, {"insert": Broken()})
+        result = episode.run(0)
+    finally:
+        world.close()
+    assert result.outcome == "failure" and result.reason == "policy: a non-finite action [0.1, nan] (in `insert`)"
+    assert episode.active.name == "insert" and episode.active.tick == 200  # the third decision, not a tick later
+
+
 def test_the_tcp_twist_read_from_the_link_state_equals_the_jacobian_times_joint_velocities():
     """The control loop reads the TCP twist from one link-state query; it must be J(q) dq."""
     model = check_file(SKILLS / "free_space.mpnet").model

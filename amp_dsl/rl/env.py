@@ -21,6 +21,7 @@ from pathlib import Path
 from typing import Optional, Union
 
 import dataclasses
+import math
 import re
 
 import gymnasium
@@ -133,8 +134,9 @@ class AdaptivePrimitiveEnv(gymnasium.Env):
         the learn block's `horizon` unless `gymnasium.make` was given another."""
         from gymnasium.envs.registration import EnvSpec
 
+        made_with = {key: str(value) if isinstance(value, Path) else value for key, value in self._made_with.items()}
         spec = getattr(self, "_spec", None) or EnvSpec("amp_dsl/Skill-v0", "amp_dsl.rl.env:AdaptivePrimitiveEnv",
-                                                        kwargs=self._made_with)
+                                                        kwargs=made_with)  # paths as text: `spec.to_json()`
         return spec if spec.max_episode_steps is not None else dataclasses.replace(spec, max_episode_steps=self.horizon)
 
     @spec.setter
@@ -155,6 +157,7 @@ class AdaptivePrimitiveEnv(gymnasium.Env):
 
     def render(self):
         """The close-up frame of `run --record` (rgb_array), or nothing: PyBullet's window shows itself."""
+        self._check_open()
         if self.render_mode == "rgb_array":
             from amp_dsl.runtime.recording import close_up
 
@@ -163,7 +166,13 @@ class AdaptivePrimitiveEnv(gymnasium.Env):
 
     def set_spread(self, target: str, spread: float) -> None:
         """Training only: the spread of one randomize entry from the next episode on (curriculum)."""
-        self.spreads[target] = spread
+        targets = [entry.target for entry in self.model.randomize]
+        if target not in targets:
+            raise ValueError(f"`{target}` is not a randomize entry of {self.model.name}; its entries are "
+                             + (", ".join(f"`{t}`" for t in targets) or "none"))
+        if not (isinstance(spread, (int, float)) and math.isfinite(spread) and spread >= 0):
+            raise ValueError(f"the spread of `{target}` must be a finite number >= 0 (SI units), not {spread!r}")
+        self.spreads[target] = float(spread)
 
     def _advance(self) -> Event:
         return self.episode.advance(self.name, self.ignore_stops)

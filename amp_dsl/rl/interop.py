@@ -172,18 +172,24 @@ def _statistics(path: Path) -> tuple[np.ndarray, np.ndarray]:
         with path.open("rb") as handle:
             normalizer = Restricted(handle).load()
         rms = normalizer.obs_rms
+        if not (isinstance(rms.mean, np.ndarray) and isinstance(rms.var, np.ndarray)):
+            # as VecNormalize saves them; nested lists sharing their rows would unfold into any size
+            raise InteropError(f"--vecnormalize {path}: its statistics are not numpy arrays, as VecNormalize "
+                               "saves them; refused")
         if np.iscomplexobj(rms.mean) or np.iscomplexobj(rms.var):
             raise InteropError(f"--vecnormalize {path}: its statistics are complex numbers; refused")
         mean, var = np.asarray(rms.mean, dtype=np.float64), np.asarray(rms.var, dtype=np.float64)
         clip, normalises = float(normalizer.clip_obs), bool(normalizer.norm_obs)
+        epsilon = float(getattr(normalizer, "epsilon", NORMALIZE_EPSILON))
     except InteropError:
         raise
     except Exception as error:
         reason = " ".join(str(error).split()) or "unreadable"
         raise InteropError(f"--vecnormalize {path}: not a VecNormalize file saved by stable-baselines3 ({reason})")
-    if not normalises or clip != CLIP_OBS:
-        raise InteropError(f"--vecnormalize {path}: saved with norm_obs={normalises}, clip_obs={clip:g}; a policy "
-                           f"file normalises as VecNormalize's defaults do (norm_obs=True, clip_obs={CLIP_OBS:g})")
+    if not normalises or clip != CLIP_OBS or epsilon != NORMALIZE_EPSILON:
+        raise InteropError(f"--vecnormalize {path}: saved with norm_obs={normalises}, clip_obs={clip:g}, "
+                           f"epsilon={epsilon:g}; a policy file normalises as VecNormalize's defaults do "
+                           f"(norm_obs=True, clip_obs={CLIP_OBS:g}, epsilon={NORMALIZE_EPSILON:g})")
     if mean.ndim != 1 or not np.all(np.isfinite(mean)) or not np.all(np.isfinite(var)) or np.any(var < 0):
         raise InteropError(f"--vecnormalize {path}: its statistics are not finite, non-negative variances of one "
                            "observation vector")
@@ -254,6 +260,9 @@ def import_model(model_zip: Union[str, Path], skill: Union[str, Path, "m.Skill"]
     header["fingerprint"] |= {"net": net, "normalize": vecnormalize is not None}  # the model's, not the skill's
     header["imported_from"] = model_zip.name
     target = policy_path(skill, instance)
+    if target.exists() and not policy_file.is_policy_file(target):
+        raise InteropError(f"{target}: exists and is not a policy file; move it away or give the learn block's "
+                           "`policy` another path")
     try:
         target.parent.mkdir(parents=True, exist_ok=True)
         files.check_writable(target)
@@ -283,8 +292,8 @@ def _read_policy(path: Path) -> tuple[dict, dict]:
 
 
 def export(policy: Union[str, Path], out: Union[str, Path]) -> list[Path]:
-    """Write `policy` as `out` (an SB3 `.zip`, with `OUT.vecnormalize.pkl` beside it when it normalises, or
-    an `.onnx`); returns the files written."""
+    """Write `policy` as `out` (an SB3 `.zip`, with `OUT.vecnormalize.pkl` beside it when it normalises,
+    and an earlier export's removed when it does not; or an `.onnx`); returns the files written."""
     policy, out = Path(policy), Path(out)
     suffix = out.suffix.lower()
     if suffix not in (".zip", ".onnx"):
@@ -349,6 +358,9 @@ def _sb3_zip(tensors: dict, header: dict, out: Path) -> list[Path]:
             with files.replacing(statistics, suffix=".pkl", together=staged) as temporary:
                 normalizer.save(str(temporary))
             written.append(statistics)
+    if "normalize.mean" not in tensors:
+        # an earlier export's statistics would normalise the observations of a policy that takes them raw
+        statistics.unlink(missing_ok=True)
     return written
 
 

@@ -399,12 +399,8 @@ def _check_outputs(skill: m.Skill, out: Optional[Path], target: Path, work: Path
                             "ending in .safetensors")
     if target.is_dir():
         raise TrainingError(f"{target}: the policy path is a folder; give {where} a file name")
-    if target.exists():
-        try:
-            policy_file.load(target)
-        except policy_file.PolicyFileError:
-            raise TrainingError(f"{target}: exists and is not a policy file; move it away or give {where} "
-                                "another path")
+    if target.exists() and not policy_file.is_policy_file(target):
+        raise TrainingError(f"{target}: exists and is not a policy file; move it away or give {where} another path")
     try:
         files.check_writable(target, folders=True)
         files.check_folder(work)

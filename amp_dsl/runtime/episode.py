@@ -159,7 +159,8 @@ class Episode:
                     if active.name == focus:
                         self._phase = _AWAIT
                         return Event.DECISION
-                    self._decide(active.policy.act(active.observation(), self.rng))
+                    if not self._decide(active.policy.act(active.observation(), self.rng)):
+                        break
             self._command_and_step()
             self._phase = _SENSE
             ticks += 1
@@ -240,14 +241,18 @@ class Episode:
         gripper = self.world.gripper
         s.tool_done, s.tool_closed = gripper.done, gripper.closed
 
-    def _decide(self, action: np.ndarray) -> None:
+    def _decide(self, action: np.ndarray) -> bool:
+        """Take a decision; False (the episode ended) for a non-finite action, named as the policy's fault."""
         active = self.active
+        if not np.isfinite(action).all():
+            self._end("failure", f"policy: a non-finite action {np.asarray(action).tolist()} (in `{active.name}`)")
+            return False
         action = np.clip(action, -1.0, 1.0)
-        s = active.signals
-        s.steps += 1
+        active.signals.steps += 1
         for k, axis in enumerate(active.primitive.learning.axes):
-            s.action[AXES[axis.index]] = float(action[k])
+            active.signals.action[AXES[axis.index]] = float(action[k])
         active.setpoints.decide(action)
+        return True
 
     def _command_and_step(self) -> None:
         active = self.active
@@ -277,15 +282,13 @@ class Episode:
             self.observer(self)
 
     def _read_dynamics(self):
-        world = self.world
-        return world.robot.dynamics(self._part_offset, world.part.mass if world.gripper.closed else 0.0)
+        return self.world.robot.dynamics(self._part_offset, self.world.part.mass if self.world.gripper.closed else 0.0)
 
     # ---- states ----------------------------------------------------------------------------------------
 
     def _site(self, obj: str, site: Optional[str], truth: bool) -> Pose:
-        scene_object = self.world.objects[obj]
-        frame = scene_object.true_pose if truth else self.believed[obj]
-        return frame if site is None else scene_object.site(site, frame)
+        frame = self.world.objects[obj].true_pose if truth else self.believed[obj]
+        return frame if site is None else self.world.objects[obj].site(site, frame)
 
     def _enter(self, name: str) -> None:
         """Enter state `name` of the running skill, following calls into sub-skills."""
@@ -384,8 +387,7 @@ class Episode:
 
     def _end(self, outcome: str, reason: Optional[str]) -> None:
         """End the episode; the trace's last row is this tick, labelled with the outcome."""
-        self.outcome = outcome
-        self.reason = reason
+        self.outcome, self.reason = outcome, reason
         if self.trace is not None and self.net_tick > 0:
             robot = self.world.robot
             self.trace.add(self.net_tick * DT, outcome, robot.tcp_p, robot.tcp_r, self.active.signals.task_force,

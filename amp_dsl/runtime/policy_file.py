@@ -41,6 +41,15 @@ class PolicyFileError(Exception):
     """A policy file that cannot be used for the primitive (exit 2 at the command line)."""
 
 
+def is_policy_file(path: Path) -> bool:
+    """Whether `path` holds a policy file (of any skill): what a new policy may replace, keeping it."""
+    try:
+        load(path)
+    except PolicyFileError:
+        return False
+    return True
+
+
 def kept_previous(path: Path) -> Path:
     """Where the policy file that a new one replaces is kept (`NAME.prev.safetensors`)."""
     return path.with_name(f"{path.stem}.prev{path.suffix}")

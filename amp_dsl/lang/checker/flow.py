@@ -106,7 +106,9 @@ def _unreachable_conditions(ck, prim: n.Primitive, transitions: list[n.Transitio
         seen.setdefault(key, t.span.line)
         if seconds is not None and (earliest_timeout is None or seconds < earliest_timeout[0]):
             earliest_timeout = (seconds, t.span.line)
-        if info is not None and info.const is True and t.kind == "until" and blocked_by is None:
+        # always true when it is first checked (a primitive's second tick): `true`, or a time bound of 0 s
+        always = (info is not None and info.const is True) or (seconds is not None and seconds <= 0.0)
+        if always and t.kind == "until" and blocked_by is None:
             blocked_by = t.span.line
 
 

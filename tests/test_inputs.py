@@ -363,6 +363,12 @@ def test_a_unit_the_language_does_not_spell_is_named_with_how_to_write_it(setpoi
     assert "the unit is `N`" not in found[0].message
 
 
+def test_a_torque_set_point_is_named_as_a_force_in_nm():
+    text = skill().replace("x, y, z: velocity 0 mm/s", "x, y, z: velocity 0 mm/s\n        c: torque 0 Nm")
+    (found,) = check_text(text).diagnostics
+    assert found.code == "E001" and "a torque on a b c is a `force` set-point in Nm, e.g. `c: force 0 Nm`" in found.message
+
+
 def test_a_diagnostic_on_a_whole_adaptive_primitive_spans_it_from_adaptive():
     text = skill().replace("    primitive p {", "    adaptive primitive p {")
     found = [d for d in check_text(text).diagnostics if d.code == "E025"]  # no learned axis, no learn block

@@ -604,6 +604,8 @@ def _syntax_diagnostic(path: str, error: UnexpectedInput, text: str) -> Diagnost
         else:
             span = _span_of_token(tok)
         message = f"unexpected {_token_text(tok)}; expected {_expected(error.expected)}" + _unit_slip(text, tok)
+        if str(tok) == "torque" and "FORCE" in error.expected:
+            message += "; a torque on a b c is a `force` set-point in Nm, e.g. `c: force 0 Nm`"
     elif isinstance(error, UnexpectedCharacters):
         char = text[error.pos_in_stream] if error.pos_in_stream < len(text) else ""
         span = n.Span(line=line, column=column, end_line=line, end_column=column + 1)

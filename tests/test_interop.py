@@ -241,6 +241,16 @@ def test_policies_that_are_devices_pipes_or_crafted_are_refused_in_one_line(tmp_
         assert err.count("\n") == 1 and words in err, err
 
 
+def _trained_and_exported(tmp_path: Path, name: str) -> tuple[Path, Path]:
+    """The tutorial's skill trained for one episode (normalising, as it trains) and exported as `name`."""
+    skill = tmp_path / "first_learned.mpnet"
+    shutil.copy(TUTORIAL, skill)
+    assert run(["train", str(skill), "--episodes", "1", "--out", str(tmp_path / "trained")]) == 0
+    exported = tmp_path / name
+    assert run(["policy", "export", str(next((tmp_path / "trained").glob("*.safetensors"))), "-o", str(exported)]) == 0
+    return skill, exported
+
+
 def test_export_does_not_overwrite_its_own_input_and_import_keeps_a_read_only_policy(tmp_path, capsys):
     policy = ROOT / "skills" / "policies" / "han_modular_plus.search.safetensors"
     same = tmp_path / "same.onnx"
@@ -248,14 +258,9 @@ def test_export_does_not_overwrite_its_own_input_and_import_keeps_a_read_only_po
     assert run(["policy", "export", str(same), "-o", str(same)]) == 2
     assert "is the policy being exported" in capsys.readouterr().err and same.read_bytes() == policy.read_bytes()
 
-    skill = tmp_path / "first_learned.mpnet"
-    shutil.copy(TUTORIAL, skill)
     from amp_dsl.rl.interop import import_model
 
-    train_dir = tmp_path / "trained"
-    assert run(["train", str(skill), "--episodes", "1", "--out", str(train_dir)]) == 0
-    exported = tmp_path / "exported.zip"
-    assert run(["policy", "export", str(next(train_dir.glob("*.safetensors"))), "-o", str(exported)]) == 0
+    skill, exported = _trained_and_exported(tmp_path, "exported.zip")
     target = import_model(str(exported), str(skill), vecnormalize=str(exported.with_suffix(".vecnormalize.pkl")))
     first = target.read_bytes()
     assert run(["policy", "import", str(exported), str(skill), "--vecnormalize",
@@ -394,12 +399,7 @@ def test_import_takes_the_params_the_model_was_trained_with(trained, tmp_path, c
 
 
 def test_import_refuses_to_replace_a_file_that_is_not_a_policy_and_export_drops_stale_statistics(tmp_path, capsys):
-    skill = tmp_path / "first_learned.mpnet"
-    shutil.copy(TUTORIAL, skill)
-    normalising = tmp_path / "trained"
-    assert run(["train", str(skill), "--episodes", "1", "--out", str(normalising)]) == 0
-    exported = tmp_path / "x.zip"
-    assert run(["policy", "export", str(next(normalising.glob("*.safetensors"))), "-o", str(exported)]) == 0
+    skill, exported = _trained_and_exported(tmp_path, "x.zip")
     statistics = exported.with_suffix(".vecnormalize.pkl")
     assert statistics.is_file()
     # imported without statistics: a policy taking raw observations, exported to the same name

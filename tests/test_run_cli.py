@@ -65,17 +65,24 @@ def test_a_broken_skill_does_not_run(capsys):
     assert "E021" in capsys.readouterr().err
 
 
-def test_interrupt_keeps_the_finished_episodes(tmp_path: Path, monkeypatch, capsys):
+def _interrupt_episode(monkeypatch, number: int) -> list:
+    """Ctrl-C during the `number`th episode run from now (counting in the list returned; clear it to count
+    again)."""
     original = session.Episode.run
     calls = []
 
     def interrupted(self, seed):
         calls.append(seed)
-        if len(calls) == 2:
+        if len(calls) == number:
             raise KeyboardInterrupt
         return original(self, seed)
 
     monkeypatch.setattr(session.Episode, "run", interrupted)
+    return calls
+
+
+def test_interrupt_keeps_the_finished_episodes(tmp_path: Path, monkeypatch, capsys):
+    _interrupt_episode(monkeypatch, 2)
     report = tmp_path / "report.html"
     report.write_text("the report of a whole earlier run")
     assert run(["run", str(SIM / "press.mpnet"), "--episodes", "5", "--trace", str(tmp_path / "t"), "--report",
@@ -88,16 +95,7 @@ def test_interrupt_keeps_the_finished_episodes(tmp_path: Path, monkeypatch, caps
 
 
 def test_an_interrupted_verify_shows_its_finished_runs_and_exits_130(monkeypatch, capsys):
-    original = session.Episode.run
-    calls = []
-
-    def interrupted(self, seed):
-        calls.append(seed)
-        if len(calls) == 3:
-            raise KeyboardInterrupt
-        return original(self, seed)
-
-    monkeypatch.setattr(session.Episode, "run", interrupted)
+    calls = _interrupt_episode(monkeypatch, 3)
     skill = str(ROOT / "docs" / "tutorials" / "first_insertion.mpnet")
     assert run(["verify", skill, "--runs", "6", "--json"]) == 130
     data = json.loads(capsys.readouterr().out)

@@ -416,6 +416,29 @@ def test_import_refuses_to_replace_a_file_that_is_not_a_policy_and_export_drops_
     assert not statistics.exists() and f"removed {statistics}" in capsys.readouterr().err
 
 
+def test_what_export_cannot_take_is_named_for_what_it_is(tmp_path, capsys, monkeypatch):
+    import torch
+
+    from amp_dsl.rl import interop
+
+    saved = tmp_path / "weights.safetensors"
+    torch.save({"w": torch.zeros(2)}, saved)  # a zip archive, but no stable-baselines3 model
+    onnx = tmp_path / "search.onnx"
+    onnx.write_bytes(b"an export")
+    monkeypatch.setattr(interop, "_read_policy", lambda path: ({}, {"fingerprint": {"algorithm": "recurrent_ppo"}}))
+    recurrent = tmp_path / "recurrent.safetensors"
+    recurrent.write_bytes(b"read by the patched reader")
+    for policy, words in [(onnx, f"{onnx}: an ONNX file is an export already; export the policy file it came from"),
+                          (recurrent, f"{recurrent}: a recurrent policy's memory does not export to ONNX here")]:
+        capsys.readouterr()
+        assert run(["policy", "export", str(policy), "-o", str(tmp_path / "out.onnx")]) == 2
+        assert words in capsys.readouterr().err
+    monkeypatch.undo()
+    assert run(["policy", "export", str(saved), "-o", str(tmp_path / "out.zip")]) == 2
+    err = capsys.readouterr().err
+    assert "a zip archive (as torch.save writes), not a policy file" in err and "stable-baselines3 model," not in err
+
+
 def test_an_onnx_file_that_does_not_fit_its_header_or_is_broken_is_refused(trained, tmp_path, capsys):
     import onnx
 

@@ -217,8 +217,10 @@ def import_model(model_zip: Union[str, Path], skill: Union[str, Path, "m.Skill"]
     n_obs, n_act = len(learn.observe), len(prim.learned_axes)
     shapes = _shape(data.get("observation_space")), _shape(data.get("action_space"))
     if shapes != ((n_obs,), (n_act,)):
-        raise InteropError(f"{model_zip}: trained on observations of shape {shapes[0]} and actions of shape "
-                           f"{shapes[1]}, but `{instance.name}` has {n_obs} observations and {n_act} learned axes")
+        shown = [f"of shape {shape}" if shape is not None else "of a shape it does not record (not a Box space)"
+                 for shape in shapes]
+        raise InteropError(f"{model_zip}: trained on observations {shown[0]} and actions {shown[1]}, but "
+                           f"`{instance.name}` has {n_obs} observations and {n_act} learned axes")
     found = _policy_class(data)
     if found != _POLICY_CLASSES[algorithm]:
         raise InteropError(f"{model_zip}: its policy is {found}, but `{instance.name}` learns with {algorithm} "
@@ -300,9 +302,14 @@ def export(policy: Union[str, Path], out: Union[str, Path]) -> list[Path]:
         raise InteropError(f"-o {out}: write OUT.zip (stable-baselines3) or OUT.onnx")
     if same_file(policy, out):
         raise InteropError(f"-o {out}: is the policy being exported; name another file")
+    if policy.suffix.lower() == ".onnx":
+        raise InteropError(f"{policy}: an ONNX file is an export already; export the policy file it came from")
     tensors, header = _read_policy(policy)
     if suffix == ".onnx":
-        return [_onnx(tensors, header, out)]
+        try:
+            return [_onnx(tensors, header, out)]
+        except InteropError as error:
+            raise InteropError(f"{policy}: {error}")
     return _sb3_zip(tensors, header, out)
 
 

@@ -122,6 +122,19 @@ def test_a_compliant_axis_tracks_its_followed_path_because_the_paths_acceleratio
     assert max(lag) < within_mm * 1e-3
 
 
+def test_a_segment_is_at_rest_once_it_has_ended(tmp_path):
+    """Its last sample is held after its end: with the shape modulation's slope there fed forward, the TCP
+    went on past the goal (0.5 mm at 300 N/m after a gear's assembly)."""
+    from amp_dsl.runtime.following import followed_path
+    from amp_dsl.transforms import Pose
+
+    _, vmp, table = run(tmp_path)
+    plan = vmp.plan(Pose(START, np.diag([1.0, -1.0, -1.0])), table)
+    path = followed_path(plan, "assembly", (0, 1, 2), Pose.identity(), np.eye(3), [0.0])
+    assert np.abs(path.velocities[-2, :3]).max() > 1e-5  # still moving a tick before its end
+    assert not path.velocities[-1].any() and not path.accelerations[-1].any()
+
+
 def test_follow_and_the_phase_signals_check_clean(tmp_path):
     write_demonstration(tmp_path / "demo.csv")
     (tmp_path / "follower.mpnet").write_text(skill(0.0))

@@ -78,5 +78,8 @@ def followed_path(plan: Plan, segment: str, axes: tuple[int, ...], task: Pose, a
     # 300 N/m, 1.2 mm where a demonstration slows down at its bottleneck)
     accelerations = np.zeros((ticks, 6))
     if ticks > 1:
-        accelerations[:-1, :3] = np.gradient(velocities[:, :3], DT, axis=0)[:-1]  # at rest once at its end
+        accelerations[:-1, :3] = np.gradient(velocities[:, :3], DT, axis=0)[:-1]
+    # the last sample is held once the segment has ended: at rest there (the shape modulation's slope at the
+    # goal is not zero, and fed forward it would push the TCP on past the goal)
+    velocities[-1] = 0.0
     return FollowedPath(axes, poses, velocities, accelerations, duration, phase)

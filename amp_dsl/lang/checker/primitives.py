@@ -546,8 +546,8 @@ def _positions(cmd: m.AxisCommand) -> list[float]:
     values = [] if base is None else [base]
     if cmd.learned and not cmd.residual:
         values += [cmd.low, cmd.high]
-    elif cmd.learned and base is not None:  # a residual moves its constant base
-        values += [base + cmd.low, base + cmd.high]
+    elif cmd.learned and base is not None and cmd.learned_mode == "position":  # it moves its constant base
+        values += [base + cmd.low, base + cmd.high]  # (a force or velocity residual is no position)
     return values
 
 
@@ -556,10 +556,11 @@ def _check_angle(ck, cmd: m.AxisCommand, axis: str) -> None:
     a target the short way, so `270 deg` would turn by -90 deg, against what was written."""
     for value in _positions(cmd):
         if abs(value) > math.pi + 1e-9:
-            same = math.degrees(math.remainder(value, 2.0 * math.pi))
-            ck.r.report("E050", cmd.span, f"the angle on axis {axis} reaches {math.degrees(value):g} deg, outside "
-                        f"the (-180 deg, 180 deg] angles are given in; it is the orientation of {same:g} deg, which a "
-                        "position target reaches the short way")
+            turns = math.ceil((value - math.pi) / (2.0 * math.pi))  # to (-180, 180]: 540 deg is 180 deg
+            same = math.degrees(value - 2.0 * math.pi * turns)
+            ck.r.report("E050", cmd.span, f"the angle on axis {axis} reaches {math.degrees(value):.10g} deg, "
+                        f"outside the (-180 deg, 180 deg] angles are given in; it is the orientation of "
+                        f"{same:.10g} deg, which a position target reaches the short way")
             return
 
 

@@ -342,13 +342,17 @@ def test_a_misspelt_unit_read_as_the_next_axis_names_the_unit_it_may_mean():
     text = skill().replace("x, y, z: velocity 0 mm/s", "x, y: velocity 0 mm/s\n        z: position 5 Mm")
     found = {d.code: d for d in check_text(text).diagnostics}
     assert set(found) == {"E011", "E022"}
-    assert "unknown axis `Mm`; if it is the unit of the number before it, the unit is `mm`" in found["E011"].message
+    assert ("unknown axis `Mm`; if it is the unit of the number before it, the language has no `Mm`: write the "
+            "number in `m` (1 Mm = 1e+06 m), or `mm` if that was meant") in found["E011"].message
 
 
 @pytest.mark.parametrize("setpoint, code, hint", [
     ("z: position 5 kN", "E011", "the language has no `kN`: write the number in `N` (1 kN = 1000 N)"),
     ("z: position 5 KN", "E011", "the language has no `KN`: write the number in `N` (1 KN = 1000 N)"),
-    ("z: velocity 5 Mm/s", "E001", "if `Mm/s` is the unit of the number before it, the unit is `mm/s`"),
+    ("z: velocity 5 Mm/s", "E001", "if `Mm/s` is the unit of the number before it, the language has no `Mm/s`"),
+    ("z: velocity 5 mm/s\n        until pose.z > 5 nm -> success", "E001", "(1 nm = 1e-09 m)"),
+    ("z: velocity 5 mm/s\n        until torque.c > 5 Nmm -> success", "E001", "(1 Nmm = 0.001 Nm)"),
+    ("z: velocity 5 mm/s\n        until pose.c > 5 degrees -> success", "E001", "the unit is `deg`"),
     ("z: velocity 5 mm/s\n        until force.z > 0.005 kN -> success",
      "E001", "if `kN` is the unit of the number before it, the language has no `kN`: write the number in `N`"),
     ("z: velocity 5 mm/s\n        until velocity.z > 5 mms -> success", "E001", "the unit is `mm/s`"),
@@ -360,13 +364,26 @@ def test_a_unit_the_language_does_not_spell_is_named_with_how_to_write_it(setpoi
     text = skill().replace("x, y, z: velocity 0 mm/s", f"x, y: velocity 0 mm/s\n        {setpoint}")
     found = [d for d in check_text(text).diagnostics if d.code == code]
     assert found and hint in found[0].message, [d.message for d in check_text(text).diagnostics]
-    assert "the unit is `N`" not in found[0].message
+    assert not any(f"the unit is `{u}`" in found[0].message for u in ("N", "Nm", "N/mm", "deg/s"))
+
+
+@pytest.mark.parametrize("written", ["0.02 kN", "20kN"])
+def test_a_unit_read_as_the_next_statement_is_named_where_it_stands(written):
+    """`z: force 0.02 kN` before an `until` line: the parser stops a line later, at `(`; the diagnostic is at
+    `kN`, with the hint."""
+    text = skill("holds_for(force.z > 1 N, 10 ms)").replace("x, y, z: velocity 0 mm/s", "x, y: velocity 0 mm/s")
+    text = text.replace("a, b, c: velocity 0 deg/s", f"a, b, c: velocity 0 deg/s\n        z: force {written}")
+    (found,) = check_text(text).diagnostics
+    line = text.splitlines()[found.span.line - 1]
+    assert found.code == "E001" and line[found.span.column - 1:found.span.end_column - 1] == "kN"
+    assert "write the number in `N` (1 kN = 1000 N)" in found.message and "stopped the parser at `(`" in found.message
 
 
 def test_a_torque_set_point_is_named_as_a_force_in_nm():
     text = skill().replace("x, y, z: velocity 0 mm/s", "x, y, z: velocity 0 mm/s\n        c: torque 0 Nm")
     (found,) = check_text(text).diagnostics
-    assert found.code == "E001" and "a torque on a b c is a `force` set-point in Nm, e.g. `c: force 0 Nm`" in found.message
+    assert found.code == "E001"
+    assert "a torque on a b c is a `force` set-point in Nm, e.g. `c: force 0 Nm`" in found.message
 
 
 def test_a_diagnostic_on_a_whole_adaptive_primitive_spans_it_from_adaptive():

@@ -569,11 +569,34 @@ _NUMBER_THEN_WORD = re.compile(r"\d\s*([A-Za-z\u00b5]+)$")
 _PER_WORD = re.compile(r"/([A-Za-z]+)")
 
 
-def _unit_slip(text: str, tok: Token) -> str:
+_NUMBER_WORD = re.compile(r"\d\s*([A-Za-z]+(?:/[A-Za-z]+)?)(?![\w.(])")
+
+
+def _unit_slip(text: str, tok: Token) -> tuple[str, Optional[n.Span]]:
     """A hint where the parser stops at a unit the language does not spell: at the word after a number
-    (`5 kN`), or at the `/` of one (`5 Mm/s`)."""
+    (`5 kN`) or at the `/` of one (`5 Mm/s`); or further on, where that word read as the start of the next
+    statement (`z: force 5 kN` before an `until` line): then the diagnostic moves to the word (its span)."""
     if tok.type == "$END" or not tok.line:
-        return ""
+        return "", None
+    here = _unit_slip_at(text, tok)
+    if here:
+        return here, None
+    lines = source_lines(text)
+    for number in (tok.line, tok.line - 1):  # the line stopped at, before the token, and the one above it
+        if number < 1:
+            continue
+        source = lines[number - 1][:tok.column - 1] if number == tok.line else lines[number - 1]
+        for match in reversed(list(_NUMBER_WORD.finditer(source.split("#")[0]))):
+            meant = unit_meant(match.group(1))
+            if meant:
+                span = n.Span(number, match.start(1) + 1, number, match.end(1) + 1)
+                return (f"`{match.group(1)}` is not a unit of the language: if it is the unit of the number "
+                        f"before it, {meant} (read as the start of a statement, it stopped the parser at "
+                        f"{_token_text(tok)} on line {tok.line})"), span
+    return "", None
+
+
+def _unit_slip_at(text: str, tok: Token) -> str:
     line = source_lines(text)[tok.line - 1]
     before, after = line[:tok.column - 1], line[tok.column - 1:]
     if str(tok) == "/":
@@ -603,7 +626,10 @@ def _syntax_diagnostic(path: str, error: UnexpectedInput, text: str) -> Diagnost
             span = n.Span(line=line, column=column, end_line=line, end_column=column + 1)
         else:
             span = _span_of_token(tok)
-        message = f"unexpected {_token_text(tok)}; expected {_expected(error.expected)}" + _unit_slip(text, tok)
+        slip, slip_span = _unit_slip(text, tok)
+        message = f"unexpected {_token_text(tok)}; expected {_expected(error.expected)}" + slip
+        if slip_span is not None:  # the defect is the unit-like word, not where the parser stopped
+            span, message = slip_span, slip
         if str(tok) == "torque" and "FORCE" in error.expected:
             message += "; a torque on a b c is a `force` set-point in Nm, e.g. `c: force 0 Nm`"
     elif isinstance(error, UnexpectedCharacters):

@@ -9,7 +9,6 @@ because its start-up alone exceeds the checker's whole budget.
 
 from __future__ import annotations
 
-import difflib
 from dataclasses import dataclass
 
 
@@ -132,26 +131,39 @@ UNITS: dict[str, tuple[float, Dim]] = {
 }
 
 #: SI prefixes a person may put before one of the language's unprefixed units (`K` for `k` too)
-_PREFIXES = {"G": 1e9, "M": 1e6, "k": 1e3, "K": 1e3, "d": 1e-1, "c": 1e-2, "m": 1e-3, "u": 1e-6, "\u00b5": 1e-6,
-             "n": 1e-9}
+_PREFIXES = {"G": 1e9, "M": 1e6, "k": 1e3, "K": 1e3, "d": 1e-1, "c": 1e-2, "m": 1e-3, "u": 1e-6, "n": 1e-9}
 _UNPREFIXED = ("m", "rad", "s", "Hz", "m/s", "rad/s", "N", "Nm", "N/m", "Nm/rad", "g")
+#: words people write for a unit the language spells otherwise (its symbol), or for a product of two
+#: (the unit to write it in, and its factor)
+_SPELLINGS: dict[str, "str | tuple[str, float]"] = {
+    "degree": "deg", "degrees": "deg", "rads": "rad", "radian": "rad", "radians": "rad", "sec": "s", "secs": "s",
+    "second": "s", "seconds": "s", "msec": "ms", "mms": "mm/s", "newton": "N", "newtons": "N", "kgs": "kg",
+    "Nmm": ("Nm", 1e-3), "Ncm": ("Nm", 1e-2),
+}
 
 
 def unit_meant(word: str) -> "str | None":
     """How to write `word`, a word that is no unit of the language but reads like one, as a phrase
-    ("the unit is `mm`"), or None: a unit in another case (`MM/s`), a unit behind a prefix the
-    language does not spell (`kN`: in N, with the factor, so that nobody writes `5 N` for 5 kN), a near
-    spelling (`mms`)."""
+    ("the unit is `mm`"), or None. Never a unit of another dimension: `kN` is written in N with its factor
+    (not "the unit is `N`", a thousandfold slip), `nm` in m (not as `Nm`), and a unit in another case is
+    offered only where it measures the same (`Mm`: in m, or `mm` if that was meant)."""
     if word in UNITS:
         return None
-    same = next((u for u in UNITS if u.lower() == word.lower()), None)
-    if same is not None:
-        return f"the unit is `{same}` (units are written as the language spells them)"
+    spelt = _SPELLINGS.get(word)
+    if isinstance(spelt, tuple):
+        return f"the language has no `{word}`: write the number in `{spelt[0]}` (1 {word} = {spelt[1]:g} {spelt[0]})"
+    if spelt is not None:
+        return f"the unit is `{spelt}`"
+    same_case = next((u for u in UNITS if u.lower() == word.lower()), None)
     if word[:1] in _PREFIXES and word[1:] in _UNPREFIXED:
         base = word[1:]
-        return f"the language has no `{word}`: write the number in `{base}` (1 {word} = {_PREFIXES[word[0]]:g} {base})"
-    near = difflib.get_close_matches(word, list(UNITS), n=1, cutoff=0.6)
-    return f"the unit is `{near[0]}` (units are written as the language spells them)" if near else None
+        meant = (f", or `{same_case}` if that was meant" if same_case is not None and UNITS[same_case][1] ==
+                 UNITS[base][1] else "")
+        return (f"the language has no `{word}`: write the number in `{base}` (1 {word} = "
+                f"{_PREFIXES[word[0]]:g} {base}){meant}")
+    if same_case is not None:
+        return f"the unit is `{same_case}` (units are written as the language spells them)"
+    return None
 
 
 LINEAR_AXES = ("x", "y", "z")

@@ -256,7 +256,8 @@ def test_export_does_not_overwrite_its_own_input_and_import_keeps_a_read_only_po
     same = tmp_path / "same.onnx"
     same.write_bytes(policy.read_bytes())
     assert run(["policy", "export", str(same), "-o", str(same)]) == 2
-    assert "is the policy being exported" in capsys.readouterr().err and same.read_bytes() == policy.read_bytes()
+    assert "would replace the policy being exported" in capsys.readouterr().err
+    assert same.read_bytes() == policy.read_bytes()
 
     from amp_dsl.rl.interop import import_model
 
@@ -437,6 +438,27 @@ def test_what_export_cannot_take_is_named_for_what_it_is(tmp_path, capsys, monke
     assert run(["policy", "export", str(saved), "-o", str(tmp_path / "out.zip")]) == 2
     err = capsys.readouterr().err
     assert "a zip archive (as torch.save writes), not a policy file" in err and "stable-baselines3 model," not in err
+
+
+def test_export_never_removes_or_replaces_its_input_and_a_damaged_zip_is_one_line(tmp_path, capsys):
+    policy = ROOT / "skills" / "policies" / "han_modular_plus.search.safetensors"  # takes raw observations
+    named = tmp_path / "x.vecnormalize.pkl"
+    named.write_bytes(policy.read_bytes())
+    assert run(["policy", "export", str(named), "-o", str(tmp_path / "x.zip")]) == 2
+    assert "would replace the policy being exported" in capsys.readouterr().err
+    assert named.read_bytes() == policy.read_bytes() and not (tmp_path / "x.zip").exists()
+    (tmp_path / "d.vecnormalize.pkl").mkdir()
+    assert run(["policy", "export", str(policy), "-o", str(tmp_path / "d.zip")]) == 2
+    assert "is in the way of its statistics" in capsys.readouterr().err and not (tmp_path / "d.zip").exists()
+    damaged = tmp_path / "damaged.safetensors"  # a zip's end record pointing at a directory that is not there
+    damaged.write_bytes(b"x" * 100 + b"PK\x05\x06" + bytes(4) + (1).to_bytes(2, "little") * 2
+                        + (46).to_bytes(4, "little") + bytes(4) + bytes(2))
+    import zipfile
+
+    assert zipfile.is_zipfile(damaged)
+    assert run(["policy", "export", str(damaged), "-o", str(tmp_path / "e.zip")]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "a damaged zip archive" in err
 
 
 def test_an_onnx_file_that_does_not_fit_its_header_or_is_broken_is_refused(trained, tmp_path, capsys):

@@ -300,8 +300,12 @@ def export(policy: Union[str, Path], out: Union[str, Path]) -> list[Path]:
     suffix = out.suffix.lower()
     if suffix not in (".zip", ".onnx"):
         raise InteropError(f"-o {out}: write OUT.zip (stable-baselines3) or OUT.onnx")
-    if same_file(policy, out):
-        raise InteropError(f"-o {out}: is the policy being exported; name another file")
+    if same_file(policy, out) or (suffix == ".zip" and same_file(policy, out.with_suffix(".vecnormalize.pkl"))):
+        raise InteropError(f"-o {out}: it or its statistics file would replace the policy being exported; name "
+                           "another file")
+    statistics = out.with_suffix(".vecnormalize.pkl")
+    if suffix == ".zip" and (statistics.is_symlink() or statistics.exists()) and not statistics.is_file():
+        raise InteropError(f"-o {out}: {statistics} is in the way of its statistics (not a regular file); move it")
     if policy.suffix.lower() == ".onnx":
         raise InteropError(f"{policy}: an ONNX file is an export already; export the policy file it came from")
     tensors, header = _read_policy(policy)

@@ -205,8 +205,11 @@ def _read(path: Path) -> tuple[dict, dict]:
         raise PolicyFileError(f"{path}: no such policy file; train one with `amp-run train` or name another")
     except Exception as error:  # safetensors raises its own error types for malformed files
         if zipfile.is_zipfile(path):
-            with zipfile.ZipFile(path) as archive:  # SB3's model zip: its `data` (JSON) and weights
-                sb3 = "data" in archive.namelist() and "policy.pth" in archive.namelist()
+            try:
+                with zipfile.ZipFile(path) as archive:  # SB3's model zip: its `data` (JSON) and weights
+                    sb3 = "data" in archive.namelist() and "policy.pth" in archive.namelist()
+            except (zipfile.BadZipFile, OSError, ValueError):
+                raise PolicyFileError(f"{path}: not a policy file: a damaged zip archive; {RETRAIN}")
             if sb3:
                 raise PolicyFileError(f"{path}: a stable-baselines3 model, not a policy file; bring it in with "
                                       "`amp-run policy import MODEL.zip SKILL`")

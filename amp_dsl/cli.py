@@ -348,7 +348,7 @@ def run_command(
         except RecordingError as error:
             raise Fail(str(error))
         if not json_out:
-            reporting.console.print(f"wrote {record} ({frames} frames of episode 0, seed {seed})", soft_wrap=True)
+            reporting.say(f"wrote {record} ({frames} frames of episode 0, seed {seed})")
     if report is not None and summary.interrupted:
         reporting.note(f"{report} not written: the run was interrupted, and a report of part of it would "
                        "replace a whole one")
@@ -362,7 +362,7 @@ def run_command(
         except WriteError as error:
             raise Fail(f"--report {error}")
         if not json_out:
-            reporting.console.print(f"wrote {report}", soft_wrap=True)
+            reporting.say(f"wrote {report}")
     if earlier and not summary.interrupted:
         ours = "episode_0" if episodes == 1 else f"episode_0 to episode_{episodes - 1}"
         held = earlier[0] if len(earlier) == 1 else f"{earlier[0]} to {earlier[-1]}"
@@ -497,12 +497,12 @@ def train_command(
     if json_out:
         typer.echo(json.dumps(result.as_json()))
     else:
-        reporting.console.print(
+        reporting.say(
             f"{result.primitive}: {result.episodes} episodes, {result.env_steps} env steps in {result.wall_s:.0f} s, "
             f"success of the last {min(result.episodes, 20)}: {result.final_success_rate:.0%}; "
             f"policy written to {result.policy}"
             + (f" (the previous one kept as {result.previous})" if result.previous else "")
-            + (" (interrupted: resume with --resume)" if result.interrupted else ""), soft_wrap=True)
+            + (" (interrupted: resume with --resume)" if result.interrupted else ""))
     return EXIT_INTERRUPTED if result.interrupted else EXIT_OK
 
 
@@ -646,7 +646,7 @@ def policy_import(
                        "not normalising: if the model was trained under VecNormalize, import it again with "
                        "--vecnormalize STATS.pkl")
     kept = f"; the policy it replaced is kept as {kept_previous(target)}" if replaces else ""
-    reporting.console.print(f"wrote {target} (from {model_zip}){kept}", soft_wrap=True)
+    reporting.say(f"wrote {target} (from {model_zip}){kept}")
     return EXIT_OK
 
 
@@ -670,7 +670,7 @@ def policy_export(
         written = export(policy, out)
     except (InteropError, WriteError, PolicyFileError) as error:
         raise Fail(str(error))
-    reporting.console.print("wrote " + ", ".join(str(p) for p in written), soft_wrap=True)
+    reporting.say("wrote " + ", ".join(str(p) for p in written))
     if stale and not statistics.exists():
         reporting.note(f"removed {statistics} of an earlier export: this policy takes its observations as they "
                        "are, and VecNormalize.load would normalise them")

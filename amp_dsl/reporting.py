@@ -11,7 +11,12 @@ console = Console(stderr=True, highlight=False)
 
 def note(text: str) -> None:
     """One line for the user, never wrapped (it may be read by a program)."""
-    console.print(f"note: {text}", soft_wrap=True)
+    say(f"note: {text}")
+
+
+def say(text: str) -> None:
+    """A line as written, never wrapped: paths and reasons may hold `[...]`, which is no markup here."""
+    console.print(text, soft_wrap=True, markup=False)
 
 
 class Bar:
@@ -51,7 +56,7 @@ def run_table(summary) -> None:
         table.add_column(column, justify=justify)
     for n, e in enumerate(summary.episodes):
         style = "green" if e.outcome == "success" else "red"
-        detail = " > ".join(e.path) + (f"\n{e.reason}" if e.reason else "")
+        detail = escape(" > ".join(e.path) + (f"\n{e.reason}" if e.reason else ""))
         table.add_row(str(n), str(e.seed), f"[{style}]{e.outcome}[/]", f"{e.duration_s:.3f} s",
                       f"{e.peak_force_n:.1f} N", detail)
     console.print(table)
@@ -90,7 +95,7 @@ def verify_table(checks, reasons: dict[str, int]) -> None:
         failures.add_column("reason")
         failures.add_column("runs", justify="right")
         for reason, count in reasons.items():
-            failures.add_row(reason, str(count))
+            failures.add_row(escape(reason), str(count))
         console.print(failures)
 
 

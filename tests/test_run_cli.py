@@ -108,6 +108,18 @@ def test_an_interrupted_verify_shows_its_finished_runs_and_exits_130(monkeypatch
     assert "all bounds hold" not in err and "a bound fails" not in err
 
 
+def test_reasons_and_paths_with_brackets_are_shown_as_written_not_as_markup(tmp_path: Path, capsys):
+    skill = tmp_path / "[x]" / "press.mpnet"
+    skill.parent.mkdir()
+    text = (SIM / "press.mpnet").read_text()
+    assert text.count("-> success") >= 1
+    skill.write_text(text.replace("-> success", '-> failure "[red]z[/]"'))
+    report = skill.parent / "r.html"
+    assert run(["run", str(skill), "--episodes", "1", "--report", str(report)]) == 0
+    err = capsys.readouterr().err
+    assert "[red]z[/]" in err and f"wrote {report}" in err  # rich read both as markup and dropped it
+
+
 def test_the_trips_of_one_limit_count_as_one_failure_reason_with_the_range_measured():
     from amp_dsl.runtime.results import EpisodeResult, RunSummary, failure_reasons
 

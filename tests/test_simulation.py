@@ -229,6 +229,20 @@ def test_a_policy_that_acts_with_nan_ends_the_run_on_its_fault_at_that_decision(
     assert episode.active.name == "insert" and episode.active.tick == 200  # the third decision, not a tick later
 
 
+def test_an_observation_that_is_not_finite_ends_the_run_naming_it_not_the_policy(tmp_path):
+    text = (Path(__file__).parent.parent / "skills" / "han_modular.mpnet").read_text()
+    assert text.count("pose.z, action.x") == 1
+    (tmp_path / "han.mpnet").write_text(text.replace("pose.z, action.x", "log(pose.z / 1 m), action.x"))
+    model = check_file(tmp_path / "han.mpnet").model
+    world = open_world(model)
+    try:
+        result = Episode(compile_skill(model), world, choose_policies(model, "zero")).run(0)
+    finally:
+        world.close()
+    # the TCP is below its start in the insert's tcp frame: the log of a negative height
+    assert result.reason == "observe: `log(pose.z / 1 m)` is nan (in `insert`)"
+
+
 def test_the_tcp_twist_read_from_the_link_state_equals_the_jacobian_times_joint_velocities():
     """The control loop reads the TCP twist from one link-state query; it must be J(q) dq."""
     model = check_file(SKILLS / "free_space.mpnet").model

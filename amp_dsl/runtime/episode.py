@@ -31,6 +31,7 @@ import numpy as np
 from amp_dsl.lang import model as m
 from amp_dsl.lang.checker.expressions import SEGMENTS
 from amp_dsl.runtime import kernels, tick
+from amp_dsl.runtime.activation import Activation
 from amp_dsl.runtime.control import ControlFault, HybridController, axis_speeds
 from amp_dsl.runtime.expressions import STAMPS, Signals
 from amp_dsl.runtime.following import fit_movements, followed_path, followed_segments
@@ -50,29 +51,6 @@ class Event(enum.Enum):
     DECISION = "decision"   # the focused primitive needs an action: call `act`
     LEFT = "left"           # the focused primitive was left (a stop condition fired)
     TICKS = "ticks"         # `max_ticks` ticks ran
-
-
-@dataclass
-class Activation:
-    """One primitive while it runs: its own signals and windows, set-points, task frame and policy."""
-
-    name: str                       # qualified: `call.primitive` inside a used skill
-    skill: CompiledSkill
-    primitive: CompiledPrimitive
-    signals: Signals
-    setpoints: Setpoints
-    task: Pose
-    angle_ref: np.ndarray
-    moving: bool
-    policy: Optional[Policy]
-    sensing: tuple = ()       # the arrays `tick.sense` and `tick.command` read and write for it
-    commanding: tuple = ()
-    sense: Callable = tick.sense  # the two, bound to the types of these arrays (`tick.entry`)
-    command: Callable = tick.command
-    tick: int = 0
-
-    def observation(self) -> np.ndarray:
-        return np.array([f(self.signals) for f in self.primitive.learning.observe], dtype=float)
 
 
 @dataclass
@@ -159,7 +137,8 @@ class Episode:
                     if active.name == focus:
                         self._phase = _AWAIT
                         return Event.DECISION
-                    if not self._decide(active.policy.act(active.observation(), self.rng)):
+                    seen = active.observation()
+                    if not self._decide(active.policy.act(seen, self.rng), seen):
                         break
             self._command_and_step()
             self._phase = _SENSE
@@ -241,11 +220,14 @@ class Episode:
         gripper = self.world.gripper
         s.tool_done, s.tool_closed = gripper.done, gripper.closed
 
-    def _decide(self, action: np.ndarray) -> bool:
-        """Take a decision; False (the episode ended) for a non-finite action, named as the policy's fault."""
+    def _decide(self, action: np.ndarray, seen: Optional[np.ndarray] = None) -> bool:
+        """Take a decision; False (the episode ended) for a non-finite observation `seen` or action."""
         active = self.active
-        if not np.isfinite(action).all():
-            self._end("failure", f"policy: a non-finite action {np.asarray(action).tolist()} (in `{active.name}`)")
+        bad = [] if seen is None else np.flatnonzero(~np.isfinite(seen))
+        if len(bad) or not np.isfinite(action).all():
+            fault = (f"observe: `{active.primitive.model.learn.observe[bad[0]].text}` is {seen[bad[0]]}" if len(bad)
+                     else f"policy: a non-finite action {np.asarray(action).tolist()}")
+            self._end("failure", f"{fault} (in `{active.name}`)")
             return False
         action = np.clip(action, -1.0, 1.0)
         active.signals.steps += 1

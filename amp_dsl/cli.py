@@ -419,6 +419,7 @@ def verify(
     set_: Optional[List[str]] = SetOption,
 ) -> int:
     """Run the skill's verify block; exit 1 when a bound fails."""
+    import dataclasses
     import json
 
     from amp_dsl import reporting
@@ -430,9 +431,11 @@ def verify(
     count = runs or model.verify.runs
     _check_seed(seed, count, "run")
     summary = _episodes(model, count, seed, policy, False, False, lambda result: None, json_out)
-    # an interrupted verify shows what its finished runs measured, and exits 130 whatever they show
+    # an interrupted verify shows what its finished runs measured, judges none of it, and exits 130
     checks, reasons = verify_checks(model.verify, summary), failure_reasons(summary)
     holds = all(c.holds for c in checks)
+    if summary.interrupted:
+        checks, holds = [dataclasses.replace(c, holds=None) for c in checks], None
     if json_out:
         typer.echo(json.dumps({"skill": model.name, "runs": count, "bounds": [c.as_json() for c in checks],
                                "failure_reasons": reasons, "holds": holds,

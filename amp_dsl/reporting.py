@@ -88,7 +88,8 @@ def verify_table(checks, reasons: dict[str, int]) -> None:
     for column in ("bound", "required", "measured", "holds"):
         table.add_column(column)
     for c in checks:
-        table.add_row(c.bound, c.required, c.measured, "[green]yes[/]" if c.holds else "[red]no[/]")
+        judged = "-" if c.holds is None else "[green]yes[/]" if c.holds else "[red]no[/]"
+        table.add_row(c.bound, c.required, c.measured, judged)
     console.print(table)
     if reasons:
         failures = Table(title="failures", title_justify="left")

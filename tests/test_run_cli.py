@@ -100,7 +100,7 @@ def test_an_interrupted_verify_shows_its_finished_runs_and_exits_130(monkeypatch
     assert run(["verify", skill, "--runs", "6", "--json"]) == 130
     data = json.loads(capsys.readouterr().out)
     assert data["runs"] == 6 and len(data["episodes"]) == 2 and data["interrupted"] is True
-    assert [b["bound"] for b in data["bounds"]] and "holds" in data
+    assert data["bounds"] and data["holds"] is None and all(b["holds"] is None for b in data["bounds"])  # not judged
     calls.clear()
     assert run(["verify", skill, "--runs", "6"]) == 130
     err = capsys.readouterr().err

@@ -111,7 +111,7 @@ class BoundCheck:
     bound: str
     required: str
     measured: str
-    holds: bool
+    holds: Optional[bool]   # None: not judged (an interrupted run measured a part of what was asked)
 
     def as_json(self) -> dict:
         return {"bound": self.bound, "required": self.required, "measured": self.measured, "holds": self.holds}

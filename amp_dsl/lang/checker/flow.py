@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Optional
 
 from amp_dsl.lang import nodes as n
 from amp_dsl.lang.diagnostics import did_you_mean
@@ -106,22 +106,29 @@ def _unreachable_conditions(ck, prim: n.Primitive, transitions: list[n.Transitio
         seen.setdefault(key, t.span.line)
         if seconds is not None and (earliest_timeout is None or seconds < earliest_timeout[0]):
             earliest_timeout = (seconds, t.span.line)
-        # always true when it is first checked (a primitive's second tick): `true`, or a time bound of 0 s
-        always = (info is not None and info.const is True) or (seconds is not None and seconds <= 0.0)
+        # always true when it is first checked (a primitive's second tick): `true`, or a time bound of 0 s (alone
+        # or as an `or` alternative)
+        bound = _bound_seconds(ck, t.condition) if t.kind == "until" else None
+        always = (info is not None and info.const is True) or (bound is not None and bound <= 0.0)
         if always and t.kind == "until" and blocked_by is None:
             blocked_by = t.span.line
+
+
+def _bound_seconds(ck, condition: n.Expr) -> Optional[float]:
+    """The Q (s) of a `time >= Q` / `time > Q` condition or `or` alternative, if it is a constant."""
+    bound = _time_bound(condition)
+    if bound is None:
+        return None
+    from amp_dsl.lang.checker.expressions import Context
+    info = ck.expr.check(bound, Context())
+    return float(info.const) if info.const is not None and not isinstance(info.const, bool) else None
 
 
 def _timeout_seconds(ck, prim, priority: int, t: n.Transition):
     if t.kind == "timeout":
         info = ck.transition_infos.get((prim.name.name, priority), (None, None))[1]
         return float(info.const) if info is not None and info.const is not None else None
-    bound = _time_bound(t.condition)
-    if bound is None or not isinstance(t.condition, n.Compare):
-        return None
-    from amp_dsl.lang.checker.expressions import Context
-    info = ck.expr.check(bound, Context())
-    return float(info.const) if info.const is not None and not isinstance(info.const, bool) else None
+    return _bound_seconds(ck, t.condition) if isinstance(t.condition, n.Compare) else None
 
 
 def check_unused(ck: "SkillChecker") -> None:

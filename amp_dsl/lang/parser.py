@@ -21,8 +21,7 @@ from amp_dsl.lang.diagnostics import Diagnostic, one_of
 from amp_dsl.lang.lexer import ContextualLexer, scan_comments, source_lines
 from amp_dsl.lang.nesting import MAX_WRITTEN_DEPTH, expression_roots, too_deep
 from amp_dsl.lang.nesting import message as nesting_message
-from amp_dsl.lang.slips import explain
-from amp_dsl.lang.units import unit_meant
+from amp_dsl.lang.slips import explain, unit_slip
 
 GRAMMAR_PACKAGE = "amp_dsl.grammars"
 GRAMMAR_FILE = "mpnet.lark"
@@ -565,56 +564,6 @@ def _token_text(tok: Token) -> str:
     return f"`{tok}`"
 
 
-_NUMBER_THEN_WORD = re.compile(r"\d\s*([A-Za-z\u00b5]+)$")
-_PER_WORD = re.compile(r"/([A-Za-z]+)")
-
-
-_NUMBER_WORD = re.compile(r"\d\s*([A-Za-z]+(?:/[A-Za-z]+)?)(?![\w.(])")
-
-
-def _unit_slip(text: str, tok: Token) -> tuple[str, Optional[n.Span]]:
-    """A hint where the parser stops at a unit the language does not spell: at the word after a number
-    (`5 kN`) or at the `/` of one (`5 Mm/s`); or further on, where that word read as the start of the next
-    statement (`z: force 5 kN` before an `until` line): then the diagnostic moves to the word (its span)."""
-    if tok.type == "$END" or not tok.line:
-        return "", None
-    here = _unit_slip_at(text, tok)
-    if here:
-        return here, None
-    lines = source_lines(text)
-    for number in (tok.line, tok.line - 1):  # the line stopped at, before the token, and the one above it
-        if number < 1:
-            continue
-        source = lines[number - 1][:tok.column - 1] if number == tok.line else lines[number - 1]
-        for match in reversed(list(_NUMBER_WORD.finditer(source.split("#")[0]))):
-            meant = unit_meant(match.group(1))
-            if meant:
-                span = n.Span(number, match.start(1) + 1, number, match.end(1) + 1)
-                return (f"`{match.group(1)}` is not a unit of the language: if it is the unit of the number "
-                        f"before it, {meant} (read as the start of a statement, it stopped the parser at "
-                        f"{_token_text(tok)} on line {tok.line})"), span
-    return "", None
-
-
-def _unit_slip_at(text: str, tok: Token) -> str:
-    line = source_lines(text)[tok.line - 1]
-    before, after = line[:tok.column - 1], line[tok.column - 1:]
-    if str(tok) == "/":
-        number_then_word, rest = _NUMBER_THEN_WORD.search(before), after
-    elif re.fullmatch(r"[A-Za-z\u00b5]+", str(tok)) and re.search(r"\d\s+$", before):
-        number_then_word, rest = re.match(r"[A-Za-z\u00b5]+", after), after[len(str(tok)):]
-    else:
-        return ""
-    if number_then_word is None:
-        return ""
-    word = number_then_word.group(1) if str(tok) == "/" else number_then_word.group(0)
-    per = _PER_WORD.match(rest)
-    if per:
-        word += per.group(0)
-    meant = unit_meant(word)
-    return f"; if `{word}` is the unit of the number before it, {meant}" if meant else ""
-
-
 def _syntax_diagnostic(path: str, error: UnexpectedInput, text: str) -> Diagnostic:
     line = max(getattr(error, "line", 1) or 1, 1)
     column = max(getattr(error, "column", 1) or 1, 1)
@@ -626,7 +575,8 @@ def _syntax_diagnostic(path: str, error: UnexpectedInput, text: str) -> Diagnost
             span = n.Span(line=line, column=column, end_line=line, end_column=column + 1)
         else:
             span = _span_of_token(tok)
-        slip, slip_span = _unit_slip(text, tok)
+        slip, slip_span = ("", None) if tok.type == "$END" else unit_slip(text, tok.line, tok.column, str(tok),
+                                                                         _token_text(tok))
         message = f"unexpected {_token_text(tok)}; expected {_expected(error.expected)}" + slip
         if slip_span is not None:  # the defect is the unit-like word, not where the parser stopped
             span, message = slip_span, slip

@@ -4,17 +4,20 @@ An LALR parser notices a missing `}` only where the text stops making sense,
 often a whole primitive later. When a file does not parse, these checks look
 at the whole text for the common slips and name the place a person has to
 edit: the block left open (found by indentation, as rustc does), the `}` that
-closes nothing, the `->` with no target after it.
+closes nothing, the `->` with no target after it, a unit the language does
+not spell (`5 kN`, whose `kN` may only stop the parser a line later).
 """
 
 from __future__ import annotations
 
+import re
 from dataclasses import dataclass
 from typing import Optional
 
 from amp_dsl.lang import nodes as n
 from amp_dsl.lang.diagnostics import Diagnostic
 from amp_dsl.lang.lexer import scan, source_lines
+from amp_dsl.lang.units import unit_meant
 
 
 #: the words that open a block: a `{` after anything else is named "the block"
@@ -176,3 +179,49 @@ def explain(text: str, path: str, line: int) -> Optional[Diagnostic]:
     """The slip behind a syntax error in `text` that the parser noticed on `line`, if it is a common one."""
     return (_unbalanced(text, path) or _arrow_without_target(text, path) or _declaration_without_value(text, path)
             or _misspelt_keyword(text, path, line))
+
+
+_NUMBER_THEN_WORD = re.compile(r"\d\s*([A-Za-z]+)$")
+_PER_WORD = re.compile(r"/([A-Za-z]+)")
+_NUMBER_WORD = re.compile(r"\d\s*([A-Za-z]+(?:/[A-Za-z]+)?)(?![\w.(])")
+
+
+def unit_slip(text: str, line: int, column: int, token: str, shown: str) -> tuple[str, Optional[n.Span]]:
+    """A hint where the parser stops at `token` (`shown` as the message names it) on a unit the language
+    does not spell: at the word after a number (`5 kN`) or at the `/` of one (`5 Mm/s`), as text to add to
+    the message; or further on, where that word read as the start of the next statement (`z: force 5 kN`
+    before an `until` line), as the whole message with the word's span, where the defect is."""
+    here = _unit_slip_at(source_lines(text)[line - 1], column, token)
+    if here:
+        return here, None
+    lines = source_lines(text)
+    for number in (line, line - 1):  # the line stopped at, before the token, and the one above it
+        if number < 1:
+            continue
+        source = lines[number - 1][:column - 1] if number == line else lines[number - 1]
+        for match in reversed(list(_NUMBER_WORD.finditer(source.split("#")[0]))):
+            meant = unit_meant(match.group(1))
+            if meant:
+                span = n.Span(number, match.start(1) + 1, number, match.end(1) + 1)
+                return (f"`{match.group(1)}` is not a unit of the language: if it is the unit of the number "
+                        f"before it, {meant} (read as the start of a statement, it stopped the parser at "
+                        f"{shown} on line {line})"), span
+    return "", None
+
+
+def _unit_slip_at(source: str, column: int, token: str) -> str:
+    before, after = source[:column - 1], source[column - 1:]
+    if token == "/":
+        number_then_word, rest = _NUMBER_THEN_WORD.search(before), after
+    elif re.fullmatch(r"[A-Za-z]+", token) and re.search(r"\d\s+$", before):
+        number_then_word, rest = re.match(r"[A-Za-z]+", after), after[len(token):]
+    else:
+        return ""
+    if number_then_word is None:
+        return ""
+    word = number_then_word.group(1) if token == "/" else number_then_word.group(0)
+    per = _PER_WORD.match(rest)
+    if per:
+        word += per.group(0)
+    meant = unit_meant(word)
+    return f"; if `{word}` is the unit of the number before it, {meant}" if meant else ""

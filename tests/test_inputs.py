@@ -379,6 +379,19 @@ def test_a_unit_read_as_the_next_statement_is_named_where_it_stands(written):
     assert "write the number in `N` (1 kN = 1000 N)" in found.message and "stopped the parser at `(`" in found.message
 
 
+@pytest.mark.parametrize("line, words", [
+    ("stiffness c: 5 Nm/deg",
+     "`Nm/deg` is not a unit of the language: write the number in `Nm/rad` (1 Nm/deg = 57.2958 Nm/rad)"),
+    ("stiffness z: 5 N/cm", "(1 N/cm = 100 N/m)"),
+    ("speed z: 5 m/ms", "(1 m/ms = 1e+06 mm/s)"),
+    ("speed z: 5 mm / s", "a unit is written right after its number without a space before `/`"),
+])
+def test_two_units_that_make_none_are_named_with_the_unit_to_write(line, words):
+    text = skill().replace("a, b, c: velocity 0 deg/s", f"a, b, c: velocity 0 deg/s\n        {line}")
+    found = [d for d in check_text(text).diagnostics if d.code == "E011"]
+    assert found and words in found[0].message, [d.message for d in check_text(text).diagnostics]
+
+
 def test_a_torque_set_point_is_named_as_a_force_in_nm():
     text = skill().replace("x, y, z: velocity 0 mm/s", "x, y, z: velocity 0 mm/s\n        c: torque 0 Nm")
     (found,) = check_text(text).diagnostics

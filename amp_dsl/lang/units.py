@@ -166,6 +166,18 @@ def unit_meant(word: str) -> "str | None":
     return None
 
 
+def compound_unit(numerator: str, denominator: str) -> str:
+    """What to write for `5 Nm/deg` (two units of the language that make none): the unit of their quotient's
+    dimension, with the factor (1 Nm/deg = 57.2958 Nm/rad)."""
+    (top, top_dim), (bottom, bottom_dim) = UNITS[numerator], UNITS[denominator]
+    target = example_unit(top_dim / bottom_dim)
+    written = f"`{numerator}/{denominator}` is not a unit of the language"
+    if target not in UNITS:
+        return f"{written}, nor any unit of its dimension"
+    return f"{written}: write the number in `{target}` (1 {numerator}/{denominator} = " \
+           f"{top / bottom / UNITS[target][0]:.6g} {target})"
+
+
 LINEAR_AXES = ("x", "y", "z")
 ANGULAR_AXES = ("a", "b", "c")
 AXES = LINEAR_AXES + ANGULAR_AXES

@@ -22,6 +22,7 @@ from amp_dsl.lang.units import (
     TIME,
     UNITS,
     Dim,
+    compound_unit,
     example_unit,
 )
 from amp_dsl.lang.worlds import CONTROL_RATE_HZ
@@ -246,6 +247,10 @@ class ExpressionChecker:
         return out
 
     def _binary(self, node: n.Binary, ctx: Context) -> Info:
+        if (node.op == "/" and isinstance(node.left, n.Number) and node.left.unit and isinstance(node.right, n.Name)
+                and node.right.parts[0] in UNITS and len(node.right.parts) == 1
+                and f"{node.left.unit}/{node.right.parts[0]}" not in UNITS):  # `10 mm / s` is told to drop a space
+            return self._unknown(node.right, compound_unit(node.left.unit, node.right.parts[0]))
         left, right = self._expr(node.left, ctx), self._expr(node.right, ctx)
         if ERROR in (left.type, right.type):
             return ERR

@@ -159,7 +159,8 @@ CASES = [
     ("train-settings-sb3-refuses", ["train", "{w}/one_step.mpnet", "--out", "{w}/out"],
      "PPO refuses the learn block's settings with 1 environment: `n_steps * n_envs` must be greater than 1"),
     ("set-a-unit-the-language-lacks", ["run", "{han}", "--policy", "zero", "--set", "approach_speed=5mm/ms"],
-     "is not a constant quantity (unknown name `ms`"),
+     "is not a constant quantity (`mm/ms` is not a unit of the language: write the number in `mm/s` "
+     "(1 mm/ms = 1000 mm/s))"),
     ("train-envs-huge", ["train", "{han}", "--envs", "100000", "--out", "{w}/out"], "environments here"),
     ("train-unknown-algo", ["train", "{han}", "--algo", "dqn"], "--algo dqn"),
     ("train-unknown-primitive", ["train", "{han}", "--primitive", "nope"], "no adaptive primitive `nope`"),

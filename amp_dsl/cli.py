@@ -661,11 +661,11 @@ def policy_export(
     """Export a policy: an SB3 zip (its VecNormalize statistics beside it) or ONNX of the deterministic actor."""
     from amp_dsl import reporting
     from amp_dsl.files import WriteError
-    from amp_dsl.rl.interop import InteropError, export
+    from amp_dsl.rl.interop import InteropError, export, statistics_path
 
     from amp_dsl.runtime.policy_file import PolicyFileError, check_readable
 
-    statistics = out.with_suffix(".vecnormalize.pkl")
+    statistics = statistics_path(out)
     stale = out.suffix.lower() == ".zip" and statistics.exists()
     try:
         check_readable(policy)

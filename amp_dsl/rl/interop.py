@@ -293,6 +293,11 @@ def _read_policy(path: Path) -> tuple[dict, dict]:
         raise InteropError(str(error))
 
 
+def statistics_path(out: Path) -> Path:
+    """Where an export `OUT.zip` puts its VecNormalize statistics: `OUT.vecnormalize.pkl`."""
+    return out.with_suffix(".vecnormalize.pkl")
+
+
 def export(policy: Union[str, Path], out: Union[str, Path]) -> list[Path]:
     """Write `policy` as `out` (an SB3 `.zip`, with `OUT.vecnormalize.pkl` beside it when it normalises,
     and an earlier export's removed when it does not; or an `.onnx`); returns the files written."""
@@ -300,10 +305,10 @@ def export(policy: Union[str, Path], out: Union[str, Path]) -> list[Path]:
     suffix = out.suffix.lower()
     if suffix not in (".zip", ".onnx"):
         raise InteropError(f"-o {out}: write OUT.zip (stable-baselines3) or OUT.onnx")
-    if same_file(policy, out) or (suffix == ".zip" and same_file(policy, out.with_suffix(".vecnormalize.pkl"))):
+    statistics = statistics_path(out)
+    if same_file(policy, out) or (suffix == ".zip" and same_file(policy, statistics)):
         raise InteropError(f"-o {out}: it or its statistics file would replace the policy being exported; name "
                            "another file")
-    statistics = out.with_suffix(".vecnormalize.pkl")
     if suffix == ".zip" and (statistics.is_symlink() or statistics.exists()) and not statistics.is_file():
         raise InteropError(f"-o {out}: {statistics} is in the way of its statistics (not a regular file); move it")
     if policy.suffix.lower() == ".onnx":
@@ -355,7 +360,7 @@ def sb3_model(tensors: dict, header: dict):
 def _sb3_zip(tensors: dict, header: dict, out: Path) -> list[Path]:
     from stable_baselines3.common.vec_env import VecNormalize
 
-    statistics = out.with_suffix(".vecnormalize.pkl")
+    statistics = statistics_path(out)
     if "normalize.mean" in tensors:
         files.check_writable(statistics)  # before the model is written
     model = sb3_model(tensors, header)

@@ -230,9 +230,10 @@ class Episode:
             self._end("failure", f"{fault} (in `{active.name}`)")
             return False
         action = np.clip(action, -1.0, 1.0)
-        active.signals.steps += 1
+        s = active.signals
+        s.steps += 1
         for k, axis in enumerate(active.primitive.learning.axes):
-            active.signals.action[AXES[axis.index]] = float(action[k])
+            s.action[AXES[axis.index]] = float(action[k])
         active.setpoints.decide(action)
         return True
 
@@ -264,13 +265,15 @@ class Episode:
             self.observer(self)
 
     def _read_dynamics(self):
-        return self.world.robot.dynamics(self._part_offset, self.world.part.mass if self.world.gripper.closed else 0.0)
+        world = self.world
+        return world.robot.dynamics(self._part_offset, world.part.mass if world.gripper.closed else 0.0)
 
     # ---- states ----------------------------------------------------------------------------------------
 
     def _site(self, obj: str, site: Optional[str], truth: bool) -> Pose:
-        frame = self.world.objects[obj].true_pose if truth else self.believed[obj]
-        return frame if site is None else self.world.objects[obj].site(site, frame)
+        scene_object = self.world.objects[obj]
+        frame = scene_object.true_pose if truth else self.believed[obj]
+        return frame if site is None else scene_object.site(site, frame)
 
     def _enter(self, name: str) -> None:
         """Enter state `name` of the running skill, following calls into sub-skills."""

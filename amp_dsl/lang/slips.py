@@ -191,10 +191,10 @@ def unit_slip(text: str, line: int, column: int, token: str, shown: str) -> tupl
     does not spell: at the word after a number (`5 kN`) or at the `/` of one (`5 Mm/s`), as text to add to
     the message; or further on, where that word read as the start of the next statement (`z: force 5 kN`
     before an `until` line), as the whole message with the word's span, where the defect is."""
-    here = _unit_slip_at(source_lines(text)[line - 1], column, token)
+    lines = source_lines(text)
+    here = _unit_slip_at(lines[line - 1], column, token)
     if here:
         return here, None
-    lines = source_lines(text)
     for number in (line, line - 1):  # the line stopped at, before the token, and the one above it
         if number < 1:
             continue

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import contextlib
+import json
 import os
 import signal
 import sys
@@ -28,6 +29,14 @@ MAX_SEEDS = 10_000  #: seeds of one sweep (each a trial per grid combination)
 
 class Fail(Exception):
     """A user mistake: one line on stderr and exit code 2."""
+
+
+class SkillErrors(Exception):
+    """The skill a command was to run does not check: its diagnostics are on stderr; exit code 1."""
+
+    def __init__(self, diagnostics):
+        super().__init__(f"{len([d for d in diagnostics if d.is_error])} error(s) in the skill: see the diagnostics")
+        self.diagnostics = diagnostics
 
 
 def _error(message) -> None:
@@ -257,7 +266,7 @@ def _runnable(file: Path, sets: dict[str, str]):
     result = _checked_one(file, sets)
     if not result.ok:
         typer.echo(report.format_text(result.diagnostics, _texts([result])), err=True)
-        raise typer.Exit(EXIT_SKILL)
+        raise SkillErrors(result.diagnostics)
     return result.model
 
 
@@ -304,7 +313,6 @@ def run_command(
 ) -> int:
     """Execute the net in its world."""
     import dataclasses
-    import json
 
     from amp_dsl import reporting
 
@@ -420,7 +428,6 @@ def verify(
 ) -> int:
     """Run the skill's verify block; exit 1 when a bound fails."""
     import dataclasses
-    import json
 
     from amp_dsl import reporting
     from amp_dsl.runtime.results import failure_reasons, verify_checks
@@ -468,7 +475,6 @@ def train_command(
     set_: Optional[List[str]] = SetOption,
 ) -> int:
     """Train an adaptive primitive; writes the policy where its learn block says."""
-    import json
 
     from amp_dsl import reporting
     from amp_dsl.lang.algorithms import ALGORITHMS
@@ -559,7 +565,6 @@ def sweep(
     set_: Optional[List[str]] = SetOption,
 ) -> int:
     """Train and evaluate an adaptive primitive for every seed x grid combination, as trials on Ray."""
-    import json
 
     from amp_dsl import reporting
     from amp_dsl.rl import on_ray, sweep as sweeps
@@ -734,7 +739,6 @@ def demo_show(
     json_out: bool = typer.Option(False, "--json", help="Print one JSON document on stdout."),
 ) -> int:
     """A demonstration's samples, duration, bottleneck and via-points, and a plot of its VMP."""
-    import json
 
     from amp_dsl.runtime import demonstration
 
@@ -769,7 +773,6 @@ def eval_command(
     set_: Optional[List[str]] = SetOption,
 ) -> int:
     """Success rate, duration and contact-force statistics over fresh episodes."""
-    import json
 
     from amp_dsl import reporting
 
@@ -835,12 +838,15 @@ def _run(argv: Optional[List[str]], restore: bool) -> int:
 
 
 def _invoke(argv: Optional[List[str]]) -> int:
+    json_out = "--json" in (sys.argv[1:] if argv is None else argv)
     try:
         # typer turns a KeyboardInterrupt in a command into exit code 130, without a word
         code = app(args=argv, prog_name="amp-run", standalone_mode=False)
     except Fail as error:
         _error(error)
-        code = EXIT_USAGE
+        code = _json_error(json_out, str(error), EXIT_USAGE)
+    except SkillErrors as error:
+        code = _json_error(json_out, str(error), EXIT_SKILL, [d.as_json() for d in error.diagnostics])
     except typer.Exit as done:
         code = done.exit_code
     except typer.Abort:
@@ -850,8 +856,19 @@ def _invoke(argv: Optional[List[str]]) -> int:
         if getattr(error, "exit_code", None) != EXIT_USAGE or not hasattr(error, "format_message"):
             raise
         _error(error.format_message())
-        code = EXIT_USAGE
+        code = _json_error(json_out, error.format_message(), EXIT_USAGE)
     return code if isinstance(code, int) else EXIT_OK
+
+
+def _json_error(json_out: bool, message: str, code: int, diagnostics: Optional[list] = None) -> int:
+    """With `--json`, a command that could not do its work still prints its one document on stdout:
+    the error, the exit code and, for a skill that does not check, its diagnostics."""
+    if json_out:
+        document = {"error": message, "exit_code": code}
+        if diagnostics is not None:
+            document["diagnostics"] = diagnostics
+        typer.echo(json.dumps(document, ensure_ascii=False))
+    return code
 
 
 def main() -> None:

@@ -62,7 +62,25 @@ def test_run_mistakes_exit_2_with_one_line(argv, words, capsys, monkeypatch):
 
 def test_a_broken_skill_does_not_run(capsys):
     assert run(["run", str(Path(__file__).parent / "diagnostics" / "E021_axis_missing.mpnet")]) == 1
-    assert "E021" in capsys.readouterr().err
+    captured = capsys.readouterr()
+    assert "E021" in captured.err and captured.out == ""
+
+
+@pytest.mark.parametrize("argv, code, words", [
+    (["run", str(Path(__file__).parent / "diagnostics" / "E021_axis_missing.mpnet")], 1, "error(s) in the skill"),
+    (["eval", "missing.mpnet"], 2, "no such file"),
+    (["verify", str(HAN), "--runs", "x"], 2, "--runs"),
+    (["train", str(HAN), "--episodes", "0"], 2, "--episodes"),
+])
+def test_with_json_a_command_that_cannot_work_still_prints_one_document(argv, code, words, capsys):
+    """CLI.md: `--json` prints exactly one JSON document on stdout, also when the command fails."""
+    assert run([*argv, "--json"]) == code
+    captured = capsys.readouterr()
+    document = json.loads(captured.out)
+    assert document["exit_code"] == code and words in document["error"]
+    assert captured.err  # the human line or diagnostics, as without --json
+    if code == 1:
+        assert [d["code"] for d in document["diagnostics"] if d["severity"] == "error"] == ["E021"]
 
 
 def _interrupt_episode(monkeypatch, number: int) -> list:

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from typing import TYPE_CHECKING, Optional
 
+from amp_dsl.lang import model as m
 from amp_dsl.lang import nodes as n
 from amp_dsl.lang.diagnostics import did_you_mean
 
@@ -103,6 +104,8 @@ def _unreachable_conditions(ck, prim: n.Primitive, transitions: list[n.Transitio
         elif seconds is not None and earliest_timeout is not None and seconds >= earliest_timeout[0]:
             ck.r.report("W104", t.condition.span, f"this time bound can never fire: the one on line "
                         f"{earliest_timeout[1]} is reached first")
+        elif info is not None and info.node is not None and (beyond := _beyond_limit(info.node, ck.limits)):
+            ck.r.report("W104", t.condition.span, f"this condition can never fire: {beyond}")
         seen.setdefault(key, t.span.line)
         if seconds is not None and (earliest_timeout is None or seconds < earliest_timeout[0]):
             earliest_timeout = (seconds, t.span.line)
@@ -112,6 +115,63 @@ def _unreachable_conditions(ck, prim: n.Primitive, transitions: list[n.Transitio
         always = (info is not None and info.const is True) or (bound is not None and bound <= 0.0)
         if always and t.kind == "until" and blocked_by is None:
             blocked_by = t.span.line
+
+
+def _beyond_limit(expr: m.Expr, limits: m.Limits) -> Optional[str]:
+    """Why a condition cannot hold before a limit ends the run, if it compares a force or torque reading
+    (an axis, its `abs`, or a `norm` of axes) with a constant beyond the skill's force or torque limit:
+    the filtered reading conditions see never exceeds the raw one the limit judges."""
+    if expr.kind == "bool":
+        left, right = _beyond_limit(expr.left, limits), _beyond_limit(expr.right, limits)
+        return (left or right) if expr.op == "and" else (left and right)
+    if expr.kind != "compare" or len(expr.ops) != 1 or expr.ops[0] not in _FLIPPED:
+        return None
+    op, (reading, bound) = expr.ops[0], expr.operands
+    if reading.kind == "const":
+        op, reading, bound = _FLIPPED[op], bound, reading
+    quantity, value = _wrench_quantity(reading), _constant(bound)
+    if quantity is None or value is None:
+        return None
+    given = getattr(limits, quantity)
+    limit = getattr(limits.with_defaults(), quantity)
+    signed = _unwrap(reading).kind == "sensor"  # an axis can be negative; abs and norm cannot
+    if op in (">", ">=") and (value > limit or (value == limit and op == ">")):
+        pass
+    elif op in ("<", "<=") and signed and (value < -limit or (value == -limit and op == "<")):
+        pass
+    else:
+        return None
+    unit = "N" if quantity == "force" else "Nm"
+    source = "the skill's" if given is not None else "the default"
+    return (f"the run ends first, at a {quantity} above {limit:g} {unit} ({source} `{quantity}` limit), so the reading "
+            f"never gets past {value:g} {unit}; lower the bound, or raise the limit if the cell allows it")
+
+
+def _constant(expr: m.Expr) -> Optional[float]:
+    if expr.kind == "unary" and expr.op == "-":
+        value = _constant(expr.operand)
+        return None if value is None else -value
+    return expr.value if expr.kind == "const" and not isinstance(expr.value, bool) else None
+
+
+_FLIPPED = {">": "<", ">=": "<=", "<": ">", "<=": ">="}
+
+
+def _unwrap(expr: m.Expr) -> m.Expr:
+    while expr.kind == "signal":
+        expr = expr.expr
+    return expr
+
+
+def _wrench_quantity(expr: m.Expr) -> Optional[str]:
+    """`force` or `torque` for a reading of one of them (an axis, its `abs`, a `norm` of its axes)."""
+    expr = _unwrap(expr)
+    if expr.kind == "func" and expr.name in ("abs", "norm"):
+        kinds = {_wrench_quantity(a) if _unwrap(a).kind == "sensor" else None for a in expr.args}
+        return kinds.pop() if len(kinds) == 1 else None
+    if expr.kind == "sensor" and expr.quantity in ("force", "torque"):
+        return expr.quantity
+    return None
 
 
 def _bound_seconds(ck, condition: n.Expr) -> Optional[float]:

@@ -209,6 +209,21 @@ def test_a_policy_is_refused_where_a_param_its_observations_read_has_changed(tmp
         TrainedPolicy(path, changed, changed.states["insert"])
 
 
+def test_a_weight_changed_after_writing_is_refused(tmp_path):
+    """The header records a checksum of the tensors: one flipped bit in a weight, which every other check
+    lets through (the shape, the dtype and finiteness stay), makes the file refused."""
+    path = write_trained(tmp_path, "ppo", False, True).path
+    blob = bytearray(path.read_bytes())
+    head_size = int.from_bytes(blob[:8], "little")
+    header = json.loads(blob[8:8 + head_size])
+    name = next(k for k in header if k.startswith("mlp_extractor.policy_net.0.weight"))
+    start = 8 + head_size + header[name]["data_offsets"][0]
+    blob[start] ^= 0x01  # the lowest mantissa bit of the first weight
+    path.write_bytes(bytes(blob))
+    with pytest.raises(PolicyFileError, match="weights differ from those it was written with"):
+        policy_file.load(path)
+
+
 def test_the_same_policy_is_written_as_the_same_bytes_every_time(tmp_path):
     """safetensors orders the metadata as a hash map does: differently from one write to the next."""
     from safetensors.numpy import load_file

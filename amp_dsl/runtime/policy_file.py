@@ -2,8 +2,8 @@
 
 Loading never unpickles and never trusts the file: the header must be the
 one the trainer writes, and the tensors exactly those of the network it
-describes (names, shapes, float32, finite), so that nothing malformed
-reaches the actor. The header's fingerprint records what the policy was
+describes (names, shapes, float32, finite) with the checksum the header
+records of them, so that nothing malformed or changed reaches the actor. The header's fingerprint records what the policy was
 trained for (the primitive's learned axes and ranges, observations,
 decision rate, network and normalisation) and what it was trained with
 (the algorithm); a policy whose fingerprint differs from the skill's is
@@ -35,6 +35,8 @@ LSTM_HIDDEN = 256
 CRITICS = {"sac": 2, "td3": 2, "ddpg": 1, "tqc": 2}
 TQC_QUANTILES = 25
 NORMALIZE = ("normalize.mean", "normalize.var")
+#: the header's checksum of the tensors (`weights_digest`)
+WEIGHTS_DIGEST = "weights_sha256"
 
 
 class PolicyFileError(Exception):
@@ -158,11 +160,23 @@ def save(path: Path, tensors: dict, header: dict) -> None:
 
     from amp_dsl import files
 
-    blob = save({k: v.detach().contiguous().cpu() for k, v in tensors.items()},
-                metadata={"format": FORMAT, "header": json.dumps(header, sort_keys=True)})
+    tensors = {k: v.detach().contiguous().cpu() for k, v in tensors.items()}
+    header = {**header, WEIGHTS_DIGEST: weights_digest({k: v.numpy() for k, v in tensors.items()})}
+    blob = save(tensors, metadata={"format": FORMAT, "header": json.dumps(header, sort_keys=True)})
     path.parent.mkdir(parents=True, exist_ok=True)
     with files.replacing(path) as temporary:  # synced, renamed whole, with the mode a new file gets
         temporary.write_bytes(_in_order(blob))
+
+
+def weights_digest(tensors: dict) -> str:
+    """SHA-256 of the tensors (numpy arrays) by name, dtype, shape and bytes: a changed weight, however small,
+    changes it."""
+    digest = hashlib.sha256()
+    for name in sorted(tensors):
+        array = np.ascontiguousarray(tensors[name])
+        digest.update(f"{name} {array.dtype.str} {array.shape}\n".encode())
+        digest.update(array.tobytes())
+    return digest.hexdigest()
 
 
 def _in_order(blob: bytes) -> bytes:
@@ -184,6 +198,10 @@ def load(path: Union[str, Path], expected: Optional[dict] = None) -> tuple[dict,
         raise PolicyFileError(f"{path}: not an amp_dsl policy file (no `format` {FORMAT!r}); {RETRAIN}")
     head = validated_header(path, metadata)
     _check_tensors(path, head, tensors)
+    recorded = head.get(WEIGHTS_DIGEST)  # files written before it was recorded have none
+    if recorded is not None and recorded != weights_digest(tensors):
+        raise _refuse(path, "its weights differ from those it was written with (the checksum in its header does "
+                            "not match): the file was changed or damaged")
     if expected is not None:
         compare(path, head["fingerprint"], expected)
     return tensors, head

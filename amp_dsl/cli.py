@@ -509,7 +509,7 @@ def train_command(
         reporting.say(
             f"{result.primitive}: {result.episodes} episodes, {result.env_steps} env steps in {result.wall_s:.0f} s, "
             f"success of the last {min(result.episodes, 20)}: {result.final_success_rate:.0%}; "
-            f"policy written to {result.policy}"
+            + (f"policy written to {result.policy}" if result.policy else "no policy written")
             + (f" (the previous one kept as {result.previous})" if result.previous else "")
             + (" (interrupted: resume with --resume)" if result.interrupted else ""))
     return EXIT_INTERRUPTED if result.interrupted else EXIT_OK

@@ -139,6 +139,45 @@ def test_a_fresh_run_keeps_the_previous_policy(tmp_path, capsys):
     assert policy_file.load(kept)[1]["seed"] == 5  # an older .prev is replaced
 
 
+WORK = "han_modular_insert.insert.training"
+
+
+def test_an_interrupted_run_never_replaces_the_last_finished_policy(tmp_path):
+    """One interrupted before its first update writes no policy; one interrupted after it writes its policy,
+    but a later fresh run does not keep that one as `.prev` in place of the last finished policy."""
+    notes = []
+    policy = Path(train(HAN, "insert", episodes=2, out=tmp_path, seed=3).policy)
+    trained = policy.read_bytes()
+
+    def interrupt_after_one(done, total, success, reward):
+        raise KeyboardInterrupt
+
+    for _ in range(2):  # PPO's first update needs n_steps = 150 steps: five episodes
+        early = train(HAN, "insert", episodes=8, out=tmp_path, seed=4, progress=interrupt_after_one, note=notes.append)
+        assert early.interrupted and early.policy is None and early.as_json()["policy"] is None
+        assert policy.read_bytes() == trained
+    assert len(notes) == 3 and notes[0] == notes[2]
+    assert notes[0].startswith("interrupted before ppo updated its policy: no policy was written")
+    assert notes[1].startswith(f"this fresh run replaces the checkpoint in {tmp_path / WORK} of an interrupted run "
+                               "(1 of 8 episodes)")
+    assert train(HAN, "insert", episodes=8, out=tmp_path, seed=4, resume=True).episodes == 8  # the checkpoint resumes
+
+    kept = policy.with_name("han_modular_insert.insert.prev.safetensors")
+    kept.unlink(missing_ok=True)
+    assert train(HAN, "insert", episodes=2, out=tmp_path, seed=5).previous == str(kept)
+    finished_bytes = policy.read_bytes()
+
+    def interrupt_after_six(done, total, success, reward):
+        if done == 6:
+            raise KeyboardInterrupt
+
+    for seed in (6, 7):  # each learns (one update after five episodes) and writes its policy so far
+        partial = train(HAN, "insert", episodes=10, out=tmp_path, seed=seed, progress=interrupt_after_six)
+        assert partial.interrupted and partial.policy == str(policy)
+        assert policy_file.load(policy)[1]["interrupted"] is True
+    assert kept.read_bytes() == finished_bytes  # the last finished policy, not the first interrupted one
+
+
 def test_resume_continues_the_interrupted_runs_budget_and_algorithm(tmp_path):
     def interrupt_after_one(done, total, success, reward):
         if done == 1:
@@ -279,7 +318,7 @@ def test_a_failed_checkpoint_write_keeps_the_previous_checkpoint(tmp_path, monke
 
 def test_signals_while_a_checkpoint_is_written_wait_for_it_then_stop_training(tmp_path, monkeypatch):
     """Ctrl-C and SIGTERM that arrive in the middle of writing the checkpoint: it is finished, training
-    stops at the next step, and the final checkpoint and policy are written whole."""
+    stops at the next step, and the final checkpoint is written whole (and no policy: none was learned yet)."""
     import os
     import signal
 
@@ -300,7 +339,7 @@ def test_signals_while_a_checkpoint_is_written_wait_for_it_then_stop_training(tm
     work = tmp_path / "han_modular_insert.insert.training"
     assert json.loads((work / "state.json").read_text())["episodes"] == 1
     PPO.load(work / "checkpoint.zip", device="cpu")
-    assert policy_file.load(Path(result.policy))[1]["episodes"] == 1
+    assert result.policy is None and not list(tmp_path.glob("*.safetensors"))
     assert (signal.getsignal(signal.SIGINT), signal.getsignal(signal.SIGTERM)) == handlers  # the caller's again
 
 

@@ -56,7 +56,7 @@ class TrainResult:
     env_steps: int
     wall_s: float
     final_success_rate: float
-    policy: str
+    policy: Optional[str]  #: None when an interrupted run learned nothing and wrote no policy
     interrupted: bool = False
     curve: list[dict] = field(default_factory=list)
     previous: Optional[str] = None  #: where the policy file that this one replaced was kept
@@ -163,7 +163,10 @@ def train(skill_path: Path, primitive: Optional[str] = None, algorithm: Optional
         learn = _with_hyperparameters(learn, algorithm, hyper)
         prim = prim.model_copy(update={"learn": learn})
         instance = dataclasses.replace(instance, primitive=prim)
-    previous = policy_file.kept_previous(target) if not resume and target.exists() else None
+    previous = policy_file.kept_previous(target) if not resume and _finished(target) else None
+    if not resume and note is not None and (unfinished := _unfinished_run(work)) is not None:
+        note(f"this fresh run replaces the checkpoint in {work} of an interrupted run ({unfinished}) once it learns; "
+             "`--resume` would have continued it")
 
     stop = _Stop()
     with stop.installed():
@@ -254,26 +257,58 @@ def train(skill_path: Path, primitive: Optional[str] = None, algorithm: Optional
         wall = time.perf_counter() - start
         interrupted = state["episodes"] < budget and not out_of_steps()
         untrained = never_updated(model, algorithm)
-        if untrained is not None and note is not None and left is None:
+        learned = not (interrupted and untrained is not None)  # else the policy file stays as it was
+        if not learned and note is not None:
+            note(f"interrupted before {algorithm} updated its policy: no policy was written (a policy file at "
+                 f"{target} is as it was); `--resume` continues from the checkpoint")
+        elif untrained is not None and note is not None and left is None:
             note(untrained)
         with stop.holding():  # a Ctrl-C or SIGTERM now waits until the checkpoint and the policy are whole
             try:
                 save_checkpoint()
             finally:
                 vec.close()
-            tensors = dict(model.policy.state_dict())
-            header = policy_file.header(skill, prim, algorithm, bool(model.use_sde), state["episodes"], seed)
-            if isinstance(vec, VecNormalize):
-                tensors["normalize.mean"] = torch.as_tensor(vec.obs_rms.mean, dtype=torch.float64)
-                tensors["normalize.var"] = torch.as_tensor(vec.obs_rms.var, dtype=torch.float64)
-            if previous is not None:
-                files.copy(target, previous)
-            policy_file.save(target, tensors, header)
+            if learned:
+                tensors = dict(model.policy.state_dict())
+                header = policy_file.header(skill, prim, algorithm, bool(model.use_sde), state["episodes"], seed)
+                if interrupted:
+                    header[policy_file.INTERRUPTED] = True  # a later fresh run does not keep it (`_finished`)
+                if isinstance(vec, VecNormalize):
+                    tensors["normalize.mean"] = torch.as_tensor(vec.obs_rms.mean, dtype=torch.float64)
+                    tensors["normalize.var"] = torch.as_tensor(vec.obs_rms.var, dtype=torch.float64)
+                if previous is not None:
+                    files.copy(target, previous)
+                policy_file.save(target, tensors, header)
             _write_curve(work, state["curve"], f"{skill.name}: {instance.name} ({algorithm})")
     recent = state["curve"][-20:]
     return TrainResult(instance.name, state["episodes"], int(model.num_timesteps), wall,
-                       sum(r["success"] for r in recent) / len(recent) if recent else 0.0, str(target),
-                       interrupted, state["curve"], None if previous is None else str(previous))
+                       sum(r["success"] for r in recent) / len(recent) if recent else 0.0,
+                       str(target) if learned else None, interrupted, state["curve"],
+                       None if previous is None or not learned else str(previous))
+
+
+def _unfinished_run(work: Path) -> Optional[str]:
+    """`N of M episodes` if `work` holds the checkpoint of a run interrupted before its budget."""
+    try:
+        state = _resumed_state(work, None)
+    except TrainingError:
+        return None
+    budget = state.get("budget")
+    if isinstance(budget, int) and state["episodes"] < budget:
+        return f"{state['episodes']} of {budget} episodes"
+    return None
+
+
+def _finished(policy: Path) -> bool:
+    """Whether `policy` is a policy file of a training that ran to its end, to be kept when a fresh run
+    replaces it: one written at an interruption is not, so that two interrupted runs cannot push the last
+    finished policy out of `.prev` (an unreadable file is kept too: it may be someone's)."""
+    if not policy.exists():
+        return False
+    try:
+        return not policy_file.load(policy)[1].get(policy_file.INTERRUPTED, False)
+    except policy_file.PolicyFileError:
+        return True
 
 
 def _first_update(model, algorithm: str) -> tuple[int, str, str]:

@@ -37,6 +37,8 @@ TQC_QUANTILES = 25
 NORMALIZE = ("normalize.mean", "normalize.var")
 #: the header's checksum of the tensors (`weights_digest`)
 WEIGHTS_DIGEST = "weights_sha256"
+#: the header's mark of a policy written when its training was interrupted before its budget
+INTERRUPTED = "interrupted"
 
 
 class PolicyFileError(Exception):

@@ -40,7 +40,8 @@ class SkillErrors(Exception):
 
 
 def _error(message) -> None:
-    typer.echo(f"amp-run: error: {message}", err=True)
+    with contextlib.suppress(OSError):  # stderr itself may be what failed
+        typer.echo(f"amp-run: error: {message}", err=True)
 
 
 def _check_seed(seed: int, count: int, user: str) -> None:
@@ -348,6 +349,28 @@ def run_command(
             pictured.append(Pictured(n, dataclasses.replace(result, trace=None), trace_picture(result, title)))
     recording = trace is not None or report is not None
     summary = _episodes(model, episodes, seed, policy, recording, gui, keep, json_out)
+    try:
+        _record_and_report(model, summary, seed, policy, record, report, pictured, json_out)
+    except KeyboardInterrupt:  # the episodes ran: they are shown, what was being written is not
+        summary = dataclasses.replace(summary, interrupted=True)
+        reporting.note("interrupted while writing " + " and ".join(str(p) for p in (record, report) if p is not None)
+                       + "; it is not written (or is as it was)")
+    if earlier and not summary.interrupted:
+        ours = "episode_0" if episodes == 1 else f"episode_0 to episode_{episodes - 1}"
+        held = earlier[0] if len(earlier) == 1 else f"{earlier[0]} to {earlier[-1]}"
+        reporting.note(f"{trace} also holds {held} of an earlier, longer run; this run's are {ours}")
+    if json_out:
+        _print_json(summary.as_json())
+    else:
+        reporting.run_table(summary)
+    return EXIT_INTERRUPTED if summary.interrupted else EXIT_OK
+
+
+def _record_and_report(model, summary, seed: int, policy: str, record: Optional[Path], report: Optional[Path],
+                       pictured: list, json_out: bool) -> None:
+    """After `run`'s episodes: the video of its first episode and the HTML report, as asked for."""
+    from amp_dsl import reporting
+
     if record is not None and not summary.interrupted:
         from amp_dsl.runtime.recording import RecordingError, record_episode
 
@@ -371,15 +394,6 @@ def run_command(
             raise Fail(f"--report {error}")
         if not json_out:
             reporting.say(f"wrote {report}")
-    if earlier and not summary.interrupted:
-        ours = "episode_0" if episodes == 1 else f"episode_0 to episode_{episodes - 1}"
-        held = earlier[0] if len(earlier) == 1 else f"{earlier[0]} to {earlier[-1]}"
-        reporting.note(f"{trace} also holds {held} of an earlier, longer run; this run's are {ours}")
-    if json_out:
-        typer.echo(json.dumps(summary.as_json()))
-    else:
-        reporting.run_table(summary)
-    return EXIT_INTERRUPTED if summary.interrupted else EXIT_OK
 
 
 def _video(path: Path) -> None:
@@ -444,10 +458,9 @@ def verify(
     if summary.interrupted:
         checks, holds = [dataclasses.replace(c, holds=None) for c in checks], None
     if json_out:
-        typer.echo(json.dumps({"skill": model.name, "runs": count, "bounds": [c.as_json() for c in checks],
-                               "failure_reasons": reasons, "holds": holds,
-                               "episodes": [e.as_json() for e in summary.episodes]}
-                              | ({"interrupted": True} if summary.interrupted else {})))
+        _print_json({"skill": model.name, "runs": count, "bounds": [c.as_json() for c in checks],
+                     "failure_reasons": reasons, "holds": holds, "episodes": [e.as_json() for e in summary.episodes]}
+                    | ({"interrupted": True} if summary.interrupted else {}))
     else:
         reporting.run_table(summary)
         reporting.verify_table(checks, reasons)
@@ -504,7 +517,7 @@ def train_command(
     finally:
         bar.stop()
     if json_out:
-        typer.echo(json.dumps(result.as_json()))
+        _print_json(result.as_json())
     else:
         reporting.say(
             f"{result.primitive}: {result.episodes} episodes, {result.env_steps} env steps in {result.wall_s:.0f} s, "
@@ -605,7 +618,7 @@ def sweep(
         raise Fail(f"-o {error}")
     interrupted = interrupted or len(records) < len(trials)
     if json_out:
-        typer.echo(json.dumps(document | ({"interrupted": True} if interrupted else {})))
+        _print_json(document | ({"interrupted": True} if interrupted else {}))
     else:
         reporting.sweep_tables(document, sweeps.describe, folder)
         reporting.console.print(f"{len(records)} of {len(trials)} trials in {reporting.escape(str(folder))}"
@@ -753,7 +766,7 @@ def demo_show(
         raise Fail(str(error))
     data = shown.as_json()
     if json_out:
-        typer.echo(json.dumps(data))
+        _print_json(data)
         return EXIT_OK
     from amp_dsl import reporting
 
@@ -781,7 +794,7 @@ def eval_command(
     summary = _episodes(model, episodes, seed, policy, False, False, lambda result: None, json_out)
     stats = summary.statistics()
     if json_out:
-        typer.echo(json.dumps(stats | summary.as_json()))  # the run JSON's fields as `run --json` writes them
+        _print_json(stats | summary.as_json())  # the run JSON's fields as `run --json` writes them
     else:
         reporting.run_table(summary)
         reporting.eval_table(stats)
@@ -820,13 +833,16 @@ def run(argv: Optional[List[str]] = None) -> int:
 
 
 def _run(argv: Optional[List[str]], restore: bool) -> int:
+    global _printed
+    _printed = False
     os.environ.setdefault("PYDANTIC_DISABLE_PLUGINS", "__all__")  # no plugins used; saves the entry-point scan
     interrupts = _Interrupts()
+    json_out = "--json" in (sys.argv[1:] if argv is None else argv)
     try:
         try:
-            code = _invoke(argv)
+            code = _invoke(argv, json_out)
         except KeyboardInterrupt:
-            code = EXIT_INTERRUPTED
+            code = _stopped(json_out)
     except KeyboardInterrupt:  # the second Ctrl-C, while the first one was being handled
         code = EXIT_INTERRUPTED
     interrupts.raised = 2  # disarmed (an assignment: no call, so no signal is handled before it)
@@ -837,11 +853,12 @@ def _run(argv: Optional[List[str]], restore: bool) -> int:
     return code
 
 
-def _invoke(argv: Optional[List[str]]) -> int:
-    json_out = "--json" in (sys.argv[1:] if argv is None else argv)
+def _invoke(argv: Optional[List[str]], json_out: bool) -> int:
     try:
         # typer turns a KeyboardInterrupt in a command into exit code 130, without a word
         code = app(args=argv, prog_name="amp-run", standalone_mode=False)
+        if code == EXIT_INTERRUPTED:
+            code = _stopped(json_out)
     except Fail as error:
         _error(error)
         code = _json_error(json_out, str(error), EXIT_USAGE)
@@ -849,8 +866,12 @@ def _invoke(argv: Optional[List[str]]) -> int:
         code = _json_error(json_out, str(error), EXIT_SKILL, [d.as_json() for d in error.diagnostics])
     except typer.Exit as done:
         code = done.exit_code
-    except typer.Abort:
-        code = EXIT_INTERRUPTED
+    except typer.Abort:  # typer's name for a KeyboardInterrupt in a command
+        code = _stopped(json_out)
+    except OSError as error:  # an I/O problem no command foresaw (a name too long, a full stdout): one line
+        where = f"{error.filename}: " if error.filename else "I/O error: "
+        _error(f"{where}{error.strerror or error}")
+        code = EXIT_USAGE
     except Exception as error:
         # typer's (vendored click) usage errors: bad option, bad value, missing argument
         if getattr(error, "exit_code", None) != EXIT_USAGE or not hasattr(error, "format_message"):
@@ -860,6 +881,24 @@ def _invoke(argv: Optional[List[str]]) -> int:
     return code if isinstance(code, int) else EXIT_OK
 
 
+def _print_json(document: dict) -> None:
+    """A command's one `--json` document on stdout."""
+    global _printed
+    typer.echo(json.dumps(document))
+    _printed = True
+
+
+_printed = False  #: whether this process's command printed its `--json` document
+
+
+def _stopped(json_out: bool) -> int:
+    """A command interrupted before it could show what it did: with `--json`, the document says so."""
+    if json_out and not _printed:
+        with contextlib.suppress(OSError):
+            _print_json({"error": "interrupted", "exit_code": EXIT_INTERRUPTED, "interrupted": True})
+    return EXIT_INTERRUPTED
+
+
 def _json_error(json_out: bool, message: str, code: int, diagnostics: Optional[list] = None) -> int:
     """With `--json`, a command that could not do its work still prints its one document on stdout:
     the error, the exit code and, for a skill that does not check, its diagnostics."""
@@ -867,7 +906,7 @@ def _json_error(json_out: bool, message: str, code: int, diagnostics: Optional[l
         document = {"error": message, "exit_code": code}
         if diagnostics is not None:
             document["diagnostics"] = diagnostics
-        typer.echo(json.dumps(document, ensure_ascii=False))
+        _print_json(document)
     return code
 
 
@@ -878,7 +917,8 @@ def main() -> None:
     code = _run(None, restore=False)
     for stream in (sys.stdout, sys.stderr):
         with contextlib.suppress(ValueError, OSError):  # closed (the language server's stdout) or gone
-            stream.flush()
+            if stream is not None:  # started with it closed
+                stream.flush()
     os._exit(code)
 
 

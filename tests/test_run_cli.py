@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import csv
 import json
+import subprocess
+import sys
 from pathlib import Path
 
 import pytest
@@ -81,6 +83,25 @@ def test_with_json_a_command_that_cannot_work_still_prints_one_document(argv, co
     assert captured.err  # the human line or diagnostics, as without --json
     if code == 1:
         assert [d["code"] for d in document["diagnostics"] if d["severity"] == "error"] == ["E021"]
+
+
+def test_with_json_an_interrupt_before_any_output_still_prints_one_document(monkeypatch, capsys):
+    def interrupted(*args, **kwargs):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(session, "open_world", interrupted)  # while the world is being built
+    assert run(["run", str(HAN), "--policy", "zero", "--json"]) == 130
+    assert json.loads(capsys.readouterr().out) == {"error": "interrupted", "exit_code": 130, "interrupted": True}
+
+
+def test_an_io_error_no_command_foresaw_is_one_line_and_exit_2(tmp_path, capsys):
+    assert run(["graph", str(HAN), "-o", str(tmp_path / ("a" * 260 + ".json"))]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("amp-run: error: ") and err[0].endswith("File name too long")
+    with open("/dev/full", "w") as full:
+        done = subprocess.run([sys.executable, "-m", "amp_dsl.cli", "graph", str(HAN)], stdout=full,
+                              stderr=subprocess.PIPE, text=True)
+    assert done.returncode == 2 and done.stderr.strip() == "amp-run: error: I/O error: No space left on device"
 
 
 def _interrupt_episode(monkeypatch, number: int) -> list:

@@ -322,7 +322,7 @@ def test_a_double_ctrl_c_during_run_ends_in_one_line_and_whole_traces(tmp_path, 
 
 
 @pytest.mark.slow
-def test_a_double_ctrl_c_during_training_leaves_a_checkpoint_and_a_policy(tmp_path):
+def test_a_double_ctrl_c_during_training_leaves_a_checkpoint_and_the_policy_so_far(tmp_path):
     from stable_baselines3 import PPO
 
     from amp_dsl.runtime import policy_file
@@ -336,8 +336,11 @@ def test_a_double_ctrl_c_during_training_leaves_a_checkpoint_and_a_policy(tmp_pa
         state = json.loads((work / "state.json").read_text())
         assert 3 <= state["episodes"] < 30 and state["budget"] == 30
         PPO.load(work / "checkpoint.zip", device="cpu")
-        _, header = policy_file.load(out / "han_modular_insert.insert.safetensors")
-        assert header["episodes"] >= state["episodes"]
+        policy = out / "han_modular_insert.insert.safetensors"
+        if policy.exists():  # PPO updated (after n_steps = 150 per environment): its policy so far
+            assert policy_file.load(policy)[1]["episodes"] >= state["episodes"] >= 5 * envs
+        else:  # interrupted before the first update: nothing learned, no policy written
+            assert "no policy was written" in done.stderr and state["episodes"] <= 5 * envs
         assert all(not p.name.startswith(".") for p in [*out.iterdir(), *work.iterdir()])
 
 

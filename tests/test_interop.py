@@ -25,11 +25,13 @@ class Predicting:
 
     def __init__(self, model, normalizer=None):
         self.model, self.normalizer = model, normalizer
+        self.seen = []  # the observations it acted on
 
     def reset(self) -> None:
         pass
 
     def act(self, observation, rng):
+        self.seen.append(observation.copy())
         obs = observation.astype(np.float32)
         if self.normalizer is not None:
             obs = self.normalizer.normalize_obs(obs)
@@ -61,19 +63,27 @@ def _eval_json(skill: Path, policy: str, capsys) -> dict:
 
 def test_an_imported_model_evaluates_as_it_does_in_python(trained, capsys):
     from amp_dsl.rl.env import load_skill
+    from amp_dsl.runtime.policy import choose_policies
     from amp_dsl.runtime.session import run_episodes
 
     folder, skill, model = trained
     assert run(["policy", "import", str(folder / "model.zip"), str(skill)]) == 0
     policy = folder / "policies" / "first_learned.search.safetensors"
     assert policy.is_file()
-    in_python = run_episodes(load_skill(skill), EPISODES, 0, policy={"search": Predicting(model)})
+    predicting = Predicting(model)
+    in_python = run_episodes(load_skill(skill), EPISODES, 0, policy={"search": predicting})
+    # the imported policy acts as the model does on every observation of those episodes
+    imported_actor = choose_policies(load_skill(skill), str(policy))["search"]
+    rng = np.random.default_rng(0)
+    assert len(predicting.seen) > 10 * EPISODES
+    assert max(np.abs(imported_actor.act(o, rng) - predicting.act(o, rng)).max() for o in list(predicting.seen)) < 1e-5
+    # and `eval` runs the same episodes: numpy's float32 rounding is not torch's, and contact amplifies the
+    # difference, so an episode that ends near a bound may end on its other side
     imported = _eval_json(skill, str(policy), capsys)
-    assert imported["success_rate"] == in_python.success_rate
     evaluated = run_episodes(load_skill(skill), EPISODES, 0, policy="auto")
-    # the same outcome episode by episode (durations may part by milliseconds: numpy's float32 rounding is
-    # not torch's, and contact amplifies the difference)
-    assert [e.outcome for e in evaluated.episodes] == [e.outcome for e in in_python.episodes]
+    assert imported["success_rate"] == evaluated.success_rate
+    same = sum(a.outcome == b.outcome for a, b in zip(evaluated.episodes, in_python.episodes))
+    assert same >= EPISODES - 1
 
 
 def test_the_onnx_export_matches_the_torch_actor_and_runs_an_episode(trained, capsys):

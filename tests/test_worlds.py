@@ -209,6 +209,20 @@ def test_a_press_on_the_table_reads_the_contact_force():
     assert abs(depth_below_rim(episode)[-1]) < 1e-4                     # resting on the table top
 
 
+@pytest.mark.parametrize("friction", [0.3, 0.8])
+def test_a_part_slid_on_the_table_drags_with_the_worlds_friction_coefficient(friction, tmp_path):
+    """Bullet multiplies the two bodies' coefficients: the world's `friction` is the contact's, not its square."""
+    skill = tmp_path / "slide.mpnet"
+    skill.write_text((SKILLS / "slide_friction.mpnet").read_text().replace("friction = 0.3", f"friction = {friction}"))
+    (episode,) = run_episodes(check_file(skill).model, 1, 0, policy="zero", record=True).episodes
+    assert episode.outcome == "success", episode.reason
+    t = episode.trace
+    sliding = np.flatnonzero(t.column("state") == "slide")[500:]  # after the first 0.5 s of the slide
+    drag, press = (np.abs(t.column(c)[sliding]).mean() for c in ("force_x", "force_z"))
+    assert abs(press - 8.0) < 0.3
+    assert drag / press == pytest.approx(friction, rel=0.05)
+
+
 @pytest.mark.parametrize("speed", ["20 mm/s", "-20 mm/s"])
 def test_the_seated_object_slides_out_along_the_slot(speed):
     episode = push("slide_slot", vx=speed)

@@ -34,6 +34,9 @@ TABLE_TOP_M = 0.20
 WORKPIECE_XY = (0.60, 0.0)
 GRIPPER_LENGTH_M = 0.04   # flange face to the held part's top face
 START_HEIGHT_M = 0.010    # nominal start: the part's lowest face this far above the target site
+#: the held part's friction coefficient: Bullet takes the product of two bodies' coefficients as their contact's,
+#: so with 1 on the part a world's `friction` (on everything the part touches) is the contact's coefficient
+PART_FRICTION = 1.0
 #: compliance of the held part's surface and the gripper's fingers: a rigid part stopped a 3.5 kg
 #: effective mass at 10 mm/s within one millisecond (31 N); this contact spring keeps a first
 #: contact below 20 N and yields 17 um under 5 N
@@ -108,7 +111,7 @@ class World:
     def make_part(self, half_extents, mass: float = 0.1, rgba=(0.85, 0.35, 0.2, 1.0)) -> None:
         """A box part held with its long axis along the tool axis."""
         body = self.physics.box(half_extents, Pose([0, 0, 1.0], np.eye(3)), mass=mass, rgba=rgba,
-                                friction=self.params.get("friction", 0.5))
+                                friction=PART_FRICTION)
         self.set_part(HeldPart(body, 2 * half_extents[2], mass))
 
     def set_part(self, part: HeldPart) -> None:

@@ -19,7 +19,7 @@ import math
 import numpy as np
 
 from amp_dsl.sim.geometry import regular_prism
-from amp_dsl.sim.world import TABLE_TOP_M, WORKPIECE_XY, HeldPart, World
+from amp_dsl.sim.world import PART_FRICTION, TABLE_TOP_M, WORKPIECE_XY, HeldPart, World
 from amp_dsl.transforms import Pose, rot_z
 
 SHAFT_R_M, SHAFT_H_M = 0.008, 0.025
@@ -80,7 +80,7 @@ class GearShaft(World):
         keyed = bool(p["key"])
         bore = SHAFT_R_M + p["clearance"] / 2
         gear = self.physics.rigid_boxes(gear_boxes(bore, keyed), Pose([0, 0, 1.0], np.eye(3)), GEAR_MASS_KG,
-                                        gear_inertia(bore), rgba=(0.8, 0.65, 0.2, 1), friction=0.3)
+                                        gear_inertia(bore), rgba=(0.8, 0.65, 0.2, 1), friction=PART_FRICTION)
         self.set_part(HeldPart(gear, GEAR_T_M, GEAR_MASS_KG))
         base_frame = Pose([WORKPIECE_XY[0], WORKPIECE_XY[1], TABLE_TOP_M + BASE[2]], np.eye(3))
         pieces = [("box", [BASE[0] / 2, BASE[1] / 2, BASE[2] / 2], Pose([0, 0, -BASE[2] / 2], np.eye(3)))]

@@ -64,6 +64,11 @@ def _may_write(path: Path) -> bool:
     return os.access(path, os.W_OK) and bool(path.stat().st_mode & 0o222)
 
 
+#: how much of a file's name its temporary file's name keeps: the rest (a dot, eight random characters and the
+#: suffix) must fit too, however close to the 255-byte limit the name is
+NAME_IN_TEMPORARY = 64
+
+
 @contextlib.contextmanager
 def replacing(path: Path, suffix: str = ".tmp", together: Optional[list] = None) -> Iterator[Path]:
     """A temporary path in `path`'s folder to write under any name-taking writer; when the block
@@ -80,7 +85,7 @@ def replacing(path: Path, suffix: str = ".tmp", together: Optional[list] = None)
         return
     path = Path(os.path.realpath(path)) if path.is_symlink() else path  # the link stays, its target is replaced
     try:
-        handle, name = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=suffix)
+        handle, name = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name[:NAME_IN_TEMPORARY]}.", suffix=suffix)
     except OSError as error:
         raise _write_error(path, error)
     os.close(handle)

@@ -62,9 +62,9 @@ def run_table(summary) -> None:
     console.print(table)
     successes = sum(e.outcome == "success" for e in summary.episodes)
     mean = summary.mean_duration_s
-    line = (f"success {successes}/{len(summary.episodes)} ({summary.success_rate:.0%})"
-            + (f", mean duration {mean:.2f} s" if mean is not None else "")
-            + f", {summary.ticks_per_s:,.0f} control ticks/s")
+    line = ((f"success {successes}/{len(summary.episodes)} ({summary.success_rate:.0%})"
+             + (f", mean duration {mean:.2f} s" if mean is not None else "")
+             + f", {summary.ticks_per_s:,.0f} control ticks/s") if summary.episodes else "no episode finished")
     if summary.interrupted:
         line += " (interrupted: finished episodes only)"
     console.print(line, soft_wrap=True)
@@ -107,8 +107,11 @@ def eval_table(stats: dict) -> None:
         table.add_column(column, justify="right")
     duration = ("-" if stats["mean_duration_s"] is None
                 else f"{stats['mean_duration_s']:.2f} +- {stats['duration_std_s']:.2f}")
-    forces = [f"{stats['force_mean_n'][a]:.2f} / {stats['force_peak_n'][a]:.1f}" for a in "xyz"]
-    table.add_row(f"{stats['success_rate']:.0%}", duration, *forces)
+    if stats["success_rate"] is None:  # interrupted before any episode ended
+        table.add_row("-", "-", "-", "-", "-")
+    else:
+        forces = [f"{stats['force_mean_n'][a]:.2f} / {stats['force_peak_n'][a]:.1f}" for a in "xyz"]
+        table.add_row(f"{stats['success_rate']:.0%}", duration, *forces)
     console.print(table)
 
 

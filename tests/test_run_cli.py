@@ -147,6 +147,23 @@ def test_an_interrupted_verify_shows_its_finished_runs_and_exits_130(monkeypatch
     assert "all bounds hold" not in err and "a bound fails" not in err
 
 
+def test_an_eval_or_verify_interrupted_before_its_first_episode_measures_nothing(monkeypatch, capsys):
+    """No zeros for what no episode measured: null in the JSON, `-` in the tables."""
+    _interrupt_episode(monkeypatch, 1)
+    skill = str(ROOT / "docs" / "tutorials" / "first_insertion.mpnet")
+    assert run(["eval", skill, "--episodes", "3", "--json"]) == 130
+    data = json.loads(capsys.readouterr().out)
+    assert data["episodes"] == [] and data["interrupted"] is True
+    assert data["success_rate"] is None and data["force_mean_n"] is None and data["force_peak_n"] is None
+    _interrupt_episode(monkeypatch, 1)
+    assert run(["verify", skill, "--runs", "3", "--json"]) == 130
+    data = json.loads(capsys.readouterr().out)
+    assert data["bounds"] and all(b["measured"] == "-" and b["holds"] is None for b in data["bounds"])
+    _interrupt_episode(monkeypatch, 1)
+    assert run(["eval", skill, "--episodes", "3"]) == 130
+    assert "0%" not in capsys.readouterr().err
+
+
 def test_reasons_and_paths_with_brackets_are_shown_as_written_not_as_markup(tmp_path: Path, capsys):
     skill = tmp_path / "[x]" / "press.mpnet"
     skill.parent.mkdir()

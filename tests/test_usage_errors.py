@@ -344,6 +344,17 @@ def test_a_double_ctrl_c_during_training_leaves_a_checkpoint_and_the_policy_so_f
         assert all(not p.name.startswith(".") for p in [*out.iterdir(), *work.iterdir()])
 
 
+def test_a_name_near_the_length_limit_can_be_written(tmp_path):
+    """The temporary file beside it keeps only the start of its name: a 250-byte name is written, not refused
+    after the work."""
+    from amp_dsl import files
+
+    target = tmp_path / ("a" * 246 + ".csv")
+    files.check_writable(target)
+    files.write_text(target, "x\n")
+    assert target.read_text() == "x\n" and sorted(p.name for p in tmp_path.iterdir()) == [target.name]
+
+
 def test_a_write_replaces_the_target_of_a_link_and_keeps_its_mode(tmp_path):
     from amp_dsl import files
 

@@ -87,20 +87,22 @@ class RunSummary:
         durations = [e.duration_s for e in self.episodes if e.outcome == "success"]
         mean = self.mean_duration_s
         std = (sum((d - mean) ** 2 for d in durations) / len(durations)) ** 0.5 if durations else None
-        n = max(1, len(self.episodes))
+        n, ran = max(1, len(self.episodes)), bool(self.episodes)  # none ran: nothing measured, no zeros
         return {
-            "success_rate": self.success_rate,
+            "success_rate": self.success_rate if ran else None,
             "mean_duration_s": mean,
             "duration_std_s": std,
-            "force_mean_n": {a: sum(e.mean_axis_force_n[i] for e in self.episodes) / n for i, a in enumerate("xyz")},
-            "force_peak_n": {a: max((e.peak_axis_force_n[i] for e in self.episodes), default=0.0)
-                             for i, a in enumerate("xyz")},
+            "force_mean_n": {a: sum(e.mean_axis_force_n[i] for e in self.episodes) / n for i, a in enumerate("xyz")}
+                            if ran else None,
+            "force_peak_n": {a: max(e.peak_axis_force_n[i] for e in self.episodes) for i, a in enumerate("xyz")}
+                            if ran else None,
         }
 
     def as_json(self) -> dict:
         mean = self.mean_duration_s
         return {"skill": self.skill, "world": self.world, "episodes": [e.as_json() for e in self.episodes],
-                "success_rate": self.success_rate, "mean_duration_s": None if mean is None else round(mean, 6),
+                "success_rate": self.success_rate if self.episodes else None,
+                "mean_duration_s": None if mean is None else round(mean, 6),
                 "ticks_per_s": round(self.ticks_per_s, 1)} | ({"interrupted": True} if self.interrupted else {})
 
 
@@ -119,18 +121,28 @@ class BoundCheck:
 
 def verify_checks(v: m.Verify, summary: RunSummary) -> list[BoundCheck]:
     """The verify block's bounds: `success` the fraction of runs ending in success, `duration` the mean
-    duration of successful runs, `peak_force` the largest ground-truth contact force over all runs."""
+    duration of successful runs, `peak_force` the largest ground-truth contact force over all runs; none
+    judged when no run ended (an interrupt before the first)."""
+    required = {}
+    if v.success is not None:
+        required["success"] = f">= {v.success:.0%}"
+    if v.duration is not None:
+        required["duration"] = f"<= {v.duration:g} s"
+    if v.peak_force is not None:
+        required["peak_force"] = f"<= {v.peak_force:g} N"
+    if not summary.episodes:
+        return [BoundCheck(name, text, "-", None) for name, text in required.items()]
     checks = []
     if v.success is not None:
-        checks.append(BoundCheck("success", f">= {v.success:.0%}", f"{summary.success_rate:.0%}",
+        checks.append(BoundCheck("success", required["success"], f"{summary.success_rate:.0%}",
                                  summary.success_rate >= v.success))
     if v.duration is not None:
         mean = summary.mean_duration_s
-        checks.append(BoundCheck("duration", f"<= {v.duration:g} s", "no success" if mean is None else f"{mean:.2f} s",
+        checks.append(BoundCheck("duration", required["duration"], "no success" if mean is None else f"{mean:.2f} s",
                                  mean is not None and mean <= v.duration))
     if v.peak_force is not None:
-        peak = max((e.peak_force_n for e in summary.episodes), default=0.0)
-        checks.append(BoundCheck("peak_force", f"<= {v.peak_force:g} N", f"{peak:.1f} N", peak <= v.peak_force))
+        peak = max(e.peak_force_n for e in summary.episodes)
+        checks.append(BoundCheck("peak_force", required["peak_force"], f"{peak:.1f} N", peak <= v.peak_force))
     return checks
 
 

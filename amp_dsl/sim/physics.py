@@ -103,8 +103,9 @@ class _Client(bullet_client.BulletClient):
 
     def __del__(self):
         try:
-            if self._client >= 0 and self._pid == os.getpid():
-                self._client, client = -1, self._client
+            client = getattr(self, "_client", -1)  # absent if a Ctrl-C stopped the connection being made
+            if client >= 0 and getattr(self, "_pid", None) == os.getpid():
+                self._client = -1
                 pybullet.disconnect(physicsClientId=client)
         except (pybullet.error, KeyboardInterrupt):
             pass

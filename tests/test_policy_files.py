@@ -209,6 +209,32 @@ def test_a_policy_is_refused_where_a_param_its_observations_read_has_changed(tmp
         TrainedPolicy(path, changed, changed.states["insert"])
 
 
+def test_a_policy_is_refused_where_its_primitive_acts_in_another_task_frame(tmp_path):
+    """The learned axes and the task-frame observations are in the primitive's frame: another frame, or the
+    same one declared otherwise, turns what each action does."""
+    write_trained(tmp_path, "ppo", False, True)
+    text = (tmp_path / "small_ppo.mpnet").read_text()
+    trained = policy_file.fingerprint(*_insert(text, tmp_path / "a.mpnet"))
+    assert trained["task_frame"]["frame"] == "slot"
+    moved = text.replace("adaptive primitive insert \"search and insert under 2 N contact\" {",
+                         "adaptive primitive insert \"search and insert under 2 N contact\" {\n        frame tcp fixed")
+    assert moved != text
+    assert policy_file.differences(trained, policy_file.fingerprint(*_insert(moved, tmp_path / "b.mpnet"))) == (
+        "task frame: trained in `slot fixed`, the primitive acts in `tcp fixed`")
+    turned = text.replace("frame slot = object frame.slot", "frame slot = object frame.slot rotate (0 deg, 0 deg, 90 deg)")
+    assert turned != text
+    assert policy_file.differences(trained, policy_file.fingerprint(*_insert(turned, tmp_path / "c.mpnet"))) == (
+        "task frame: `slot` is declared otherwise than it was in training (its object, offset or parent has changed)")
+    old_file = {k: v for k, v in trained.items() if k != "task_frame"}  # written before it was recorded
+    assert policy_file.differences(old_file, policy_file.fingerprint(*_insert(moved, tmp_path / "d.mpnet"))) is None
+
+
+def _insert(text: str, path: Path):
+    path.write_text(text)
+    model = check_file(path).model
+    return model, model.states["insert"]
+
+
 def test_a_weight_changed_after_writing_is_refused(tmp_path):
     """The header records a checksum of the tensors: one flipped bit in a weight, which every other check
     lets through (the shape, the dtype and finiteness stay), makes the file refused."""

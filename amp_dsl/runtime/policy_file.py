@@ -77,7 +77,25 @@ def fingerprint(skill: m.Skill, prim: m.Primitive) -> dict:
         "rate_hz": learn.rate,
         "net": list(learn.net),
         "normalize": learn.normalize,
+        "task_frame": _task_frame(prim, skill),
     }
+
+
+def _task_frame(prim: m.Primitive, skill: m.Skill) -> dict:
+    """The frame the learned axes act and the task-frame observations are measured in: its name, tracking and
+    a digest of its definition (its parents and offsets included)."""
+    definition = json.dumps(_frame_definitions(prim.frame, skill, {}), sort_keys=True)
+    return {"frame": prim.frame, "tracking": prim.tracking,
+            "meaning": hashlib.sha256(definition.encode()).hexdigest()[:16]}
+
+
+def _frame_definitions(name: Optional[str], skill: m.Skill, frames: dict) -> dict:
+    """`frames` with the definitions of frame `name` and of the frames it is declared on (SI)."""
+    while name in skill.frames and name not in frames:
+        frame = skill.frames[name]
+        frames[name] = frame.model_dump(mode="json", exclude={"span"})
+        name = frame.parent
+    return frames
 
 
 def _meaning(expression: m.Expression, skill: m.Skill) -> str:
@@ -89,11 +107,8 @@ def _meaning(expression: m.Expression, skill: m.Skill) -> str:
     while pending:
         node = pending.pop()
         if isinstance(node, dict):
-            name = node.get("frame") if node.get("kind") in ("sensor", "frame_coord") else None
-            while name in skill.frames and name not in frames:
-                frame = skill.frames[name]
-                frames[name] = frame.model_dump(mode="json", exclude={"span"})
-                name = frame.parent
+            if node.get("kind") in ("sensor", "frame_coord"):
+                _frame_definitions(node.get("frame"), skill, frames)
             pending.extend(node.values())
         elif isinstance(node, list):
             pending.extend(node)
@@ -343,6 +358,15 @@ def differences(found: dict, expected: dict, keys: tuple[str, ...] = INTERFACE) 
                                                 expected["observe_meaning"]) if was != now]
         changed.append("observe: " + ", ".join(f"`{text}`" for text in moved) + " now computes other values "
                        "(a param, signal or frame it reads has changed)")
+    # the frame the actions and observations are in, where the file records it
+    was, now = found.get("task_frame"), expected["task_frame"]
+    if was is not None and was != now:
+        if not isinstance(was, dict) or (was.get("frame"), was.get("tracking")) != (now["frame"], now["tracking"]):
+            where = f"`{was.get('frame')} {was.get('tracking')}`" if isinstance(was, dict) else json.dumps(was)
+            changed.append(f"task frame: trained in {where}, the primitive acts in `{now['frame']} {now['tracking']}`")
+        else:
+            changed.append(f"task frame: `{now['frame']}` is declared otherwise than it was in training (its object, "
+                           "offset or parent has changed)")
     return "; ".join(changed) or None
 
 

@@ -178,6 +178,26 @@ def test_an_interrupted_run_never_replaces_the_last_finished_policy(tmp_path):
     assert kept.read_bytes() == finished_bytes  # the last finished policy, not the first interrupted one
 
 
+def test_a_resumed_off_policy_run_refills_its_replay_buffer_before_it_updates(tmp_path, monkeypatch):
+    """SB3's checkpoint holds no replay buffer: right after a resume, updates would sample a batch of 256
+    from the first few transitions. The resumed run waits `learning_starts` steps, as a fresh one does."""
+    from stable_baselines3 import SAC
+
+    buffered, real = [], SAC.train
+
+    def recording(self, *args, **kwargs):
+        buffered.append(self.replay_buffer.size())
+        return real(self, *args, **kwargs)
+
+    monkeypatch.setattr(SAC, "train", recording)
+    skill = ROOT / "examples" / "learned_search.mpnet"
+    train(skill, "search", episodes=4, out=tmp_path)
+    assert buffered and min(buffered) > 100  # SAC's learning_starts
+    buffered.clear()
+    assert train(skill, "search", episodes=9, out=tmp_path, resume=True).episodes == 9
+    assert buffered and min(buffered) > 100
+
+
 def test_resume_continues_the_interrupted_runs_budget_and_algorithm(tmp_path):
     def interrupt_after_one(done, total, success, reward):
         if done == 1:

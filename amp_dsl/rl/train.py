@@ -187,6 +187,9 @@ def train(skill_path: Path, primitive: Optional[str] = None, algorithm: Optional
                                         f"{str(bool(model.use_sde)).lower()}, the learn block now says otherwise; "
                                         "train without --resume to start afresh")
                 model.set_random_seed(_episode_stream(seed, state["episodes"]))  # loading re-seeds with `seed`
+                if ALGORITHMS[algorithm].family != ON_POLICY:
+                    # the checkpoint holds no replay buffer: refill it before the next update, as at the start
+                    model.learning_starts = model.num_timesteps + fresh.learning_starts
         except BaseException:
             vec.close()
             raise

@@ -52,7 +52,7 @@ def test_a_ppo_hyperparameter_of_the_wrong_type_or_range_is_e041(hyper: str):
 @pytest.mark.parametrize("algorithm, hyper", [
     ("sac", 'ent_coef = "auto_0.1", target_entropy = "auto", gradient_steps = -1, learning_starts = 0'),
     ("sac", "ent_coef = 0.2, target_entropy = -2, tau = 1, train_freq = 4"),
-    ("tqc", 'ent_coef = "auto", top_quantiles_to_drop_per_net = 0'),
+    ("tqc", 'ent_coef = "auto", top_quantiles_to_drop_per_net = 0'), ("tqc", "top_quantiles_to_drop_per_net = 24"),
     ("td3", "policy_delay = 2, target_policy_noise = 0, target_noise_clip = 0.5"),
     ("a2c", "rms_prop_eps = 1e-5, use_rms_prop = false, gae_lambda = 1"),
     ("ppo", "batch_size = 2, n_steps = 64, normalize_advantage = true, clip_range_vf = 0.2"),
@@ -64,7 +64,8 @@ def test_hyperparameters_in_range_are_accepted(algorithm: str, hyper: str):
 @pytest.mark.parametrize("algorithm, hyper", [
     ("sac", 'ent_coef = "auto_0"'), ("sac", 'ent_coef = "automatic"'), ("sac", "tau = 0"),
     ("sac", "gradient_steps = 0"), ("sac", "learning_starts = -1"), ("td3", "policy_delay = 0"),
-    ("tqc", "top_quantiles_to_drop_per_net = -1"), ("sac", 'target_entropy = "high"'),
+    ("tqc", "top_quantiles_to_drop_per_net = -1"), ("tqc", "top_quantiles_to_drop_per_net = 25"),
+    ("sac", 'target_entropy = "high"'),
     ("a2c", "rms_prop_eps = 0"), ("ddpg", "buffer_size = 0"), ("recurrent_ppo", "batch_size = 1"),
 ])
 def test_off_policy_and_other_algorithms_values_are_checked(algorithm: str, hyper: str):

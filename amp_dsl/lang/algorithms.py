@@ -22,6 +22,8 @@ PROJECT_KEYS = frozenset({"net", "normalize"})
 
 ON_POLICY = "on-policy"
 OFF_POLICY = "off-policy"
+#: quantiles per critic of sb3-contrib's TQC (its default, which the project keeps)
+TQC_QUANTILES = 25
 
 
 @dataclass(frozen=True)

@@ -12,7 +12,7 @@ import math
 from dataclasses import dataclass
 from typing import Optional, Union
 
-from amp_dsl.lang.algorithms import ALGORITHMS, PROJECT_KEYS
+from amp_dsl.lang.algorithms import ALGORITHMS, PROJECT_KEYS, TQC_QUANTILES
 
 Value = Union[bool, float, str, tuple]
 
@@ -131,7 +131,9 @@ _SPECIFIC: dict[str, dict[str, Accepts]] = {
     "recurrent_ppo": {"batch_size": Accepts("integer", low=2)},
     # a fixed coefficient, "auto" (learned from 1.0) or "auto_<initial value>"
     "sac": {"ent_coef": Accepts("number", low=0, words=("auto",), auto_float=True)},
-    "tqc": {"ent_coef": Accepts("number", low=0, words=("auto",), auto_float=True)},
+    "tqc": {"ent_coef": Accepts("number", low=0, words=("auto",), auto_float=True),
+            # each critic keeps its quantiles but these: dropping all leaves no target (the loss is NaN)
+            "top_quantiles_to_drop_per_net": Accepts("integer", low=0, high=TQC_QUANTILES - 1)},
 }
 
 #: algorithm -> hyperparameter -> what it accepts

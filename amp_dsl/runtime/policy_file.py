@@ -21,7 +21,7 @@ from typing import Optional, Union
 import numpy as np
 
 from amp_dsl.lang import model as m
-from amp_dsl.lang.algorithms import ALGORITHMS, ON_POLICY
+from amp_dsl.lang.algorithms import ALGORITHMS, ON_POLICY, TQC_QUANTILES
 from amp_dsl.lang.files import problem
 
 FORMAT = "amp_dsl-policy/1"
@@ -31,9 +31,8 @@ RETRAIN = "retrain it with `amp-run train`"
 
 #: sb3-contrib's MlpLstmPolicy: one LSTM layer of 256 units for the actor and one for the critic
 LSTM_HIDDEN = 256
-#: critics of the off-policy algorithms (each with a target copy) and TQC's quantiles per critic
+#: critics of the off-policy algorithms (each with a target copy)
 CRITICS = {"sac": 2, "td3": 2, "ddpg": 1, "tqc": 2}
-TQC_QUANTILES = 25
 NORMALIZE = ("normalize.mean", "normalize.var")
 #: the header's checksum of the tensors (`weights_digest`)
 WEIGHTS_DIGEST = "weights_sha256"

@@ -393,6 +393,20 @@ def test_statistics_that_are_not_numpy_arrays_are_refused_before_they_unfold(tmp
         _statistics(tmp_path / "stats.pkl")
 
 
+def test_statistics_saved_without_observation_normalisation_say_so(tmp_path):
+    """SB3 keeps no observation statistics with norm_obs=False (and reading them recursed into the missing
+    environment)."""
+    import gymnasium
+    from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
+
+    from amp_dsl.rl.interop import InteropError, _statistics
+
+    normalizer = VecNormalize(DummyVecEnv([lambda: gymnasium.make("Pendulum-v1")]), norm_obs=False)
+    normalizer.save(tmp_path / "stats.pkl")
+    with pytest.raises(InteropError, match="saved with norm_obs=False, so it holds no observation statistics"):
+        _statistics(tmp_path / "stats.pkl")
+
+
 def test_import_takes_the_params_the_model_was_trained_with(trained, tmp_path, capsys):
     """An observation reading a param is fingerprinted with its value: a model trained with `--set` is
     imported with the same `--set`, and then runs under it (and only under it)."""

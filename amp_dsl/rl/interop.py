@@ -171,7 +171,13 @@ def _statistics(path: Path) -> tuple[np.ndarray, np.ndarray]:
     try:
         with path.open("rb") as handle:
             normalizer = Restricted(handle).load()
-        rms = normalizer.obs_rms
+        # its own attributes only: a missing one would be looked up in the environment it wraps, which a
+        # saved VecNormalize has not (and the lookup recurses)
+        state = vars(normalizer)
+        if not state.get("norm_obs", True):
+            raise InteropError(f"--vecnormalize {path}: saved with norm_obs=False, so it holds no observation "
+                               "statistics; import the model without --vecnormalize")
+        rms = state["obs_rms"]
         if not (isinstance(rms.mean, np.ndarray) and isinstance(rms.var, np.ndarray)):
             # as VecNormalize saves them; nested lists sharing their rows would unfold into any size
             raise InteropError(f"--vecnormalize {path}: its statistics are not numpy arrays, as VecNormalize "
@@ -179,8 +185,8 @@ def _statistics(path: Path) -> tuple[np.ndarray, np.ndarray]:
         if np.iscomplexobj(rms.mean) or np.iscomplexobj(rms.var):
             raise InteropError(f"--vecnormalize {path}: its statistics are complex numbers; refused")
         mean, var = np.asarray(rms.mean, dtype=np.float64), np.asarray(rms.var, dtype=np.float64)
-        clip, normalises = float(normalizer.clip_obs), bool(normalizer.norm_obs)
-        epsilon = float(getattr(normalizer, "epsilon", NORMALIZE_EPSILON))
+        clip, normalises = float(state["clip_obs"]), bool(state["norm_obs"])
+        epsilon = float(state.get("epsilon", NORMALIZE_EPSILON))
     except InteropError:
         raise
     except Exception as error:

@@ -178,6 +178,17 @@ def test_an_interrupted_run_never_replaces_the_last_finished_policy(tmp_path):
     assert kept.read_bytes() == finished_bytes  # the last finished policy, not the first interrupted one
 
 
+def test_sb3s_remarks_on_the_settings_are_notes_not_python_warnings(tmp_path, recwarn):
+    """PPO warns when its rollout is not a whole number of mini-batches: one `note:` line, no warning text."""
+    skill = tmp_path / "batch.mpnet"
+    skill.write_text(HAN.read_text().replace("batch_size = 150", "batch_size = 64"))
+    notes = []
+    train(skill, "insert", episodes=1, out=tmp_path, note=notes.append)
+    (remark,) = [n for n in notes if n.startswith("PPO: ")]
+    assert "mini-batch size of 64" in remark and "\n" not in remark
+    assert not [w for w in recwarn if "mini-batch" in str(w.message)]
+
+
 def test_a_resumed_off_policy_run_refills_its_replay_buffer_before_it_updates(tmp_path, monkeypatch):
     """SB3's checkpoint holds no replay buffer: right after a resume, updates would sample a batch of 256
     from the first few transitions. The resumed run waits `learning_starts` steps, as a fresh one does."""

@@ -20,6 +20,7 @@ import os
 import signal
 import threading
 import time
+import warnings
 import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -175,7 +176,13 @@ def train(skill_path: Path, primitive: Optional[str] = None, algorithm: Optional
             cls = algorithm_class(algorithm)
             arguments = _arguments(prim, algorithm, len(prim.learned_axes))
             try:
-                model = cls(policy_file.policy_class(algorithm), vec, seed=seed, verbose=0, device="cpu", **arguments)
+                with warnings.catch_warnings(record=True) as warned:  # SB3's remarks on settings: a note each
+                    warnings.simplefilter("always")
+                    model = cls(policy_file.policy_class(algorithm), vec, seed=seed, verbose=0, device="cpu",
+                                **arguments)
+                for warning in warned:
+                    if note is not None and issubclass(warning.category, UserWarning):
+                        note(f"{cls.__name__}: " + " ".join(str(warning.message).split("\n")[0].split()))
             except (AssertionError, ValueError) as error:  # SB3's checks of settings taken together
                 reason = (str(error).strip() or type(error).__name__).splitlines()[0]
                 raise TrainingError(f"`{instance.name}`: {cls.__name__} refuses the learn block's settings with "

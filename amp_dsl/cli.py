@@ -72,6 +72,15 @@ def _not_the_input(target: Path, source: Path, flag: str, what: str) -> None:
         raise Fail(f"{flag} {target}: that is the {what}; choose another name")
 
 
+def _not_read_by(target: Path, model, flag: str) -> None:
+    """Refuse an output that is a file the checked skill was read from (a used skill, its world file, a
+    demonstration)."""
+    from amp_dsl.pipeline import input_files
+
+    for source in input_files(model):
+        _not_the_input(target, source, flag, f"file {source}, which the skill reads")
+
+
 def _sets(values: Optional[List[str]]) -> dict[str, str]:
     out = {}
     for item in values or []:
@@ -241,6 +250,8 @@ def graph(
     if not result.ok:
         typer.echo(report.format_text(result.diagnostics, _texts([result])), err=True)
         return EXIT_SKILL
+    if target is not None:
+        _not_read_by(target, result.model, "-o")
     from amp_dsl.graph import build, render
 
     g = build.build_graph(result.model)
@@ -328,6 +339,9 @@ def run_command(
         _writable(report, "--report")
     earlier = _trace_folder(trace, episodes, file) if trace is not None else []
     model = _runnable(file, _sets(set_))
+    for output, flag in ((record, "--record"), (report, "--report")):
+        if output is not None:
+            _not_read_by(output, model, flag)
     if trace is not None:
         try:
             trace.mkdir(parents=True, exist_ok=True)
@@ -731,6 +745,7 @@ def demo_record(
     try:
         demonstration.checked_output(out, ".csv")
         model = _runnable(file, _sets(set_))
+        _not_read_by(out, model, "-o")
         samples = demonstration.record(model, out, seed, rate, noise)
     except demonstration.DemonstrationError as error:
         if error.code != EXIT_USAGE:

@@ -126,6 +126,21 @@ def _moved(d: Diagnostic, first: dict[str, Override], now: dict[str, Override]) 
     return d
 
 
+def input_files(skill: m.Skill) -> list[Path]:
+    """Every file a checked skill was read from: its own, its world file's, its demonstrations' and those
+    of the skills it uses (so that no output replaces one of them)."""
+    found, todo = [], [skill]
+    while todo:
+        current = todo.pop()
+        own = Path(current.file)
+        found.append(own)
+        if current.world.file is not None:
+            found.append(own.parent / current.world.file)
+        found.extend(own.parent / t.path for t in current.trajectories.values())
+        todo.extend(current.uses.values())
+    return found
+
+
 def check_file(path: Union[str, Path], overrides: Optional[dict[str, str]] = None) -> Checked:
     """Read, parse and check one skill file. Raises InputError / UsageError for command-line mistakes.
 

@@ -278,3 +278,21 @@ def test_fmt_keeps_a_byte_order_mark(tmp_path: Path):
     assert run(["fmt", str(skill)]) == 0
     assert skill.read_bytes() == b"\xef\xbb\xbf" + text.encode()
     assert run(["fmt", "--check", str(skill)]) == 0
+
+
+def test_an_output_is_never_a_file_the_skill_reads(tmp_path, capsys):
+    """Not only the skill file: a used skill, the world file and a demonstration are left as they are."""
+    shutil.copytree(ROOT / "skills", tmp_path / "skills")
+    shutil.copytree(ROOT / "examples", tmp_path / "examples")
+    cases = [(["graph", str(tmp_path / "skills" / "peg_guarded_insert.mpnet"), "--format", "dot", "-o"],
+              tmp_path / "skills" / "lib" / "retract.mpnet"),
+             (["graph", str(tmp_path / "examples" / "custom_cell.mpnet"), "-o"],
+              tmp_path / "examples" / "cells" / "tight_peg.toml"),
+             (["demo", "record", str(tmp_path / "skills" / "gear_residual.mpnet"), "-o"],
+              tmp_path / "skills" / "demos" / "gear_demo.csv")]
+    for argv, read in cases:
+        before = read.read_bytes()
+        assert run([*argv, str(read)]) == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and "which the skill reads; choose another name" in err[0], err
+        assert read.read_bytes() == before

@@ -53,6 +53,9 @@ def check_folder(folder: Path, subject: Optional[Path] = None) -> None:
     subject = folder if subject is None else subject
     existing = folder
     while not existing.exists() and existing != existing.parent:
+        if existing.is_symlink():  # mkdir would meet it as a file that exists
+            raise WriteError(f"{subject}: " + ("" if existing == subject else f"{existing} ")
+                             + "is a link to nothing (or a loop of links), not a folder")
         existing = existing.parent
     if not existing.is_dir():
         raise WriteError(f"{subject}: " + ("" if existing == subject else f"{existing} ") + "is a file, not a folder")

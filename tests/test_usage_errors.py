@@ -344,6 +344,17 @@ def test_a_double_ctrl_c_during_training_leaves_a_checkpoint_and_the_policy_so_f
         assert all(not p.name.startswith(".") for p in [*out.iterdir(), *work.iterdir()])
 
 
+@pytest.mark.parametrize("argv", [["train", str(HAN), "--episodes", "1", "--out"], ["run", str(HAN), "--trace"]])
+def test_an_output_folder_that_is_a_link_to_nothing_is_one_line(argv, tmp_path, capsys):
+    (tmp_path / "dangling").symlink_to(tmp_path / "nowhere")
+    (tmp_path / "loop_a").symlink_to(tmp_path / "loop_b")
+    (tmp_path / "loop_b").symlink_to(tmp_path / "loop_a")
+    for name in ("dangling", "loop_a"):
+        assert run([*argv, str(tmp_path / name)]) == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and "is a link to nothing (or a loop of links), not a folder" in err[0], err
+
+
 def test_a_name_near_the_length_limit_can_be_written(tmp_path):
     """The temporary file beside it keeps only the start of its name: a 250-byte name is written, not refused
     after the work."""

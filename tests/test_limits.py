@@ -33,6 +33,30 @@ def test_the_tightest_of_the_stack_holds_and_the_defaults_fill_the_top_skills_ga
     assert reason(b, t=60.001) == "limit: time 60.001 s > 60 s (the default; set `limits { time Q }`)"
 
 
+def test_a_bound_a_sub_skill_sets_is_named_as_its_own():
+    caller = m.Limits.make(force=40.0, time=20.0)
+    sub = m.Limits.make(force=20.0, time=2.0)
+    b = bounds([caller, sub], ["", "lift"])
+    assert reason(b, wrench=[0, 0, 21.0, 0, 0, 0]) == "limit: force 21.0 N > 20 N (the limit of the sub-skill `lift`)"
+    assert reason(b, t=2.001) == ("limit: time 2.001 s > 2 s (the limit of the sub-skill `lift`; a sub-skill's time "
+                                  "limit counts the whole run's time)")
+    looser = bounds([caller, m.Limits.make(force=50.0)], ["", "lift"])
+    assert reason(looser, wrench=[0, 0, 41.0, 0, 0, 0]) == "limit: force 41.0 N > 40 N"  # the caller's own
+
+
+def test_a_sub_skill_called_after_its_time_limit_fails_at_once_saying_whose_limit_it_is():
+    from pathlib import Path
+
+    from amp_dsl.pipeline import check_file
+    from amp_dsl.runtime.session import run_episodes
+
+    skill = check_file(Path(__file__).parent / "sim_skills" / "late_call.mpnet").model
+    (episode,) = run_episodes(skill, 1, 0, policy="zero").episodes
+    assert (episode.outcome, episode.path) == ("failure", ["wait", "down", "down.down"])
+    assert episode.reason == ("limit: time 2.501 s > 2 s (the limit of the sub-skill `down`; a sub-skill's time "
+                              "limit counts the whole run's time)")
+
+
 @pytest.mark.parametrize("tcp, broken", [((0.6, 0.0, 0.25), None), ((0.6, 0.0, 0.31), "z 310.0000 mm > 300 mm"),
                                          ((0.39, 0.0, 0.25), "x 390.0000 mm < 400 mm"),
                                          ((0.6, -0.00001, 0.3000004), "z 300.0004 mm > 300 mm")])

@@ -286,7 +286,7 @@ class Episode:
                 return
             frame = _Call(frame.skill.calls[name], f"{frame.prefix}{name}.", call=name)
             self.stack.append(frame)
-            self.bounds = bounds([f.skill.model.limits for f in self.stack])
+            self.bounds = bounds([f.skill.model.limits for f in self.stack], [f.prefix[:-1] for f in self.stack])
             name = frame.skill.model.start
         self._leave_skill(name, None)
 
@@ -359,7 +359,7 @@ class Episode:
         if not self.stack:
             self._end(outcome, reason)
             return
-        self.bounds = bounds([f.skill.model.limits for f in self.stack])
+        self.bounds = bounds([f.skill.model.limits for f in self.stack], [f.prefix[:-1] for f in self.stack])
         call = self.stack[-1].skill.model.states[frame.call]
         target = call.on_success if outcome == "success" else call.on_failure
         branch_reason = call.success_reason if outcome == "success" else call.failure_reason

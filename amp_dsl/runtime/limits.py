@@ -32,6 +32,8 @@ class Bounds:
     low: tuple[float, float, float] = (-INF, -INF, -INF)
     high: tuple[float, float, float] = (INF, INF, INF)
     defaulted: frozenset[str] = frozenset()   # entries that hold because the skill gave none
+    #: (entry, sub-skill) for entries whose bound is a sub-skill's, not the top-level skill's
+    owners: tuple[tuple[str, str], ...] = ()
 
     @cached_property
     def packed(self) -> np.ndarray:
@@ -39,24 +41,31 @@ class Bounds:
         return np.array([self.force, self.torque, self.velocity, self.time, *self.low, *self.high])
 
 
-def bounds(stack: Sequence[m.Limits]) -> Bounds:
-    """The tightest bounds of a call stack of limits (outermost first; its gaps take the defaults)."""
+def bounds(stack: Sequence[m.Limits], names: Sequence[str] = ()) -> Bounds:
+    """The tightest bounds of a call stack of limits (outermost first; its gaps take the defaults); `names`
+    are the stack's skills as their reasons name them (the calls of the sub-skills)."""
     given = {key for limits in stack for key in ("force", "torque", "velocity", "time")
              if getattr(limits, key) is not None}
     values = {key: INF for key in ("force", "torque", "velocity", "time")}
+    owners = {}
     low, high = [-INF] * 3, [INF] * 3
     for i, limits in enumerate(stack):
         if i == 0:
             limits = limits.with_defaults()
         for key in values:
             value = getattr(limits, key)
-            if value is not None:
-                values[key] = min(values[key], value)
+            if value is not None and value < values[key]:
+                values[key] = value
+                if i > 0 and i < len(names):
+                    owners[key] = names[i]
+                else:
+                    owners.pop(key, None)
         if limits.workspace is not None:
             (l0, l1, l2), (h0, h1, h2) = limits.workspace
             low = [max(a, b) for a, b in zip(low, (l0, l1, l2))]
             high = [min(a, b) for a, b in zip(high, (h0, h1, h2))]
-    return Bounds(low=tuple(low), high=tuple(high), defaulted=frozenset(set(values) - given), **values)
+    return Bounds(low=tuple(low), high=tuple(high), defaulted=frozenset(set(values) - given),
+                  owners=tuple(sorted(owners.items())), **values)
 
 
 @njit(cache=True)
@@ -106,4 +115,9 @@ def _millimetres(v: float) -> str:
 
 
 def _default(b: Bounds, key: str) -> str:
+    """Where a bound comes from, when it is not the skill's own: the default, or a sub-skill's limits."""
+    owner = dict(b.owners).get(key)
+    if owner is not None:
+        counted = "; a sub-skill's time limit counts the whole run's time" if key == "time" else ""
+        return f" (the limit of the sub-skill `{owner}`{counted})"
     return f" (the default; set `limits {{ {key} Q }}`)" if key in b.defaulted else ""

@@ -379,6 +379,19 @@ def test_a_unit_read_as_the_next_statement_is_named_where_it_stands(written):
     assert "write the number in `N` (1 kN = 1000 N)" in found.message and "stopped the parser at `(`" in found.message
 
 
+@pytest.mark.parametrize("condition", ["holds_for(force.z > 1 N, 10 ms)", "force.z > 1 N"])
+def test_a_unit_after_a_param_is_named_where_it_stands(condition):
+    """`z: force press N` before an `until` line: the param carries its unit; the diagnostic is at `N`."""
+    text = skill(condition, declarations="param press = 8 N").replace("x, y, z: velocity 0 mm/s",
+                                                                      "x, y: velocity 0 mm/s")
+    text = text.replace("a, b, c: velocity 0 deg/s", "a, b, c: velocity 0 deg/s\n        z: force press N")
+    (found,) = check_text(text).diagnostics
+    line = text.splitlines()[found.span.line - 1]
+    assert found.code == "E001" and line.strip() == "z: force press N"
+    assert line[found.span.column - 1:found.span.end_column - 1] == "N"
+    assert found.message.startswith("`N` after `press`: a name's value carries its unit, so write `press` alone")
+
+
 @pytest.mark.parametrize("line, words", [
     ("stiffness c: 5 Nm/deg",
      "`Nm/deg` is not a unit of the language: write the number in `Nm/rad` (1 Nm/deg = 57.2958 Nm/rad)"),

@@ -17,7 +17,7 @@ from typing import Optional
 from amp_dsl.lang import nodes as n
 from amp_dsl.lang.diagnostics import Diagnostic
 from amp_dsl.lang.lexer import scan, source_lines
-from amp_dsl.lang.units import unit_meant
+from amp_dsl.lang.units import UNITS, unit_meant
 
 
 #: the words that open a block: a `{` after anything else is named "the block"
@@ -206,7 +206,19 @@ def unit_slip(text: str, line: int, column: int, token: str, shown: str) -> tupl
                 return (f"`{match.group(1)}` is not a unit of the language: if it is the unit of the number "
                         f"before it, {meant} (read as the start of a statement, it stopped the parser at "
                         f"{shown} on line {line})"), span
+        for match in reversed(list(_NAME_UNIT.finditer(source.split("#")[0]))):
+            name, unit = match.groups()
+            if unit in UNITS and name not in _WORDS_BEFORE_A_UNIT:
+                span = n.Span(number, match.start(2) + 1, number, match.end(2) + 1)
+                return (f"`{unit}` after `{name}`: a name's value carries its unit, so write `{name}` alone (read "
+                        f"as the start of a statement, `{unit}` stopped the parser at {shown} on line {line})"), span
     return "", None
+
+
+#: a name and a unit after it (`z: force press N`)
+_NAME_UNIT = re.compile(r"(?<![\w.])([A-Za-z_]\w*)(?=\s+([A-Za-z]+(?:/[A-Za-z]+)?)(?![\w.(]))")
+#: words a unit may follow as the language writes it
+_WORDS_BEFORE_A_UNIT = frozenset({"e"})
 
 
 def _unit_slip_at(source: str, column: int, token: str) -> str:

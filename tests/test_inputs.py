@@ -379,6 +379,13 @@ def test_a_unit_read_as_the_next_statement_is_named_where_it_stands(written):
     assert "write the number in `N` (1 kN = 1000 N)" in found.message and "stopped the parser at `(`" in found.message
 
 
+def test_a_call_without_its_block_is_named_at_the_call():
+    text = skill(name="outer", uses='use up from "lib/x.mpnet"', start="up").replace("    primitive p {", "    call up\n    primitive p {")
+    (found,) = check_text(text).diagnostics
+    assert found.code == "E001" and text.splitlines()[found.span.line - 1].strip() == "call up"
+    assert found.message.startswith("`call up` needs its block: `call up { on success -> ... }`, or `call up { }`")
+
+
 @pytest.mark.parametrize("condition", ["holds_for(force.z > 1 N, 10 ms)", "force.z > 1 N"])
 def test_a_unit_after_a_param_is_named_where_it_stands(condition):
     """`z: force press N` before an `until` line: the param carries its unit; the diagnostic is at `N`."""

@@ -582,6 +582,11 @@ def _syntax_diagnostic(path: str, error: UnexpectedInput, text: str) -> Diagnost
             span, message = slip_span, slip
         if str(tok) == "torque" and "FORCE" in error.expected:
             message += "; a torque on a b c is a `force` set-point in Nm, e.g. `c: force 0 Nm`"
+        call = _call_without_block(text, tok.line) if str(tok) != "{" else None
+        if call is not None:
+            span, name = call
+            message = (f"`call {name}` needs its block: `call {name} {{ on success -> ... }}`, or `call {name} {{ }}` "
+                       "to end as the sub-skill does")
     elif isinstance(error, UnexpectedCharacters):
         char = text[error.pos_in_stream] if error.pos_in_stream < len(text) else ""
         span = n.Span(line=line, column=column, end_line=line, end_column=column + 1)
@@ -595,6 +600,20 @@ def _syntax_diagnostic(path: str, error: UnexpectedInput, text: str) -> Diagnost
         span = n.Span(line=line, column=column, end_line=line, end_column=column + 1)
         message = str(error).splitlines()[0]
     return Diagnostic(path, span, "E001", message)
+
+
+def _call_without_block(text: str, line: int) -> Optional[tuple[n.Span, str]]:
+    """(span, name) of a `call NAME` alone on the last line with code before `line`, where the parser then
+    stopped: its block is missing."""
+    lines = source_lines(text)
+    for number in range(line - 1, 0, -1):
+        code = lines[number - 1].split("#")[0]
+        if code.strip():
+            found = re.fullmatch(r"(\s*)call\s+([A-Za-z_]\w*)\s*", code)
+            if found is None:
+                return None
+            return n.Span(number, len(found.group(1)) + 1, number, len(code.rstrip()) + 1), found.group(2)
+    return None
 
 
 _LONE_CR = re.compile(r"\r(?!\n)")

@@ -123,10 +123,27 @@ def check_world(ck: "SkillChecker") -> None:
             ck.r.report("E060", kw.name.span, f"world `{spec.name}` has no parameter `{kw.name.name}`"
                         + did_you_mean(kw.name.name, spec.params) + f"; its parameters are {one_of(spec.params)}")
             continue
+        declared = _declared(ck, kw.value)
+        if declared is not None:  # the world is built before the skill's params and signals are read
+            kind, name = declared
+            ck.scope.used.add(name)
+            ck.r.report("E031", kw.value.span, f"world parameter `{kw.name.name}` takes a constant, not the {kind} "
+                        f"`{name}`: the world is built before the skill's params are read; write the value")
+            continue
         value = _param_value(ck.expr, kw.value, param, f"world parameter `{kw.name.name}`")
         if value is not None:
             values[kw.name.name] = value
     ck.world = m.World.make(name=spec.name, params=values)
+
+
+def _declared(ck: "SkillChecker", node: n.Expr) -> Optional[tuple[str, str]]:
+    """(`param` or `signal`, name) if `node` is the name of a param or signal the skill declares."""
+    if not isinstance(node, n.Name) or len(node.parts) != 1:
+        return None
+    for item in ck.skill.items:
+        if isinstance(item, (n.Param, n.Signal)) and item.name.name == node.parts[0]:
+            return ("param" if isinstance(item, n.Param) else "signal"), node.parts[0]
+    return None
 
 
 def _param_value(expr: ExpressionChecker, node: n.Expr, param, what: str) -> Optional[Union[float, bool]]:

@@ -84,6 +84,7 @@ class Context:
     privileged_ok: bool = False
     learned_axes: tuple[str, ...] = ()
     in_adaptive: bool = False
+    in_primitive: bool = False   # a primitive's own expression (not a skill's signal, which any may read)
 
 
 def _param_name(node: n.Expr) -> Optional[str]:
@@ -366,6 +367,9 @@ class ExpressionChecker:
         if name == "time":
             return Info(NUM, m.Clock.make(which="time"), TIME, reads_time=True)
         if name == "steps":
+            if ctx.in_primitive and not ctx.in_adaptive:
+                return self._unknown(node, "`steps` (the decisions taken) exists only inside an adaptive "
+                                           "primitive: here it would stay 0")
             return Info(NUM, m.Clock.make(which="steps"), DIMENSIONLESS, reads_signals=True)
         if name == "pi":
             return Info(NUM, m.Const.make(value=math.pi), DIMENSIONLESS, const=math.pi)

@@ -405,7 +405,7 @@ def check_primitive(ck: "SkillChecker", prim: n.Primitive, defaults: Defaults) -
         ok = False
     for extra in learns[1:]:
         ck.r.report("E010", extra.span, f"primitive `{prim.name.name}` has a second `learn` block")
-    ctx = Context(learned_axes=tuple(learned), in_adaptive=prim.adaptive)
+    ctx = Context(learned_axes=tuple(learned), in_adaptive=prim.adaptive, in_primitive=True)
     checked = check_transitions(ck, prim, transitions, ctx)
     learn = None
     if prim.adaptive and learns:

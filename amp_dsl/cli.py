@@ -243,15 +243,16 @@ def graph(
         raise Fail(f"-o {target}: a PNG file must end in .png")
     if format != GraphFormat.png and target is not None and target.suffix.lower() == ".png":
         raise Fail(f"-o {target}: --format {format.value} writes text; give --format png for a picture")
+    flag = "-o" if out is not None else "the picture (no -o given)"
     if target is not None:
-        _not_the_input(target, file, "-o", "skill file being drawn")
-        _writable(target, "-o")
+        _not_the_input(target, file, flag, "skill file being drawn")
+        _writable(target, flag)
     result = _checked_one(file, _sets(set_))
     if not result.ok:
         typer.echo(report.format_text(result.diagnostics, _texts([result])), err=True)
         return EXIT_SKILL
     if target is not None:
-        _not_read_by(target, result.model, "-o")
+        _not_read_by(target, result.model, flag)
     from amp_dsl.graph import build, render
 
     g = build.build_graph(result.model)
@@ -266,7 +267,7 @@ def graph(
                 return EXIT_OK
             write_text(target, text)
     except WriteError as error:
-        raise Fail(f"-o {error}")
+        raise Fail(f"{flag} {error}")
     typer.echo(f"wrote {target}", err=True)
     return EXIT_OK
 
@@ -342,11 +343,6 @@ def run_command(
     for output, flag in ((record, "--record"), (report, "--report")):
         if output is not None:
             _not_read_by(output, model, flag)
-    if trace is not None:
-        try:
-            trace.mkdir(parents=True, exist_ok=True)
-        except OSError as error:
-            raise Fail(f"--trace {trace}: cannot create the folder: {error.strerror}")
     counter = iter(range(episodes))
     pictured = []
 
@@ -357,6 +353,11 @@ def run_command(
         title = (f"{model.name}, episode {n} (seed {result.seed}): {result.outcome}"
                  + (f" ({result.reason})" if result.reason else ""))
         if trace is not None and result.trace is not None:
+            if n == 0:  # made once an episode has run: a run refused before leaves no empty folder behind
+                try:
+                    trace.mkdir(parents=True, exist_ok=True)
+                except OSError as error:
+                    raise Fail(f"--trace {trace}: cannot create the folder: {error.strerror}")
             result.trace.write_csv(trace / f"episode_{n}.csv")
             result.trace.plot(trace / f"episode_{n}.png", title)
         if report is not None and result.trace is not None and n < PICTURED:

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import csv
 import json
+import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -60,6 +61,12 @@ def test_run_mistakes_exit_2_with_one_line(argv, words, capsys, monkeypatch):
     assert run(argv) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and err[0].startswith("amp-run: error: ") and words in err[0]
+
+
+def test_a_refused_run_leaves_no_trace_folder_behind(tmp_path, capsys):
+    shutil.copy(HAN, tmp_path / "han_modular.mpnet")  # beside no policies: refused before an episode runs
+    assert run(["run", str(tmp_path / "han_modular.mpnet"), "--trace", str(tmp_path / "t" / "deep")]) == 2
+    assert "has no trained policy" in capsys.readouterr().err and not (tmp_path / "t").exists()
 
 
 def test_a_broken_skill_does_not_run(capsys):

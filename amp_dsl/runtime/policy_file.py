@@ -3,10 +3,11 @@
 Loading never unpickles and never trusts the file: the header must be the
 one the trainer writes, and the tensors exactly those of the network it
 describes (names, shapes, float32, finite) with the checksum the header
-records of them, so that nothing malformed or changed reaches the actor. The header's fingerprint records what the policy was
-trained for (the primitive's learned axes and ranges, observations,
-decision rate, network and normalisation) and what it was trained with
-(the algorithm); a policy whose fingerprint differs from the skill's is
+records of them, so that nothing malformed or changed reaches the actor.
+The header's fingerprint records what the policy was trained for (the
+primitive's learned axes and ranges, observations, decision rate, task
+frame, network and normalisation) and what it was trained with (the
+algorithm); a policy whose fingerprint differs from the skill's is
 refused, one trained with another algorithm is not.
 """
 

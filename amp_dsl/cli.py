@@ -887,7 +887,7 @@ def _invoke(argv: Optional[List[str]], json_out: bool) -> int:
     except OSError as error:  # an I/O problem no command foresaw (a name too long, a full stdout): one line
         where = f"{error.filename}: " if error.filename else "I/O error: "
         _error(f"{where}{error.strerror or error}")
-        code = EXIT_USAGE
+        code = _json_error(json_out, f"{where}{error.strerror or error}", EXIT_USAGE)
     except Exception as error:
         # typer's (vendored click) usage errors: bad option, bad value, missing argument
         if getattr(error, "exit_code", None) != EXIT_USAGE or not hasattr(error, "format_message"):
@@ -918,11 +918,12 @@ def _stopped(json_out: bool) -> int:
 def _json_error(json_out: bool, message: str, code: int, diagnostics: Optional[list] = None) -> int:
     """With `--json`, a command that could not do its work still prints its one document on stdout:
     the error, the exit code and, for a skill that does not check, its diagnostics."""
-    if json_out:
+    if json_out and not _printed:
         document = {"error": message, "exit_code": code}
         if diagnostics is not None:
             document["diagnostics"] = diagnostics
-        _print_json(document)
+        with contextlib.suppress(OSError):  # stdout may be what failed
+            _print_json(document)
     return code
 
 

@@ -55,9 +55,9 @@ def trained(tmp_path_factory):
     return folder, skill, model
 
 
-def _eval_json(skill: Path, policy: str, capsys) -> dict:
+def _eval_json(skill: Path, policy: str, capsys, *options: str) -> dict:
     capsys.readouterr()
-    assert run(["eval", str(skill), "--policy", policy, "--episodes", str(EPISODES), "--json"]) == 0
+    assert run(["eval", str(skill), "--policy", policy, "--episodes", str(EPISODES), "--json", *options]) == 0
     return json.loads(capsys.readouterr().out)
 
 
@@ -79,7 +79,7 @@ def test_an_imported_model_evaluates_as_it_does_in_python(trained, capsys):
     assert max(np.abs(imported_actor.act(o, rng) - predicting.act(o, rng)).max() for o in list(predicting.seen)) < 1e-5
     # and `eval` runs the same episodes: numpy's float32 rounding is not torch's, and contact amplifies the
     # difference, so an episode that ends near a bound may end on its other side
-    imported = _eval_json(skill, str(policy), capsys)
+    imported = _eval_json(skill, str(policy), capsys, "--seed", "0")
     evaluated = run_episodes(load_skill(skill), EPISODES, 0, policy="auto")
     assert imported["success_rate"] == evaluated.success_rate
     same = sum(a.outcome == b.outcome for a, b in zip(evaluated.episodes, in_python.episodes))

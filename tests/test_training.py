@@ -398,8 +398,9 @@ def test_a_budget_too_small_for_one_update_is_said_before_training(tmp_path, cap
 
 
 def test_a_run_that_never_updated_says_so(tmp_path, capsys):
-    """Six episodes of the tutorial may reach 240 steps, but end early at 195: PPO's first rollout is 200."""
+    """Five episodes of the tutorial may reach PPO's first rollout of 200 steps, which no note says before
+    training; the budget is spent on the rollout's last step, before the update."""
     skill = ROOT / "docs" / "tutorials" / "first_learned.mpnet"
-    assert run(["train", str(skill), "--episodes", "6", "--out", str(tmp_path)]) == 0
+    assert run(["train", str(skill), "--episodes", "5", "--out", str(tmp_path)]) == 0
     notes = [line for line in capsys.readouterr().err.splitlines() if line.startswith("amp-run: note:")]
     assert len(notes) == 1 and "never updated" in notes[0] and "untrained" in notes[0]

@@ -166,8 +166,8 @@ def train(skill_path: Path, primitive: Optional[str] = None, algorithm: Optional
         instance = dataclasses.replace(instance, primitive=prim)
     previous = policy_file.kept_previous(target) if not resume and _finished(target) else None
     if not resume and note is not None and (unfinished := _unfinished_run(work)) is not None:
-        note(f"this fresh run replaces the checkpoint in {work} of an interrupted run ({unfinished}) once it learns; "
-             "`--resume` would have continued it")
+        note(f"this fresh run replaces the checkpoint in {work} of an interrupted run ({unfinished}); `--resume` "
+             "would have continued it")
 
     stop = _Stop()
     with stop.installed():

@@ -208,7 +208,7 @@ def unit_slip(text: str, line: int, column: int, token: str, shown: str) -> tupl
                         f"{shown} on line {line})"), span
         for match in reversed(list(_NAME_UNIT.finditer(source.split("#")[0]))):
             name, unit = match.groups()
-            if unit in UNITS and name not in _WORDS_BEFORE_A_UNIT:
+            if unit in UNITS:
                 span = n.Span(number, match.start(2) + 1, number, match.end(2) + 1)
                 return (f"`{unit}` after `{name}`: a name's value carries its unit, so write `{name}` alone (read "
                         f"as the start of a statement, `{unit}` stopped the parser at {shown} on line {line})"), span
@@ -217,8 +217,6 @@ def unit_slip(text: str, line: int, column: int, token: str, shown: str) -> tupl
 
 #: a name and a unit after it (`z: force press N`)
 _NAME_UNIT = re.compile(r"(?<![\w.])([A-Za-z_]\w*)(?=\s+([A-Za-z]+(?:/[A-Za-z]+)?)(?![\w.(]))")
-#: words a unit may follow as the language writes it
-_WORDS_BEFORE_A_UNIT = frozenset({"e"})
 
 
 def _unit_slip_at(source: str, column: int, token: str) -> str:

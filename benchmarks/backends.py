@@ -30,3 +30,12 @@ def run_jobs(function: Callable, jobs: Sequence[tuple], backend: str, address: O
     with connected(address):
         task = ray.remote(num_cpus=cpus, max_retries=0)(function)
         return ray.get([task.remote(*job) for job in jobs])
+
+
+def finished(result):
+    """A training's result, or a stop of the whole benchmark if the training was interrupted (Ctrl-C,
+    SIGTERM): its policy is partial, or none was written, and no row should stand on it."""
+    if result.interrupted:
+        raise SystemExit(f"interrupted: `{result.primitive}` stopped after {result.episodes} training "
+                         f"episode{'s' * (result.episodes != 1)}; no results were written")
+    return result

@@ -43,7 +43,7 @@ from typing import Optional
 
 import numpy as np
 
-from backends import add_arguments, run_jobs
+from backends import add_arguments, finished, run_jobs
 from partial_runs import merge_rows
 
 from amp_dsl.pipeline import check_text
@@ -93,8 +93,8 @@ def train_row(name: str, sessions: list[int], steps: int, work: Path, scale: int
 
     runs = []
     for session in sessions:
-        result = train(scaled_skill(name, scale, work), "extract", episodes=10**7, steps=steps, seed=session,
-                       out=work / f"{name}_session{session}")
+        result = finished(train(scaled_skill(name, scale, work), "extract", episodes=10**7, steps=steps, seed=session,
+                                out=work / f"{name}_session{session}"))
         runs.append({"session": session, "steps": result.env_steps, "episodes": result.episodes,
                      "train_wall_s": result.wall_s, "policy": Path(result.policy).name,
                      "curve": [[r["reward"], r["length"], r["success"]] for r in result.curve]})

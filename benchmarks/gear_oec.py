@@ -34,7 +34,7 @@ from pathlib import Path
 
 import numpy as np
 
-from backends import add_arguments, run_jobs
+from backends import add_arguments, finished, run_jobs
 from partial_runs import merge_rows
 
 from amp_dsl.pipeline import check_file
@@ -73,8 +73,8 @@ def learned_row(name: str, seeds: list[int], episodes: int, final: int, envs: in
     path, primitive, algorithm = LEARNED[name]
     runs = []
     for seed in seeds:
-        result = train(path, primitive, algorithm=algorithm, episodes=episodes, envs=envs, seed=seed,
-                       out=work / f"{name}_seed{seed}")
+        result = finished(train(path, primitive, algorithm=algorithm, episodes=episodes, envs=envs, seed=seed,
+                                out=work / f"{name}_seed{seed}"))
         runs.append({"seed": seed, "train_wall_s": result.wall_s, "env_steps": result.env_steps,
                      "training_success_last_20": result.final_success_rate} | evaluate(path, final, result.policy))
     return {"row": name, "runs": runs}

@@ -40,7 +40,7 @@ import statistics
 import time
 from pathlib import Path
 
-from backends import add_arguments, run_jobs
+from backends import add_arguments, finished, run_jobs
 from partial_runs import merge_rows
 
 from amp_dsl.pipeline import check_file
@@ -79,7 +79,8 @@ def learned_row(name: str, seeds: list[int], episodes: int, every: int, probe: i
         out = work / f"{name}_seed{seed}"
         curve, wall, steps = [(0, success_rate(path, probe, "zero")[0])], 0.0, 0
         for budget in range(every, episodes + 1, every):
-            result = train(path, primitive, episodes=budget, envs=envs, seed=seed, out=out, resume=budget > every)
+            result = finished(train(path, primitive, episodes=budget, envs=envs, seed=seed, out=out,
+                                    resume=budget > every))
             wall, steps = wall + result.wall_s, result.env_steps
             curve.append((budget, success_rate(path, probe, result.policy)[0]))
         rate, _ = success_rate(path, final, result.policy)

@@ -189,9 +189,35 @@ def test_sb3s_remarks_on_the_settings_are_notes_not_python_warnings(tmp_path, re
     assert not [w for w in recwarn if "mini-batch" in str(w.message)]
 
 
-def test_a_resumed_off_policy_run_refills_its_replay_buffer_before_it_updates(tmp_path, monkeypatch):
-    """SB3's checkpoint holds no replay buffer: right after a resume, updates would sample a batch of 256
-    from the first few transitions. The resumed run waits `learning_starts` steps, as a fresh one does."""
+def test_a_resumed_off_policy_run_goes_on_with_its_replay_buffer(tmp_path, monkeypatch):
+    """SB3's checkpoint holds no replay buffer; the one kept beside it (`replay.npz`, no pickle) gives the
+    resumed run every transition collected before, so its first update samples from all of them."""
+    from stable_baselines3 import SAC
+
+    buffered, real = [], SAC.train
+
+    def recording(self, *args, **kwargs):
+        buffered.append(self.replay_buffer.size())
+        return real(self, *args, **kwargs)
+
+    monkeypatch.setattr(SAC, "train", recording)
+    skill = ROOT / "examples" / "learned_search.mpnet"
+    first = train(skill, "search", episodes=4, out=tmp_path)
+    assert buffered and min(buffered) > 100  # SAC's learning_starts
+    buffered.clear()
+    notes = []
+    resumed = train(skill, "search", episodes=9, out=tmp_path, resume=True, note=notes.append)
+    assert resumed.episodes == 9 and not [n for n in notes if "replay" in n]
+    # every step of both runs but the one each stop drops (SB3 stores a step after the callback that
+    # can stop it): the first update after the resume samples from the first run's steps and its own
+    assert buffered[0] == first.env_steps
+    assert buffered[-1] == resumed.env_steps - 2
+
+
+def test_a_resume_without_a_fitting_replay_buffer_refills_it_before_it_updates(tmp_path, monkeypatch):
+    """A checkpoint with no replay buffer beside it (or one saved for another `--envs`) is resumed with an
+    empty buffer, refilled for `learning_starts` steps before the next update, as a fresh run's; a note
+    says why."""
     from stable_baselines3 import SAC
 
     buffered, real = [], SAC.train
@@ -203,10 +229,15 @@ def test_a_resumed_off_policy_run_refills_its_replay_buffer_before_it_updates(tm
     monkeypatch.setattr(SAC, "train", recording)
     skill = ROOT / "examples" / "learned_search.mpnet"
     train(skill, "search", episodes=4, out=tmp_path)
-    assert buffered and min(buffered) > 100  # SAC's learning_starts
+    (replay_file,) = tmp_path.glob("*.training/replay.npz")
+    replay_file.unlink()
     buffered.clear()
-    assert train(skill, "search", episodes=9, out=tmp_path, resume=True).episodes == 9
+    notes = []
+    assert train(skill, "search", episodes=9, out=tmp_path, resume=True, note=notes.append).episodes == 9
     assert buffered and min(buffered) > 100
+    assert [n for n in notes if "no replay buffer" in n and "refilled for 100 steps" in n]
+    train(skill, "search", episodes=12, out=tmp_path, resume=True, envs=2, note=notes.append)
+    assert [n for n in notes if "observations is float32[" in n and "refilled" in n]
 
 
 def test_resume_continues_the_interrupted_runs_budget_and_algorithm(tmp_path):

@@ -2,7 +2,7 @@
 
 The budget is counted in episodes of the adaptive primitive (a caller may
 bound environment steps too). A checkpoint (SB3's own format, for resuming
-only) is written at least every 10% of the budget and on Ctrl-C or SIGTERM;
+only, with an off-policy learner's replay buffer beside it: `replay`) is written at least every 10% of the budget and on Ctrl-C or SIGTERM;
 the trained policy is written as a policy file (weights and a JSON header,
 see `policy_file`). Every file is written through `amp_dsl.files`, and a
 signal never interrupts a write.
@@ -32,6 +32,7 @@ from amp_dsl import files
 from amp_dsl.lang import model as m
 from amp_dsl.lang.algorithms import ALGORITHMS, OFF_POLICY, ON_POLICY
 from amp_dsl.lang.hyperparameters import HYPERPARAMETERS, Value as Hyper, fingerprint_refusal
+from amp_dsl.rl import replay
 from amp_dsl.rl.curriculum import Curriculum
 from amp_dsl.rl.env import AdaptivePrimitiveEnv, load_skill
 from amp_dsl.runtime import policy_file
@@ -143,6 +144,7 @@ def train(skill_path: Path, primitive: Optional[str] = None, algorithm: Optional
     work = (out or target.parent) / f"{skill.name}.{instance.name}.training"
     _check_outputs(skill, out, target, work)
     checkpoint, state_file, statistics_file = work / "checkpoint.zip", work / "state.json", work / "normalize.npz"
+    replay_file = work / "replay.npz"
     state = _resumed_state(work, algorithm) if resume else {"episodes": 0, "curve": [], "spread": None}
     trained_for, interface = state.get("fingerprint"), policy_file.fingerprint(skill, prim)
     # the network and its inputs' normalisation too: the checkpoint's model goes on training as it was built
@@ -195,8 +197,7 @@ def train(skill_path: Path, primitive: Optional[str] = None, algorithm: Optional
                                         "train without --resume to start afresh")
                 model.set_random_seed(_episode_stream(seed, state["episodes"]))  # loading re-seeds with `seed`
                 if ALGORITHMS[algorithm].family != ON_POLICY:
-                    # the checkpoint holds no replay buffer: refill it before the next update, as at the start
-                    model.learning_starts = model.num_timesteps + fresh.learning_starts
+                    _resumed_replay(model, fresh, replay_file, note)
         except BaseException:
             vec.close()
             raise
@@ -221,6 +222,9 @@ def train(skill_path: Path, primitive: Optional[str] = None, algorithm: Optional
                     with files.open_replacing(statistics_file, "wb", staged) as handle:
                         np.savez(handle, **{f"{name}_{key}": getattr(rms, key) for name, rms in _running_statistics(vec)
                                             for key in ("mean", "var", "count")})
+                if getattr(model, "replay_buffer", None) is not None:
+                    with files.open_replacing(replay_file, "wb", staged) as handle:
+                        replay.save(handle, model.replay_buffer)
                 files.write_text(state_file, json.dumps(state), staged)
 
         class Budget(BaseCallback):
@@ -546,6 +550,24 @@ def _resumed_model(fresh, vec, checkpoint: Path, statistics_file: Path):
             first = "its tensors hold pickled Python objects, which are not loaded"
         raise TrainingError(f"--resume: the checkpoint in {checkpoint.parent} cannot be loaded for this skill "
                             f"({first}); train without --resume to start afresh")
+
+
+def _resumed_replay(model, fresh, replay_file: Path, note: Optional[Callable[[str], None]]) -> None:
+    """The replay buffer saved with the checkpoint, so a resumed run goes on learning from what it had
+    collected; without one that fits (a checkpoint of an older version, another `--envs` or `buffer_size`)
+    the buffer is refilled for `learning_starts` steps before the next update, as at the start."""
+    reason = "the checkpoint has no replay buffer beside it"
+    if replay_file.is_file():
+        try:
+            replay.load(replay_file, model.replay_buffer)
+            return
+        except (replay.ReplayMismatch, OSError, ValueError, KeyError) as error:
+            reason = str(error).splitlines()[0] if str(error).strip() else type(error).__name__
+    model.replay_buffer.reset()
+    model.learning_starts = model.num_timesteps + fresh.learning_starts
+    if note is not None:
+        note(f"--resume: {reason}; the replay buffer is refilled for {fresh.learning_starts} steps before the "
+             "next update")
 
 
 def _write_curve(folder: Path, curve: list[dict], title: str) -> None:

@@ -275,6 +275,27 @@ def test_a_position_residual_on_a_velocity_axis_offsets_its_moving_target(action
     assert abs((x[-1] - x[0]) * 1e3 - shift_mm) < 0.05
 
 
+def test_a_part_pressed_on_the_table_stays_where_static_friction_holds_it_and_a_press_carries_on():
+    """Bullet's friction without its anchors let a part pressed with 10 N creep at 0.76 mm/s under a
+    sideways 0 N force axis, the table pushing it on with 0.19 N (of the 3 N static friction can give),
+    and a velocity hold after a landing keep 1.3 N sideways; with the anchors the part sticks."""
+    result = episode("press_free_sideways")
+    assert result.outcome == "success", result.reason
+    t = result.trace
+    for state in ("free", "held"):
+        rows = segment(result, state, last_s=0.8)
+        moved = np.hypot(*(np.array([t.column("tcp_x")[rows[-1]] - t.column("tcp_x")[rows[0]],
+                                     t.column("tcp_y")[rows[-1]] - t.column("tcp_y")[rows[0]]])))
+        assert moved < 5e-6, state  # 0.6 mm/s of creep moved it 0.5 mm
+        sideways = np.hypot(t.column("force_x")[rows].mean(), t.column("force_y")[rows].mean())
+        assert sideways < 0.05, state
+        assert t.column("force_z")[rows].mean() == pytest.approx(10.0, abs=0.3)
+    # the press carried on into `held` goes on pressing: its force axis starts at the stretch that balances
+    # the reading (starting at the TCP, it let go: 10 N fell to 5 N within 40 ms and took 0.4 s to return)
+    pressed = t.column("contact_force_n")[segment(result, "held")[:400]]
+    assert pressed.min() > 9.7 and pressed.max() < 10.3
+
+
 def test_a_moving_frame_on_a_still_object_presses_like_a_fixed_one(tmp_path):
     """Following a `moving` frame re-aims the axes every tick without disturbing the press."""
     forces = {}

@@ -79,6 +79,9 @@ FREE_SPEED = 0.01                   # m/s
 FREE_ANGULAR_SPEED = math.radians(10.0)              # rad/s
 FORCE_TIME_CONSTANT_S = 0.05
 FORCE_MARGIN = np.array([5.0, 5.0, 5.0, 0.5, 0.5, 0.5])
+#: a reading beyond this (N, Nm; far beyond the sensor's noise of 0.05 N, 0.002 Nm) is a contact that a force axis
+#: entered now takes over
+CONTACT_READING = np.array([0.5, 0.5, 0.5, 0.05, 0.05, 0.05])
 #: translations never move faster than this share of the velocity limit in force, whatever `speed` says
 SPEED_SHARE = 0.5
 #: motion errors are saturated (a guard: targets are approached along a bounded path)

@@ -116,9 +116,10 @@ class World:
 
     def set_part(self, part: HeldPart) -> None:
         self.part = part
+        # friction anchors: without them a part pressed with 10 N crept at 0.76 mm/s under 0.19 N sideways
         for link in range(-1, self.physics.client.getNumJoints(part.body)):
             self.physics.client.changeDynamics(part.body, link, contactStiffness=PART_CONTACT_STIFFNESS,
-                                               contactDamping=PART_CONTACT_DAMPING)
+                                               contactDamping=PART_CONTACT_DAMPING, frictionAnchor=1)
 
     def shape_census(self) -> dict[str, tuple[int, int]]:
         """Collision shapes of the table, the held part and each object: (asked for, held in the

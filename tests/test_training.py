@@ -238,6 +238,9 @@ def test_a_resume_without_a_fitting_replay_buffer_refills_it_before_it_updates(t
     assert [n for n in notes if "no replay buffer" in n and "refilled for 100 steps" in n]
     train(skill, "search", episodes=12, out=tmp_path, resume=True, envs=2, note=notes.append)
     assert [n for n in notes if "observations is float32[" in n and "refilled" in n]
+    replay_file.write_bytes(b"not a zip")  # damaged: refilled too, with one line
+    train(skill, "search", episodes=14, out=tmp_path, resume=True, note=notes.append)
+    assert [n for n in notes if "replay.npz cannot be read" in n and "refilled" in n]
 
 
 def test_resume_continues_the_interrupted_runs_budget_and_algorithm(tmp_path):

@@ -11,6 +11,7 @@ shapes and types are checked against it.
 
 from __future__ import annotations
 
+import zipfile
 from pathlib import Path
 from typing import BinaryIO
 
@@ -34,21 +35,30 @@ def save(handle: BinaryIO, buffer) -> None:
              **{name: array[:rows] for name, array in _arrays(buffer).items()})
 
 
-def load(path: Path, buffer) -> int:
-    """Fill `buffer` from `path`; the number of transitions it then holds. Raises `ReplayMismatch`."""
-    with np.load(path, allow_pickle=False) as saved:
-        missing = [name for name in _arrays(buffer) if name not in saved.files]
-        if missing or "pos" not in saved.files or "full" not in saved.files:
-            raise ReplayMismatch(f"replay.npz lacks {', '.join(missing) or 'its position'}")
-        full, pos = bool(saved["full"]), int(saved["pos"])
-        rows = buffer.buffer_size if full else pos
-        if not 0 <= pos <= buffer.buffer_size or (full and pos == buffer.buffer_size):
-            raise ReplayMismatch(f"replay.npz's position {pos} does not fit a buffer of {buffer.buffer_size}")
-        for name, array in _arrays(buffer).items():
-            stored = saved[name]
-            if stored.shape != (rows, *array.shape[1:]) or stored.dtype != array.dtype:
-                raise ReplayMismatch(f"replay.npz's {name} is {stored.dtype}{list(stored.shape)}, this training "
-                                     f"keeps {array.dtype}{[rows, *array.shape[1:]]}")
-            array[:rows] = stored
+def load(path: Path, buffer) -> None:
+    """Fill `buffer` from `path`; `ReplayMismatch` if the file cannot be read or does not fit."""
+    try:
+        with np.load(path, allow_pickle=False) as saved:
+            _fill(buffer, saved)
+    except ReplayMismatch:
+        raise
+    except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile) as error:  # damaged, or pickled arrays
+        first = (str(error).strip() or type(error).__name__).splitlines()[0]
+        raise ReplayMismatch(f"replay.npz cannot be read ({first})") from None
+
+
+def _fill(buffer, saved) -> None:
+    missing = [name for name in (*_arrays(buffer), "pos", "full") if name not in saved.files]
+    if missing:
+        raise ReplayMismatch(f"replay.npz lacks {', '.join(missing)}")
+    full, pos = bool(saved["full"]), int(saved["pos"])
+    if not 0 <= pos < buffer.buffer_size:
+        raise ReplayMismatch(f"replay.npz's position {pos} does not fit a buffer of {buffer.buffer_size}")
+    rows = buffer.buffer_size if full else pos
+    for name, array in _arrays(buffer).items():
+        stored = saved[name]
+        if stored.shape != (rows, *array.shape[1:]) or stored.dtype != array.dtype:
+            raise ReplayMismatch(f"replay.npz's {name} is {stored.dtype}{list(stored.shape)}, this training "
+                                 f"keeps {array.dtype}{[rows, *array.shape[1:]]}")
+        array[:rows] = stored
     buffer.pos, buffer.full = pos, full
-    return buffer.size() * buffer.n_envs

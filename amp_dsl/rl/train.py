@@ -2,10 +2,11 @@
 
 The budget is counted in episodes of the adaptive primitive (a caller may
 bound environment steps too). A checkpoint (SB3's own format, for resuming
-only, with an off-policy learner's replay buffer beside it: `replay`) is written at least every 10% of the budget and on Ctrl-C or SIGTERM;
-the trained policy is written as a policy file (weights and a JSON header,
-see `policy_file`). Every file is written through `amp_dsl.files`, and a
-signal never interrupts a write.
+only; an off-policy learner's replay buffer beside it, `replay`) is written
+at least every 10% of the budget and on Ctrl-C or SIGTERM; the trained
+policy is written as a policy file (weights and a JSON header, see
+`policy_file`). Every file is written through `amp_dsl.files`, and a signal
+never interrupts a write.
 """
 
 from __future__ import annotations
@@ -561,8 +562,8 @@ def _resumed_replay(model, fresh, replay_file: Path, note: Optional[Callable[[st
         try:
             replay.load(replay_file, model.replay_buffer)
             return
-        except (replay.ReplayMismatch, OSError, ValueError, KeyError) as error:
-            reason = str(error).splitlines()[0] if str(error).strip() else type(error).__name__
+        except replay.ReplayMismatch as error:
+            reason = str(error)
     model.replay_buffer.reset()
     model.learning_starts = model.num_timesteps + fresh.learning_starts
     if note is not None:

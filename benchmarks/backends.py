@@ -20,22 +20,30 @@ def add_arguments(parser) -> None:
 
 def run_jobs(function: Callable, jobs: Sequence[tuple], backend: str, address: Optional[str] = None,
              cpus: int = 1) -> list:
-    """`function(*job)` for every job, in the jobs' order."""
-    if backend == "sequential":
-        return [function(*job) for job in jobs]
-    import ray
+    """`function(*job)` for every job, in the jobs' order; an interrupted training (`finished`) stops the
+    benchmark with its one line, from a Ray task too."""
+    try:
+        if backend == "sequential":
+            return [function(*job) for job in jobs]
+        import ray
 
-    from amp_dsl.rl.on_ray import connected
+        from amp_dsl.rl.on_ray import connected
 
-    with connected(address):
-        task = ray.remote(num_cpus=cpus, max_retries=0)(function)
-        return ray.get([task.remote(*job) for job in jobs])
+        with connected(address):
+            task = ray.remote(num_cpus=cpus, max_retries=0)(function)
+            return ray.get([task.remote(*job) for job in jobs])
+    except Interrupted as error:  # Ray's task error is an instance of its cause's class, the cause kept
+        raise SystemExit(getattr(error, "cause", error).args[0]) from None
+
+
+class Interrupted(Exception):
+    """A job's training was interrupted (a SystemExit raised in a Ray task kills its worker silently)."""
 
 
 def finished(result):
     """A training's result, or a stop of the whole benchmark if the training was interrupted (Ctrl-C,
     SIGTERM): its policy is partial, or none was written, and no row should stand on it."""
     if result.interrupted:
-        raise SystemExit(f"interrupted: `{result.primitive}` stopped after {result.episodes} training "
+        raise Interrupted(f"interrupted: `{result.primitive}` stopped after {result.episodes} training "
                          f"episode{'s' * (result.episodes != 1)}; no results were written")
     return result

@@ -277,8 +277,8 @@ def test_a_position_residual_on_a_velocity_axis_offsets_its_moving_target(action
 
 def test_a_part_pressed_on_the_table_stays_where_static_friction_holds_it_and_a_press_carries_on():
     """Bullet's friction without its anchors let a part pressed with 10 N creep at 0.76 mm/s under a
-    sideways 0 N force axis, the table pushing it on with 0.19 N (of the 3 N static friction can give),
-    and a velocity hold after a landing keep 1.3 N sideways; with the anchors the part sticks."""
+    sideways 0 N force axis, the table pushing it on with 0.19 N (of the 3 N static friction can give);
+    with the anchors the part sticks."""
     result = episode("press_free_sideways")
     assert result.outcome == "success", result.reason
     t = result.trace
@@ -290,10 +290,19 @@ def test_a_part_pressed_on_the_table_stays_where_static_friction_holds_it_and_a_
         sideways = np.hypot(t.column("force_x")[rows].mean(), t.column("force_y")[rows].mean())
         assert sideways < 0.05, state
         assert t.column("force_z")[rows].mean() == pytest.approx(10.0, abs=0.3)
-    # the press carried on into `held` goes on pressing: its force axis starts at the stretch that balances
-    # the reading (starting at the TCP, it let go: 10 N fell to 5 N within 40 ms and took 0.4 s to return)
+    # the press carried on into `held` goes on pressing: its force axis starts at the stretch that pushes as
+    # the arm did on the last tick (starting at the TCP, it let go: 10 N fell to 2.7 N within 6 ms)
     pressed = t.column("contact_force_n")[segment(result, "held")[:400]]
     assert pressed.min() > 9.7 and pressed.max() < 10.3
+
+
+def test_a_force_axis_entered_during_an_impact_takes_over_the_arms_push_not_the_impact():
+    """`press` enters its 5 N force axis when the reading passes 1 N, during the landing's impact: taking
+    over that reading (4.4 N while the truth was 11.6 N) pushed the target 0.9 mm into the table and the
+    peak to 21.0 N; the arm's own push at that tick is small, and the landing stays below 20 N."""
+    result = episode("press")
+    assert result.outcome == "success", result.reason
+    assert result.trace.column("contact_force_n").max() < 20.0
 
 
 def test_a_moving_frame_on_a_still_object_presses_like_a_fixed_one(tmp_path):

@@ -243,6 +243,51 @@ def test_a_resume_without_a_fitting_replay_buffer_refills_it_before_it_updates(t
     assert [n for n in notes if "replay.npz cannot be read" in n and "refilled" in n]
 
 
+def test_a_short_resume_of_an_off_policy_run_that_updates_gets_no_false_note(tmp_path):
+    """`learning_starts` counts the whole training's steps: a run that updates already goes on updating
+    after a resume of 40 steps, while one whose buffer must be refilled waits the user's 100 again."""
+    skill = ROOT / "examples" / "learned_search.mpnet"
+    train(skill, "search", episodes=3, out=tmp_path)  # 120 steps: updates from step 101
+    notes = []
+    train(skill, "search", episodes=4, out=tmp_path, resume=True, note=notes.append)
+    assert not [n for n in notes if "will not learn" in n]
+    (replay_file,) = tmp_path.glob("*.training/replay.npz")
+    replay_file.unlink()
+    train(skill, "search", episodes=5, out=tmp_path, resume=True, note=notes.append)
+    (late,) = [n for n in notes if "will not learn" in n]
+    assert "learning_starts = 100 steps (its replay buffer is refilled)" in late
+
+
+@pytest.mark.parametrize("damage", ["version", "position"])
+def test_a_replay_buffer_damaged_in_any_way_is_refilled_with_one_note(tmp_path, damage):
+    skill = ROOT / "examples" / "learned_search.mpnet"
+    train(skill, "search", episodes=3, out=tmp_path)
+    (replay_file,) = tmp_path.glob("*.training/replay.npz")
+    if damage == "version":  # the "version needed" of the first entry: zipfile raises NotImplementedError
+        data = bytearray(replay_file.read_bytes())
+        data[data.find(b"PK\x01\x02") + 6] = 109
+        replay_file.write_bytes(bytes(data))
+    else:  # a position that is not one number
+        with np.load(replay_file) as saved:
+            arrays = {name: saved[name] for name in saved.files}
+        np.savez(replay_file, **(arrays | {"pos": np.array([1, 2, 3])}))
+    notes = []
+    assert train(skill, "search", episodes=4, out=tmp_path, resume=True, note=notes.append).episodes == 4
+    assert [n for n in notes if "replay.npz" in n and "refilled" in n]
+
+
+def test_a_folder_where_training_keeps_a_file_is_refused_before_training(tmp_path):
+    skill = ROOT / "examples" / "learned_search.mpnet"
+    train(skill, "search", episodes=1, out=tmp_path)
+    (work,) = tmp_path.glob("*.training")
+    (work / "replay.npz").unlink()
+    (work / "replay.npz").mkdir()
+    state = (work / "state.json").read_text()
+    with pytest.raises(TrainingError, match="replay.npz: is a folder where training keeps a file"):
+        train(skill, "search", episodes=3, out=tmp_path, resume=True)
+    assert (work / "state.json").read_text() == state
+
+
 def test_resume_continues_the_interrupted_runs_budget_and_algorithm(tmp_path):
     def interrupt_after_one(done, total, success, reward):
         if done == 1:

@@ -11,7 +11,6 @@ shapes and types are checked against it.
 
 from __future__ import annotations
 
-import zipfile
 from pathlib import Path
 from typing import BinaryIO
 
@@ -42,7 +41,7 @@ def load(path: Path, buffer) -> None:
             _fill(buffer, saved)
     except ReplayMismatch:
         raise
-    except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile) as error:  # damaged, or pickled arrays
+    except Exception as error:  # numpy and zipfile raise many kinds for a damaged file (or pickled arrays)
         first = (str(error).strip() or type(error).__name__).splitlines()[0]
         raise ReplayMismatch(f"replay.npz cannot be read ({first})") from None
 
@@ -51,6 +50,8 @@ def _fill(buffer, saved) -> None:
     missing = [name for name in (*_arrays(buffer), "pos", "full") if name not in saved.files]
     if missing:
         raise ReplayMismatch(f"replay.npz lacks {', '.join(missing)}")
+    if saved["full"].shape != () or saved["pos"].shape != ():
+        raise ReplayMismatch("replay.npz's position is not one number")
     full, pos = bool(saved["full"]), int(saved["pos"])
     if not 0 <= pos < buffer.buffer_size:
         raise ReplayMismatch(f"replay.npz's position {pos} does not fit a buffer of {buffer.buffer_size}")

@@ -340,6 +340,12 @@ def _first_update(model, algorithm: str) -> tuple[int, str, str]:
 def first_update_missed(model, most_steps: int, algorithm: str, budget: int) -> Optional[str]:
     """Why a budget of at most `most_steps` environment steps trains nothing, or None if it may update."""
     first, when, knob = _first_update(model, algorithm)
+    if ALGORITHMS[algorithm].family != ON_POLICY:
+        # `learning_starts` counts the whole training's steps: a resumed run with its replay buffer goes on
+        # updating, one whose buffer is refilled waits its `learning_starts` again (`_resumed_replay`)
+        first -= model.num_timesteps
+        when = f"learning_starts = {first - 1} steps" + (" (its replay buffer is refilled)" if model.num_timesteps
+                                                          else "")
     if most_steps >= first:
         return None
     return (f"{budget} episodes to train are at most {most_steps} environment steps, but {algorithm} first "
@@ -439,6 +445,11 @@ class _Stop:
             self.holds -= 1
 
 
+#: the files a training keeps in its `.training` folder
+TRAINING_FILES = ("checkpoint.zip", "state.json", "normalize.npz", "replay.npz", "learning_curve.csv",
+                  "learning_curve.png")
+
+
 def _check_outputs(skill: m.Skill, out: Optional[Path], target: Path, work: Path) -> None:
     """Refuse, before training, a policy path or folder that would fail or replace another kind of file."""
     if out is not None and out.exists() and not out.is_dir():
@@ -456,6 +467,9 @@ def _check_outputs(skill: m.Skill, out: Optional[Path], target: Path, work: Path
         files.check_folder(work)
     except files.WriteError as error:
         raise TrainingError(str(error))
+    for name in TRAINING_FILES:  # a late write failing would leave the set of checkpoint files mixed
+        if (work / name).is_dir():
+            raise TrainingError(f"{work / name}: is a folder where training keeps a file; move it away")
 
 
 def _same_file(a: Path, b: Path) -> bool:
@@ -555,7 +569,7 @@ def _resumed_model(fresh, vec, checkpoint: Path, statistics_file: Path):
 
 def _resumed_replay(model, fresh, replay_file: Path, note: Optional[Callable[[str], None]]) -> None:
     """The replay buffer saved with the checkpoint, so a resumed run goes on learning from what it had
-    collected; without one that fits (a checkpoint of an older version, another `--envs` or `buffer_size`)
+    collected; without one that fits (a checkpoint of an older version, another `--envs`, a damaged file)
     the buffer is refilled for `learning_starts` steps before the next update, as at the start."""
     reason = "the checkpoint has no replay buffer beside it"
     if replay_file.is_file():

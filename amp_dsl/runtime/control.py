@@ -79,9 +79,6 @@ FREE_SPEED = 0.01                   # m/s
 FREE_ANGULAR_SPEED = math.radians(10.0)              # rad/s
 FORCE_TIME_CONSTANT_S = 0.05
 FORCE_MARGIN = np.array([5.0, 5.0, 5.0, 0.5, 0.5, 0.5])
-#: a reading beyond this (N, Nm; far beyond the sensor's noise of 0.05 N, 0.002 Nm) is a contact that a force axis
-#: entered now takes over
-CONTACT_READING = np.array([0.5, 0.5, 0.5, 0.05, 0.05, 0.05])
 #: translations never move faster than this share of the velocity limit in force, whatever `speed` says
 SPEED_SHARE = 0.5
 #: motion errors are saturated (a guard: targets are approached along a bounded path)
@@ -115,12 +112,12 @@ class ControlFault(Exception):
 #: the controller's state in one record, which the control loop's compiled command takes whole: the task
 #: frame's rotation and angle reference, the gains (`kernels` rows), the approach's accelerations and the
 #: stop deceleration, the commanded pose and velocity, the motion being braked (m/s, task axes), the
-#: dynamics terms (`kernels.dynamics_terms`: the 7x12 torque map and the bias torques), the torques of
+#: angular velocity commanded and the stiffness term of the last tick (task axes), the dynamics terms (`kernels.dynamics_terms`: the 7x12 torque map and the bias torques), the torques of
 #: the last tick (Nm), the effort limit (Nm) and the ticks since the dynamics were refreshed
 CONTROLLER_STATE = np.dtype([("frame_r", "f8", (3, 3)), ("angle_ref", "f8", (3, 3)),
                              ("gains", "f8", (kernels.GAIN_ROWS, 6)), ("approach", "f8", 4),
                              ("commanded", "f8", 6), ("commanded_velocity", "f8", 6), ("brake", "f8", 6),
-                             ("turn", "f8", 3),
+                             ("turn", "f8", 3), ("spring", "f8", 6),
                              ("jt", "f8", (7, 12)),
                              ("bias", "f8", 7), ("tau", "f8", 7), ("effort", "f8"), ("age", "i8")])
 
@@ -151,7 +148,8 @@ class HybridController:
         self.stiffness = DEFAULT_STIFFNESS.copy()
         self.state = np.zeros(1, CONTROLLER_STATE)
         (self.frame_r, self.angle_ref, self.gains, self.approach, self.commanded, self.commanded_velocity, self.brake,
-         self.turn, self.jt, self.bias, self.tau) = (self.state[name][0] for name in CONTROLLER_STATE.names[:-2])
+         self.turn, self.spring, self.jt, self.bias, self.tau) = (self.state[name][0]
+                                                                  for name in CONTROLLER_STATE.names[:-2])
         self.age = self.state["age"]  # a view of one entry: age[0]
         self.frame_r[:] = np.eye(3)
         self.angle_ref[:] = np.eye(3)
@@ -170,6 +168,8 @@ class HybridController:
         braked (`STOP_DECELERATION`, `STOP_ANGULAR_DECELERATION`)."""
         commanded = frame_r.T @ (self.frame_r @ (self.commanded_velocity[:3] + self.brake[:3]))
         turned = frame_r.T @ (self.frame_r @ self.turn)
+        self.spring[:3] = frame_r.T @ (self.frame_r @ self.spring[:3])  # the last tick's push, new axes
+        self.spring[3:] = frame_r.T @ (self.frame_r @ self.spring[3:])
         self.angle_ref[:] = angle_ref
         self.move_frame(frame_r)
         self.stiffness[:] = stiffness
@@ -199,10 +199,11 @@ class HybridController:
         self._refreshes = 0
 
     def at_rest(self) -> None:
-        """An episode starts: no commanded motion carries over from the last one."""
+        """An episode starts: no commanded motion or push carries over from the last one."""
         self.commanded_velocity[:] = 0.0
         self.brake[:] = 0.0
         self.turn[:] = 0.0
+        self.spring[:] = 0.0
 
     def move_frame(self, frame_r: np.ndarray) -> None:
         """The task frame turned (a `moving` frame): new axes, the same gains and force integrators;

@@ -32,7 +32,7 @@ from amp_dsl.lang import model as m
 from amp_dsl.lang.checker.expressions import SEGMENTS
 from amp_dsl.runtime import kernels, tick
 from amp_dsl.runtime.activation import Activation
-from amp_dsl.runtime.control import CONTACT_READING, FORCE, ControlFault, HybridController, axis_speeds
+from amp_dsl.runtime.control import FORCE, ControlFault, HybridController, axis_speeds
 from amp_dsl.runtime.expressions import STAMPS, Signals
 from amp_dsl.runtime.following import fit_movements, followed_path, followed_segments
 from amp_dsl.runtime.limits import Bounds, bounds, describe
@@ -339,12 +339,11 @@ class Episode:
                                  tick.entry(tick.command, *commanding))
         if model.tool is not None:
             world.gripper.command(model.tool == "close")
+        # a force axis takes over the push the arm made on the last tick (bumpless): its target starts at the
+        # stretch that pushes with it, not at the TCP, whose zero stretch let go of a press carried on
+        force = prim.modes == FORCE
+        setpoints.x[force] += controller.spring[force] / prim.stiffness[force]
         self._fill(self.active, frame_signals=True)
-        # a force axis takes over the force the TCP meets (bumpless): its target starts at the stretch that
-        # balances this reading, not at the TCP, whose zero stretch let go of a press carried on (10 N to 5 N);
-        # a reading within the sensor's noise is free space, where the target starts at the TCP
-        met = (prim.modes == FORCE) & (np.abs(s.task_force) > CONTACT_READING)
-        setpoints.x[met] -= s.task_force[met] / prim.stiffness[met]
         if self._ticking:  # entered by a stop condition: this tick, measured in its frame, is its first sample
             for window in s.windows:
                 window.update(s)

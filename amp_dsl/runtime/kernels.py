@@ -144,13 +144,15 @@ def _angular_target(target, target_v, target_a) -> None:
 
 @njit(cache=True)
 def torques(x, twist, x_d, v_d, a_d, f_d, f_meas, extra, tcp_r, frame_r, angle_ref, gains, approach_limits, x_c,
-            v_c, brake, turn, jt, bias, dt, tau) -> None:
+            v_c, brake, turn, jt, bias, dt, tau, spring) -> None:
     """Joint torques `tau` of the hybrid law for one tick (`control.py` gives the law), updating in place
     the commanded pose `x_c` and velocity `v_c` of the position axes (`approach`), the moving targets
     `x_d` of velocity and force axes (`v_d`, `a_d`: a followed path's velocity and acceleration), and the
     motion being braked (`brake`: the translation and the turn,
     nonzero on position and velocity axes only): while it lasts, the targets of those axes carry it on as
-    it slows down. `turn` gets the angular velocity the rotation targets make (task axes, rad/s).
+    it slows down. `turn` gets the angular velocity the rotation targets make (task axes, rad/s), and
+    `spring` the stiffness term K (x_t - x) applied (task axes, N and Nm): what a next primitive's force
+    axes take over.
 
     `gains` rows are indexed by the constants above; `jt` is the 7x12 matrix
     [J^T R Lambda | J^T R] mapping task-space accelerations (damping) and task
@@ -222,7 +224,8 @@ def torques(x, twist, x_d, v_d, a_d, f_d, f_meas, extra, tcp_r, frame_r, angle_r
         limit = gains[MAX_ERROR, i]
         e = min(max(error[i], -limit), limit)
         inputs[i] = gains[DAMPING_RATE, i] * (target_v[i] - twist[i]) + target_a[i]
-        inputs[6 + i] = gains[STIFFNESS, i] * e - extra[i]
+        spring[i] = gains[STIFFNESS, i] * e
+        inputs[6 + i] = spring[i] - extra[i]
     for j in range(7):
         total = bias[j]
         for k in range(12):

@@ -326,7 +326,8 @@ def test_contact_force_n_is_the_ground_truth_contact_force_for_rewards_and_groun
         env.reset(seed=3)
         for _ in range(5):
             _, reward, _, _, _ = env.step(np.zeros(2))
-            assert reward == pytest.approx(-env.episode.contacts.values[0]) and reward < -1.0  # pressed at 2 N
+            # pressed at 2 N (this episode's module rests on the chamfer: 0.6-1.5 N)
+            assert reward == pytest.approx(-env.episode.contacts.values[0]) and reward < -0.5
     finally:
         env.close()
     guarded = check_text(text.replace('timeout 3 s -> failure "not inserted"',

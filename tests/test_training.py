@@ -189,18 +189,24 @@ def test_sb3s_remarks_on_the_settings_are_notes_not_python_warnings(tmp_path, re
     assert not [w for w in recwarn if "mini-batch" in str(w.message)]
 
 
-def test_a_resumed_off_policy_run_goes_on_with_its_replay_buffer(tmp_path, monkeypatch):
-    """SB3's checkpoint holds no replay buffer; the one kept beside it (`replay.npz`, no pickle) gives the
-    resumed run every transition collected before, so its first update samples from all of them."""
+@pytest.fixture
+def buffered(monkeypatch) -> list[int]:
+    """The replay buffer's size at every SAC update, as a list filled while the test trains."""
     from stable_baselines3 import SAC
 
-    buffered, real = [], SAC.train
+    sizes, real = [], SAC.train
 
     def recording(self, *args, **kwargs):
-        buffered.append(self.replay_buffer.size())
+        sizes.append(self.replay_buffer.size())
         return real(self, *args, **kwargs)
 
     monkeypatch.setattr(SAC, "train", recording)
+    return sizes
+
+
+def test_a_resumed_off_policy_run_goes_on_with_its_replay_buffer(tmp_path, buffered):
+    """SB3's checkpoint holds no replay buffer; the one kept beside it (`replay.npz`, no pickle) gives the
+    resumed run every transition collected before, so its first update samples from all of them."""
     skill = ROOT / "examples" / "learned_search.mpnet"
     first = train(skill, "search", episodes=4, out=tmp_path)
     assert buffered and min(buffered) > 100  # SAC's learning_starts
@@ -214,19 +220,10 @@ def test_a_resumed_off_policy_run_goes_on_with_its_replay_buffer(tmp_path, monke
     assert buffered[-1] == resumed.env_steps - 2
 
 
-def test_a_resume_without_a_fitting_replay_buffer_refills_it_before_it_updates(tmp_path, monkeypatch):
+def test_a_resume_without_a_fitting_replay_buffer_refills_it_before_it_updates(tmp_path, buffered):
     """A checkpoint with no replay buffer beside it (or one saved for another `--envs`) is resumed with an
     empty buffer, refilled for `learning_starts` steps before the next update, as a fresh run's; a note
     says why."""
-    from stable_baselines3 import SAC
-
-    buffered, real = [], SAC.train
-
-    def recording(self, *args, **kwargs):
-        buffered.append(self.replay_buffer.size())
-        return real(self, *args, **kwargs)
-
-    monkeypatch.setattr(SAC, "train", recording)
     skill = ROOT / "examples" / "learned_search.mpnet"
     train(skill, "search", episodes=4, out=tmp_path)
     (replay_file,) = tmp_path.glob("*.training/replay.npz")

@@ -112,8 +112,9 @@ class ControlFault(Exception):
 #: the controller's state in one record, which the control loop's compiled command takes whole: the task
 #: frame's rotation and angle reference, the gains (`kernels` rows), the approach's accelerations and the
 #: stop deceleration, the commanded pose and velocity, the motion being braked (m/s, task axes), the
-#: angular velocity commanded and the stiffness term of the last tick (task axes), the dynamics terms (`kernels.dynamics_terms`: the 7x12 torque map and the bias torques), the torques of
-#: the last tick (Nm), the effort limit (Nm) and the ticks since the dynamics were refreshed
+#: angular velocity commanded and the stiffness term of the last tick (task axes), the dynamics terms
+#: (`kernels.dynamics_terms`: the 7x12 torque map and the bias torques), the torques of the last tick
+#: (Nm), the effort limit (Nm) and the ticks since the dynamics were refreshed
 CONTROLLER_STATE = np.dtype([("frame_r", "f8", (3, 3)), ("angle_ref", "f8", (3, 3)),
                              ("gains", "f8", (kernels.GAIN_ROWS, 6)), ("approach", "f8", 4),
                              ("commanded", "f8", 6), ("commanded_velocity", "f8", 6), ("brake", "f8", 6),

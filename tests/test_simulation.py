@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from amp_dsl.pipeline import check_file
+from amp_dsl.runtime import kernels
 from amp_dsl.runtime.episode import Episode, Event
 from amp_dsl.runtime.policy import choose_policies
 from amp_dsl.runtime.program import compile_skill
@@ -78,6 +79,39 @@ def test_two_angles_turned_together_pivot_about_the_tcp_and_leave_the_third_angl
         assert np.degrees(np.abs(t.column("task_a")[rows])).max() < 0.1
         angles = [np.degrees(t.column(c)[rows[-1]]) for c in ("task_a", "task_b", "task_c")]
         assert np.allclose(angles, final, atol=0.01)
+
+
+def test_a_torque_about_an_angles_axis_does_the_work_of_the_turn_that_angle_makes():
+    """`kernels.angle_torques` is the transpose of the map from the angles' rates to the angular velocity:
+    tau_angles . rates = tau . omega at any angles."""
+    rng = np.random.default_rng(5)
+    for _ in range(20):
+        angles = np.concatenate((np.zeros(3), rng.uniform(-np.pi, np.pi, 3)))
+        angles[4] = rng.uniform(-1.4, 1.4)
+        torque = np.concatenate((np.zeros(3), rng.normal(size=3)))
+        rates = np.concatenate((np.zeros(3), rng.normal(size=3)))
+        about_angles = np.zeros(6)
+        kernels.angle_torques(torque, angles, about_angles)
+        omega, unused = rates.copy(), np.zeros(6)
+        kernels._angular_target(angles, omega, unused)
+        assert about_angles[3:] @ rates[3:] == pytest.approx(torque[3:] @ omega[3:], abs=1e-12)
+
+
+@pytest.mark.parametrize("yaw", ["0 deg", "90 deg", "-135 deg"])
+def test_a_torque_axis_turns_about_the_axis_its_torque_is_measured_about(yaw):
+    """A block pressed on its rolled edge flattens under `a: force 0 Nm` however the frame is yawed. The
+    torque axis read the torque about the task's x but turned the angle a, which turns about the task's y
+    at c = 90 deg: there the block stayed rolled 2.4 deg against 0.15 Nm."""
+    result = episode("comply_rolled", yaw=yaw)
+    assert result.outcome == "success", result.reason
+    t = result.trace
+    rows = segment(result, "comply", last_s=0.5)
+    assert np.degrees(np.abs(t.column("task_a")[rows])).max() < 0.2
+    assert np.degrees(np.abs(t.column("task_b")[rows])).max() < 0.2
+    assert np.abs(np.degrees(t.column("task_c")[rows]) - float(yaw.split()[0])).max() < 0.2
+    torque = np.hypot(t.column("torque_a")[rows], t.column("torque_b")[rows])
+    assert torque.mean() < 0.03
+    assert t.column("force_z")[rows].mean() == pytest.approx(10.0, abs=0.3)
 
 
 def test_a_hold_after_a_turn_keeps_the_tcp_within_a_fifth_of_a_millimetre():

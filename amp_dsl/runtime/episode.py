@@ -340,9 +340,12 @@ class Episode:
         if model.tool is not None:
             world.gripper.command(model.tool == "close")
         # a force axis takes over the push the arm made on the last tick (bumpless): its target starts at the
-        # stretch that pushes with it, not at the TCP, whose zero stretch let go of a press carried on
+        # stretch that pushes with it, not at the TCP, whose zero stretch let go of a press carried on (a torque
+        # axis: the torque about the axis its angle turns, `kernels.angle_torques`)
         force = prim.modes == FORCE
-        setpoints.x[force] += controller.spring[force] / prim.stiffness[force]
+        push = controller.spring.copy()
+        kernels.angle_torques(controller.spring, np.asarray(current, dtype=float), push)
+        setpoints.x[force] += push[force] / prim.stiffness[force]
         self._fill(self.active, frame_signals=True)
         if self._ticking:  # entered by a stop condition: this tick, measured in its frame, is its first sample
             for window in s.windows:

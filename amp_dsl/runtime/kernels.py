@@ -125,6 +125,20 @@ def _angle_rates(v, angles) -> None:
 
 
 @njit(cache=True)
+def angle_torques(torque, angles, out) -> None:
+    """A torque about the task axes (`torque[3:]`, Nm) as the torques about the axes the angles a b c at
+    `angles` turn (`out[3:]`), the transpose of `_angular_target`'s map: what a force axis on an angle
+    regulates, so that the turn it admits is the one its torque drives (the task axes themselves while the
+    later angles are 0). For R = Rz(c) Ry(b) Rx(a), a turns about Rz Ry e_x, b about Rz e_y, c about e_z."""
+    b, c = angles[4], angles[5]
+    sb, cb, sc, cc = math.sin(b), math.cos(b), math.sin(c), math.cos(c)
+    tx, ty, tz = torque[3], torque[4], torque[5]
+    out[3] = cc * cb * tx + sc * cb * ty - sb * tz
+    out[4] = -sc * tx + cc * ty
+    out[5] = tz
+
+
+@njit(cache=True)
 def _angular_target(target, target_v, target_a) -> None:
     """The rotation target's rates of change of its angles a b c (`target_v[3:]`, `target_a[3:]`) as the
     angular velocity and acceleration they make, in place: the damping compares them with the TCP's
@@ -161,6 +175,8 @@ def torques(x, twist, x_d, v_d, a_d, f_d, f_meas, extra, tcp_r, frame_r, angle_r
     """
     a_c = np.zeros(6)
     approach(x_d, x_c, v_c, a_c, gains[POSITION_MASK], gains[SPEED], approach_limits, dt)
+    measured = f_meas.copy()  # a torque axis regulates the torque about the axis its angle turns
+    angle_torques(f_meas, x, measured)
     shift = np.zeros(6)
     change = np.zeros(6)
     for i in range(6):
@@ -192,7 +208,7 @@ def torques(x, twist, x_d, v_d, a_d, f_d, f_meas, extra, tcp_r, frame_r, angle_r
             # a force axis: its target moves against the force error (admittance), at most at its free-space
             # speed, and leads the TCP by no more than the stretch that pushes with the set-point plus a margin
             top = gains[SPEED, i]
-            wanted = min(max(-gains[ADMITTANCE, i] * (f_d[i] - f_meas[i]), -top), top)
+            wanted = min(max(-gains[ADMITTANCE, i] * (f_d[i] - measured[i]), -top), top)
             lead = (abs(f_d[i]) + gains[FORCE_MARGIN, i]) / gains[STIFFNESS, i]
         # the target's velocity changes at most at the approach's acceleration, which is fed forward while
         # it ramps (smaller changes are not: a force axis's follow the sensor's noise, which it would amplify)

@@ -120,3 +120,16 @@ def test_an_interrupted_sweep_resumes_without_redoing_finished_trials(ray_addres
     assert done.returncode == 0, done.stderr
     assert [t["seed"] for t in json.loads(done.stdout)["trials"]] == [0, 1, 2]
     assert first[0].stat().st_mtime_ns == stamp  # the finished trial was not run again
+
+
+def test_a_local_rays_workers_run_at_the_priority_of_the_command(monkeypatch):
+    """Ray starts its workers at nice 15 unless told otherwise; a sweep's or a benchmark's trials then got
+    the cores only after every other process on the machine."""
+    import ray
+
+    from amp_dsl.rl.on_ray import connected
+
+    monkeypatch.delenv("RAY_worker_niceness", raising=False)
+    with connected(None):
+        worker_niceness = ray.get(ray.remote(lambda: os.nice(0)).remote())
+    assert worker_niceness == os.nice(0)

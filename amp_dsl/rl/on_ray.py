@@ -48,7 +48,9 @@ def _trainable(config: dict) -> None:
 
 def _settings() -> None:
     """Ray and Tune as a sweep wants them: their own console output off (the sweep shows its own
-    table), no per-trial loggers."""
+    table), no per-trial loggers, and a local Ray's workers at the priority of the command that started
+    them (Ray's own default, nice 15, starved its trials beside any other work on the machine)."""
+    os.environ.setdefault("RAY_worker_niceness", "0")
     os.environ.setdefault("RAY_AIR_NEW_OUTPUT", "0")
     os.environ.setdefault("TUNE_DISABLE_AUTO_CALLBACK_LOGGERS", "1")
     os.environ.setdefault("RAY_ACCEL_ENV_VAR_OVERRIDE_ON_ZERO", "0")

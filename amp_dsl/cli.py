@@ -853,7 +853,7 @@ def _run(argv: Optional[List[str]], restore: bool) -> int:
     _printed = False
     os.environ.setdefault("PYDANTIC_DISABLE_PLUGINS", "__all__")  # no plugins used; saves the entry-point scan
     interrupts = _Interrupts()
-    json_out = "--json" in (sys.argv[1:] if argv is None else argv)
+    json_out = _wants_json(sys.argv[1:] if argv is None else argv)
     try:
         try:
             code = _invoke(argv, json_out)
@@ -867,6 +867,16 @@ def _run(argv: Optional[List[str]], restore: bool) -> int:
     if restore:
         interrupts.restore()
     return code
+
+
+def _wants_json(args: List[str]) -> bool:
+    """Whether the command line asks for one JSON document on stdout: `--json`, or the JSON `--format` of
+    `check` and of `graph` printing to stdout (a failure still prints one, with the error)."""
+    if "--json" in args:
+        return True
+    formats = [b for a, b in zip(args, args[1:]) if a == "--format"] + [a[9:] for a in args if a.startswith("--format=")]
+    to_stdout = not any(a in ("-o", "--out") or a.startswith(("-o", "--out=")) for a in args)
+    return bool(args) and args[0] in ("check", "graph") and "json" in formats and to_stdout
 
 
 def _invoke(argv: Optional[List[str]], json_out: bool) -> int:

@@ -92,6 +92,26 @@ def test_with_json_a_command_that_cannot_work_still_prints_one_document(argv, co
         assert [d["code"] for d in document["diagnostics"] if d["severity"] == "error"] == ["E021"]
 
 
+@pytest.mark.parametrize("argv, words", [
+    (["check", "--format", "json"], "Missing argument"),
+    (["check", "--format=json", "missing.mpnet"], "no such file"),
+    (["graph", "missing.mpnet", "--format", "json"], "no such file"),
+])
+def test_a_json_format_on_stdout_that_cannot_work_still_prints_one_document(argv, words, capsys):
+    """`check --format json` and `graph --format json` are read by programs as `--json` is: a usage or I/O
+    error gives the error document, not an empty stdout."""
+    assert run(argv) == 2
+    captured = capsys.readouterr()
+    document = json.loads(captured.out)
+    assert document["exit_code"] == 2 and words in document["error"]
+    assert captured.err
+
+
+def test_a_json_graph_written_to_a_file_prints_nothing_on_stdout_when_it_fails(tmp_path, capsys):
+    assert run(["graph", "missing.mpnet", "--format", "json", "-o", str(tmp_path / "g.json")]) == 2
+    assert capsys.readouterr().out == ""
+
+
 def test_with_json_an_interrupt_before_any_output_still_prints_one_document(monkeypatch, capsys):
     def interrupted(*args, **kwargs):
         raise KeyboardInterrupt

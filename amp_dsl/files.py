@@ -96,7 +96,7 @@ def replacing(path: Path, suffix: str = ".tmp", together: Optional[list] = None)
     try:
         yield temporary
         _sync(temporary)
-        os.chmod(temporary, _mode(path))
+        _keep_attributes(temporary, path)
         if together is None:
             _rename(temporary, path)
         else:
@@ -173,14 +173,20 @@ def _sync(path: Path) -> None:
         os.close(handle)
 
 
-def _mode(path: Path) -> int:
-    """The permissions of the file being replaced, or those a new file gets under the umask."""
+def _keep_attributes(temporary: Path, path: Path) -> None:
+    """Give `temporary` the permissions and, where this process may, the owner of the file it replaces
+    (root rewriting another user's skill left it root's), or a new file's permissions under the umask."""
     try:
-        return stat.S_IMODE(path.stat().st_mode)
+        replaced = path.stat()
     except FileNotFoundError:
         umask = os.umask(0)
         os.umask(umask)
-        return 0o666 & ~umask
+        os.chmod(temporary, 0o666 & ~umask)
+        return
+    os.chmod(temporary, stat.S_IMODE(replaced.st_mode))
+    if (replaced.st_uid, replaced.st_gid) != (os.geteuid(), os.getegid()):
+        with contextlib.suppress(OSError):  # only root may give a file away; the rest keep what they can
+            os.chown(temporary, replaced.st_uid, replaced.st_gid)
 
 
 __all__ = ["WriteError", "check_folder", "check_writable", "copy", "open_replacing", "replacing", "write_text",

@@ -256,6 +256,19 @@ def test_a_failed_fmt_write_leaves_the_skill_intact(tmp_path, limit, monkeypatch
     assert [p.name for p in tmp_path.iterdir()] == ["messy.mpnet"]
 
 
+@pytest.mark.skipif(os.geteuid() != 0, reason="only root can rewrite another user's file")
+def test_fmt_by_root_keeps_the_skills_owner(tmp_path):
+    """The rewrite is a new file renamed over the skill: root formatting a user's skill made it root's."""
+    messy = tmp_path / "messy.mpnet"
+    messy.write_text(PEG.read_text().replace("    frame hole = object block.hole", "  frame   hole=object block.hole"))
+    os.chown(messy, 4321, 4322)
+    messy.chmod(0o640)
+    assert run(["fmt", str(messy)]) == 0
+    assert "  frame   hole" not in messy.read_text()
+    info = messy.stat()
+    assert (info.st_uid, info.st_gid, stat.S_IMODE(info.st_mode)) == (4321, 4322, 0o640)
+
+
 @pytest.mark.skipif(shutil.which("Xvfb") is None, reason="needs Xvfb")
 def test_a_display_with_opengl_is_accepted(monkeypatch):
     from amp_dsl.sim.physics import display_problem

@@ -892,6 +892,12 @@ def _invoke(argv: Optional[List[str]], json_out: bool) -> int:
         code = _json_error(json_out, str(error), EXIT_SKILL, [d.as_json() for d in error.diagnostics])
     except typer.Exit as done:
         code = done.exit_code
+    except SystemExit as done:
+        # typer's (vendored click) answer to a stdout its reader closed (`| head`): exit 1, which here says
+        # the skill is wrong; the reader chose to stop, so it is an I/O ending, quietly
+        if not isinstance(done.__context__, BrokenPipeError):
+            raise
+        code = EXIT_USAGE
     except typer.Abort:  # typer's name for a KeyboardInterrupt in a command
         code = _stopped(json_out)
     except OSError as error:  # an I/O problem no command foresaw (a name too long, a full stdout): one line

@@ -256,6 +256,18 @@ def test_a_failed_fmt_write_leaves_the_skill_intact(tmp_path, limit, monkeypatch
     assert [p.name for p in tmp_path.iterdir()] == ["messy.mpnet"]
 
 
+def test_a_stdout_closed_by_its_reader_ends_quietly_with_the_io_exit_code():
+    """`amp-run graph ... | head -c 1`: typer answered the broken pipe with exit 1, "the skill is wrong"."""
+    read, write = os.pipe()
+    os.close(read)  # the reader is gone before the first write
+    try:
+        done = subprocess.run([sys.executable, "-m", "amp_dsl.cli", "graph", str(HAN), "--format", "json"],
+                              stdout=write, stderr=subprocess.PIPE, text=True, timeout=120)
+    finally:
+        os.close(write)
+    assert done.returncode == 2 and done.stderr == ""
+
+
 @pytest.mark.skipif(os.geteuid() != 0, reason="only root can rewrite another user's file")
 def test_fmt_by_root_keeps_the_skills_owner(tmp_path):
     """The rewrite is a new file renamed over the skill: root formatting a user's skill made it root's."""

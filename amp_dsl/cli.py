@@ -235,13 +235,15 @@ def graph(
     set_: Optional[List[str]] = SetOption,
 ) -> int:
     """The checked net as a graph."""
-    from amp_dsl.files import WriteError, write_text
+    from amp_dsl.files import WriteError, is_stream, write_text
     from amp_dsl.lang import report
 
     target = out or (Path(f"{file.stem}.png") if format == GraphFormat.png else None)
-    if format == GraphFormat.png and target.suffix.lower() != ".png":
+    # the name that is written: a link's target (`/dev/stdout` redirected to a file), a pipe's none
+    suffix = "" if target is None else Path(os.path.realpath(target)).suffix.lower()
+    if format == GraphFormat.png and suffix != ".png" and not is_stream(target):
         raise Fail(f"-o {target}: a PNG file must end in .png")
-    if format != GraphFormat.png and target is not None and target.suffix.lower() == ".png":
+    if format != GraphFormat.png and suffix == ".png":
         raise Fail(f"-o {target}: --format {format.value} writes text; give --format png for a picture")
     flag = "-o" if out is not None else "the picture (no -o given)"
     if target is not None:

@@ -25,6 +25,10 @@ def check_writable(path: Path, folders: bool = False) -> None:
     Write bits are honoured even for root, who could otherwise replace a file its owner made
     read-only."""
     path = Path(path)
+    if is_stream(path):  # `/dev/stdout` too: a link to a pipe has no folder to judge
+        if not os.access(path, os.W_OK):
+            raise WriteError(f"{path}: cannot be written (permission denied)")
+        return
     if path.is_symlink():  # the write replaces the link's target (`replacing`): judge that
         target = Path(os.path.realpath(path))
         if target.is_symlink():
@@ -44,6 +48,12 @@ def check_writable(path: Path, folders: bool = False) -> None:
         raise WriteError(f"{path}: the folder {path.parent} does not exist")
     elif not _may_write(path.parent):
         raise WriteError(f"{path}: the folder {path.parent} is read-only")
+
+
+def is_stream(path: Path) -> bool:
+    """Whether `path` is a device or a pipe (`/dev/stdout`, a FIFO): written in place, not replaced."""
+    path = Path(path)
+    return path.exists() and not path.is_file() and not path.is_dir()
 
 
 def check_folder(folder: Path, subject: Optional[Path] = None) -> None:
@@ -80,7 +90,7 @@ def replacing(path: Path, suffix: str = ".tmp", together: Optional[list] = None)
     untouched. `suffix` ends the temporary name (for writers that choose the format by it); by
     default it is `.tmp`, so that no tool takes a leftover for a real file."""
     path = Path(path)
-    if path.exists() and not path.is_file() and not path.is_dir():  # a device or a pipe: nothing to replace
+    if is_stream(path):  # nothing to replace
         try:
             yield path
         except OSError as error:

@@ -256,6 +256,16 @@ def test_a_failed_fmt_write_leaves_the_skill_intact(tmp_path, limit, monkeypatch
     assert [p.name for p in tmp_path.iterdir()] == ["messy.mpnet"]
 
 
+@pytest.mark.parametrize("form, start", [("json", b"{"), ("png", b"\x89PNG")])
+def test_a_graph_written_to_dev_stdout_reaches_a_pipe(form, start):
+    """`-o /dev/stdout` with stdout a pipe: the link leads to `pipe:[N]`, which has no folder to judge; it
+    was refused as a link into a read-only folder."""
+    done = subprocess.run([sys.executable, "-m", "amp_dsl.cli", "graph", str(HAN), "--format", form, "-o",
+                           "/dev/stdout"], capture_output=True, timeout=120)
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.startswith(start) and len(done.stdout) > 1000
+
+
 def test_a_stdout_closed_by_its_reader_ends_quietly_with_the_io_exit_code():
     """`amp-run graph ... | head -c 1`: typer answered the broken pipe with exit 1, "the skill is wrong"."""
     read, write = os.pipe()

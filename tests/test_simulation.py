@@ -114,6 +114,29 @@ def test_a_torque_axis_turns_about_the_axis_its_torque_is_measured_about(yaw):
     assert t.column("force_z")[rows].mean() == pytest.approx(10.0, abs=0.3)
 
 
+def test_torque_a_reads_the_torque_a_torque_set_point_on_a_regulates():
+    """In a frame yawed 180 deg the angle a turns about the task's -x: `torque.a` read the torque about +x,
+    -0.049 Nm while the axis held +0.049 Nm, and `until torque.a > 0.04 Nm` never fired."""
+    result = episode("torque_read_yawed")
+    assert result.outcome == "success", result.reason
+    rows = segment(result, "press")
+    assert len(rows) < 1500  # fired well before the 2 s timeout
+
+
+def test_torque_axes_at_oblique_angles_take_over_the_push_of_the_last_tick():
+    """Two torque set-points carried on with the tool pitched (b = 45 deg): the angles' axes are not at right
+    angles, and starting each angle's target at its own share of the push let the torque on c fall from
+    0.021 Nm to 0 within 25 ms of the switch."""
+    result = episode("torque_carried_pitched")
+    assert result.outcome == "success", result.reason
+    t = result.trace
+    before, after = segment(result, "first")[-50:], segment(result, "second")[:50]
+    for column in ("torque_a", "torque_c"):
+        held = t.column(column)[before].mean()
+        assert held > 0.015
+        assert np.abs(t.column(column)[after] - held).max() < 0.25 * held, column
+
+
 def test_a_hold_after_a_turn_keeps_the_tcp_within_a_fifth_of_a_millimetre():
     result = episode("hold_after_turn")
     assert result.outcome == "success", result.reason

@@ -94,6 +94,30 @@ VELOCITY_LEAD_M = 0.006
 MOTION, FORCE, VELOCITY, FOLLOW = 0, 1, 2, 3
 
 
+def taken_over_push(spring: np.ndarray, angles: np.ndarray, force: np.ndarray,
+                    stiffness: np.ndarray) -> np.ndarray:
+    """How far a primitive's force axes (`force`, a mask) start their targets from the TCP so that they
+    push as the arm did on the last tick (`spring`: its stiffness term K (x_t - x), task axes): a
+    translation by its share of the push over its stiffness; the angles together, so that the torques
+    about the axes they turn (`kernels.angle_torques`) are the push's. Those axes are at right angles only
+    while b is 0: turning the angles by d rotates the tool by E d, which pushes with K E d, and the angles
+    solve (E_F^T K E_F) d_F = E_F^T spring over the force angles F."""
+    offsets = np.zeros(6)
+    offsets[:3][force[:3]] = spring[:3][force[:3]] / stiffness[:3][force[:3]]
+    turned = np.flatnonzero(force[3:])
+    if turned.size:
+        axes_t = np.zeros((3, 3))  # E^T, row k: how the torque about task axis k loads each angle
+        unit, loads = np.zeros(6), np.zeros(6)
+        for k in range(3):
+            unit[3:] = np.eye(3)[k]
+            kernels.angle_torques(unit, angles, loads)
+            axes_t[:, k] = loads[3:]
+        e_f = axes_t.T[:, turned]
+        gram = e_f.T @ (stiffness[3:, None] * e_f)
+        offsets[3 + turned] = np.linalg.solve(gram, e_f.T @ spring[3:])
+    return offsets
+
+
 def axis_speeds(modes: np.ndarray, given: np.ndarray, speed_limit: float) -> np.ndarray:
     """The speed bound of every axis (m/s, rad/s): the skill's `speed` where given (`given`, NaN
     elsewhere), else the approach speed of position axes and the free-space speed of force axes;

@@ -32,7 +32,7 @@ from amp_dsl.lang import model as m
 from amp_dsl.lang.checker.expressions import SEGMENTS
 from amp_dsl.runtime import kernels, tick
 from amp_dsl.runtime.activation import Activation
-from amp_dsl.runtime.control import FORCE, ControlFault, HybridController, axis_speeds
+from amp_dsl.runtime.control import FORCE, ControlFault, HybridController, axis_speeds, taken_over_push
 from amp_dsl.runtime.expressions import STAMPS, Signals
 from amp_dsl.runtime.following import fit_movements, followed_path, followed_segments
 from amp_dsl.runtime.limits import Bounds, bounds, describe
@@ -340,12 +340,9 @@ class Episode:
         if model.tool is not None:
             world.gripper.command(model.tool == "close")
         # a force axis takes over the push the arm made on the last tick (bumpless): its target starts at the
-        # stretch that pushes with it, not at the TCP, whose zero stretch let go of a press carried on (a torque
-        # axis: the torque about the axis its angle turns, `kernels.angle_torques`)
-        force = prim.modes == FORCE
-        push = controller.spring.copy()
-        kernels.angle_torques(controller.spring, np.asarray(current, dtype=float), push)
-        setpoints.x[force] += push[force] / prim.stiffness[force]
+        # stretch that pushes with it, not at the TCP, whose zero stretch let go of a press carried on
+        setpoints.x += taken_over_push(controller.spring, np.asarray(current, dtype=float), prim.modes == FORCE,
+                                       prim.stiffness)
         self._fill(self.active, frame_signals=True)
         if self._ticking:  # entered by a stop condition: this tick, measured in its frame, is its first sample
             for window in s.windows:

@@ -127,9 +127,10 @@ def _angle_rates(v, angles) -> None:
 @njit(cache=True)
 def angle_torques(torque, angles, out) -> None:
     """A torque about the task axes (`torque[3:]`, Nm) as the torques about the axes the angles a b c at
-    `angles` turn (`out[3:]`), the transpose of `_angular_target`'s map: what a force axis on an angle
-    regulates, so that the turn it admits is the one its torque drives (the task axes themselves while the
-    later angles are 0). For R = Rz(c) Ry(b) Rx(a), a turns about Rz Ry e_x, b about Rz e_y, c about e_z."""
+    `angles` turn (`out[3:]`, which may be `torque`), the transpose of `_angular_target`'s map: what a
+    force axis on an angle regulates, so that the turn it admits is the one its torque drives (the task
+    axes themselves while b and c are 0). For R = Rz(c) Ry(b) Rx(a), a turns about Rz Ry e_x, b about
+    Rz e_y, c about e_z."""
     b, c = angles[4], angles[5]
     sb, cb, sc, cc = math.sin(b), math.cos(b), math.sin(c), math.cos(c)
     tx, ty, tz = torque[3], torque[4], torque[5]
@@ -175,8 +176,6 @@ def torques(x, twist, x_d, v_d, a_d, f_d, f_meas, extra, tcp_r, frame_r, angle_r
     """
     a_c = np.zeros(6)
     approach(x_d, x_c, v_c, a_c, gains[POSITION_MASK], gains[SPEED], approach_limits, dt)
-    measured = f_meas.copy()  # a torque axis regulates the torque about the axis its angle turns
-    angle_torques(f_meas, x, measured)
     shift = np.zeros(6)
     change = np.zeros(6)
     for i in range(6):
@@ -208,7 +207,7 @@ def torques(x, twist, x_d, v_d, a_d, f_d, f_meas, extra, tcp_r, frame_r, angle_r
             # a force axis: its target moves against the force error (admittance), at most at its free-space
             # speed, and leads the TCP by no more than the stretch that pushes with the set-point plus a margin
             top = gains[SPEED, i]
-            wanted = min(max(-gains[ADMITTANCE, i] * (f_d[i] - measured[i]), -top), top)
+            wanted = min(max(-gains[ADMITTANCE, i] * (f_d[i] - f_meas[i]), -top), top)
             lead = (abs(f_d[i]) + gains[FORCE_MARGIN, i]) / gains[STIFFNESS, i]
         # the target's velocity changes at most at the approach's acceleration, which is fed forward while
         # it ramps (smaller changes are not: a force axis's follow the sensor's noise, which it would amplify)
@@ -342,7 +341,8 @@ def dynamics_terms(jac, mass, bias, q, dq, rest, r6, stiffness, part_wrench, dam
 def task_signals(tcp_p, tcp_r, task_p, task_r, angle_ref, wrench, twist, world_force, world_twist, task_force,
                  task_velocity, task_pose):
     """The measured wrench and the twist in world and task axes and the TCP's coordinates in the task
-    frame (`transforms.coordinates_kernel`), written in place."""
+    frame (`transforms.coordinates_kernel`), written in place; the task wrench's torques are those about
+    the axes the TCP's angles turn (`angle_torques`: `torque.a`, what a torque set-point on `a` regulates)."""
     for i in range(6):
         world_force[i] = wrench[i]
         world_twist[i] = twist[i]
@@ -356,3 +356,4 @@ def task_signals(tcp_p, tcp_r, task_p, task_r, angle_ref, wrench, twist, world_f
             task_force[block + i] = f
             task_velocity[block + i] = v
     coordinates_kernel(tcp_p, tcp_r, task_p, task_r, angle_ref, task_pose)
+    angle_torques(task_force, task_pose, task_force)

@@ -4,7 +4,8 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Callable, Optional
+from pathlib import Path
+from typing import TYPE_CHECKING, Callable, Iterator, Optional
 
 from amp_dsl.lang import model as m
 from amp_dsl.lang import nodes as n
@@ -471,6 +472,7 @@ def check_call(ck: "SkillChecker", call: n.CallState) -> Optional[m.CallState]:
             ck.r.report("E011", call.name.span, f"`call {call.name.name}` needs a `use {call.name.name} from \"FILE\"`"
                         + did_you_mean(call.name.name, ck.use_names))
         return None
+    check_call_against_limits(ck, call, ck.uses[call.name.name])
     targets = {}
     for branch in call.branches:
         if branch.outcome in targets:
@@ -498,27 +500,62 @@ def check_against_limits(ck: "SkillChecker", axes: dict[str, m.AxisCommand], lea
             _check_workspace(ck, cmd, LINEAR_AXES.index(axis), limits.workspace)
         if axis in ANGULAR_AXES and cmd.mode == "position":
             _check_angle(ck, cmd, axis)
-        checks = []
-        base = _constant(cmd)
-        if base is not None and cmd.mode in ("velocity", "force"):
-            checks.append((cmd.mode, abs(base), cmd.value.span, "set-point"))
-        if cmd.learned:
-            bound = max(abs(cmd.low), abs(cmd.high))
-            if cmd.learned_mode == "step" and learn is not None:
-                checks.append(("velocity", bound * learn.rate, cmd.span, "step per decision at the decision rate"))
-            else:
-                checks.append((cmd.learned_mode, bound, cmd.span, "learned range"))
-            if cmd.residual and cmd.learned_mode == cmd.mode and base is not None:  # the residual adds to it
-                checks.append((cmd.mode, max(abs(base + cmd.low), abs(base + cmd.high)), cmd.span,
-                               "set-point with its residual"))
-        for mode, value, span, what in checks:
-            kind = {"velocity": "velocity", "force": "force" if axis in LINEAR_AXES else "torque"}.get(mode)
-            if kind is None or (kind == "velocity" and axis not in LINEAR_AXES):
-                continue
+        for kind, value, span, what in _limited_values(axis, cmd, learn):
             limit = getattr(limits, kind)
             if value > limit:
                 ck.r.report("E050", span, f"the {what} on axis {axis} reaches {_limit_text(kind, value)}, beyond "
                             + _limit_source(ck, kind, limit))
+
+
+def _limited_values(axis: str, cmd: m.AxisCommand, learn) -> Iterator[tuple[str, float, n.Span, str]]:
+    """What a limit bounds in one axis's command: (the limit's kind, the value, where it is written, what it
+    is) for a constant velocity or force set-point, a learned range and a residual with its base."""
+    checks = []
+    base = _constant(cmd)
+    if base is not None and cmd.mode in ("velocity", "force"):
+        checks.append((cmd.mode, abs(base), cmd.value.span, "set-point"))
+    if cmd.learned:
+        bound = max(abs(cmd.low), abs(cmd.high))
+        if cmd.learned_mode == "step" and learn is not None:
+            checks.append(("velocity", bound * learn.rate, cmd.span, "step per decision at the decision rate"))
+        else:
+            checks.append((cmd.learned_mode, bound, cmd.span, "learned range"))
+        if cmd.residual and cmd.learned_mode == cmd.mode and base is not None:  # the residual adds to it
+            checks.append((cmd.mode, max(abs(base + cmd.low), abs(base + cmd.high)), cmd.span,
+                           "set-point with its residual"))
+    for mode, value, span, what in checks:
+        kind = {"velocity": "velocity", "force": "force" if axis in LINEAR_AXES else "torque"}.get(mode)
+        if kind is not None and not (kind == "velocity" and axis not in LINEAR_AXES):
+            yield kind, value, span, what
+
+
+def check_call_against_limits(ck: "SkillChecker", call: n.CallState, sub: m.Skill) -> None:
+    """E050 at a call: a set-point or learned range of the called skill (or of skills it calls) beyond a limit
+    this skill writes, which bounds the sub-skill's run too. The defaults are left out: they bound the top
+    skill only, and a sub-skill's own are checked where it is written."""
+    limits, seen = ck.limits, set()
+
+    def visit(skill: m.Skill, via: str) -> None:
+        if id(skill) in seen:
+            return
+        seen.add(id(skill))
+        for state in skill.states.values():
+            if isinstance(state, m.CallState):
+                if state.name in skill.uses:
+                    visit(skill.uses[state.name], f"{via} -> `{state.name}`")
+                continue
+            for axis, cmd in state.axes.items():
+                if cmd is None:
+                    continue
+                for kind, value, span, what in _limited_values(axis, cmd, state.learn):
+                    limit = getattr(limits, kind)
+                    if limit is not None and value > limit:
+                        ck.r.report("E050", call.name.span, f"{via} runs {Path(skill.file).name}:{span.line}, "
+                                    f"whose {what} on axis {axis} in `{state.name}` reaches "
+                                    f"{_limit_text(kind, value)}, beyond this skill's {kind} limit of "
+                                    f"{_limit_text(kind, limit)}, which bounds its sub-skills too")
+
+    visit(sub, f"`call {call.name.name}`")
 
 
 def _is_world(ck, frame: str) -> bool:

@@ -22,8 +22,8 @@ from typing import Optional
 
 PACKAGE = Path(__file__).resolve().parent
 #: every module with `njit(cache=True)` kernels (tests/test_compiled.py keeps the list complete)
-KERNEL_MODULES = ("transforms.py", "runtime/kernels.py", "runtime/limits.py", "runtime/tick.py", "sim/robot.py",
-                  "sim/wrench.py")
+KERNEL_MODULES = ("transforms.py", "runtime/conditions.py", "runtime/kernels.py", "runtime/limits.py",
+                  "runtime/tick.py", "sim/robot.py", "sim/wrench.py")
 STAMP = "kernel-sources.stamp"
 
 

@@ -58,13 +58,14 @@ def main() -> None:
 
     def sense():
         sensor.cursor[0] = 0  # the same noise row every call
-        active.sense(link, contact, True, 1.0, *active.sensing)
+        active.sense(link, contact, True, 1.0, 1.0, 0.0, True, True, active.compiled_stops, *active.sensing)
 
-    def transitions():
+    def transitions():  # the closures' part: the windows, and the stop conditions where the sensing has none
         for window in s.windows:
             window.update(s)
-        for t in active.primitive.transitions:
-            t.condition(s)
+        if not active.compiled_stops:
+            for t in active.primitive.transitions:
+                t.condition(s)
 
     bare = {
         "setJointMotorControlArray": best_us(
@@ -75,7 +76,7 @@ def main() -> None:
         "link state (query, packing)": best_us(robot.link),
         "contact wrench (getContactPoints, sum)": best_us(world.contact_sum),
         "  of which getContactPoints": best_us(lambda: world.physics.contacts(world.part.body)),
-        "compiled sensing (TCP, wrench, sensor, signals, limits)": best_us(sense),
+        "compiled sensing (TCP, wrench, sensor, signals, limits, compiled stop conditions)": best_us(sense),
         "clocks and tool state": best_us(lambda: episode._fill(active, frame_signals=False)),
         "windows and stop conditions": best_us(transitions),
         "compiled command (torque law, saturation)": best_us(lambda: active.command(*active.commanding)),

@@ -33,6 +33,7 @@ class Activation:
     sense: Callable = tick.sense  # the two, bound to the types of these arrays (`tick.entry`)
     command: Callable = tick.command
     tick: int = 0
+    compiled_stops: bool = False  # whether `sense` evaluates the stop conditions (`conditions`)
 
     def observation(self) -> np.ndarray:
         return np.array([f(self.signals) for f in self.primitive.learning.observe], dtype=float)

@@ -32,6 +32,7 @@ from amp_dsl.lang import model as m
 from amp_dsl.lang.checker.expressions import SEGMENTS
 from amp_dsl.runtime import kernels, tick
 from amp_dsl.runtime.activation import Activation
+from amp_dsl.runtime.conditions import NO_PROGRAMS
 from amp_dsl.runtime.control import FORCE, ControlFault, HybridController, axis_speeds, taken_over_push
 from amp_dsl.runtime.expressions import STAMPS, Signals
 from amp_dsl.runtime.following import fit_movements, followed_path, followed_segments
@@ -180,17 +181,24 @@ class Episode:
         if sensor.cursor[0] == sensor.BLOCK:
             sensor.refill()
         moving = active.moving
-        code, value = active.sense(world.robot.link(), world.contact_sum(), not moving, self.net_tick * DT,
-                                   *active.sensing)
+        s, gripper = active.signals, world.gripper
+        evaluate = active.tick > 0 and active.name != ignore
+        code, value, fired = active.sense(world.robot.link(), world.contact_sum(), not moving, self.net_tick * DT,
+                                          active.tick * DT, float(s.steps), gripper.done, gripper.closed,
+                                          evaluate and active.compiled_stops, *active.sensing)
         self._fill(active, frame_signals=moving)
         if code:
             self.fired = None  # a limit, not a stop condition, ended it
             self._end("failure", describe(self.bounds, code, value, world.robot.tcp_p))
             return None
-        s = active.signals
         for window in s.windows:
             window.update(s)
-        if active.tick > 0 and active.name != ignore:
+        if active.compiled_stops:
+            if fired < 0:
+                return None
+            self._fire(active, active.primitive.transitions[fired])
+            return active
+        if evaluate:
             for t in active.primitive.transitions:
                 if t.condition(s):
                     self._fire(active, t)
@@ -330,13 +338,14 @@ class Episode:
         controller.begin(task.r, angle_ref, prim.modes, prim.stiffness, current,
                          axis_speeds(prim.modes, prim.speeds, self.bounds.velocity),
                          np.concatenate((task.r.T @ robot.twist[:3], task.r.T @ robot.twist[3:])))
+        moving = model.tracking == "moving"
+        stops = prim.stops if prim.stops is not None and not moving else None  # a moving frame's signals: `_fill`
         sensing = (sensor.noise, sensor.cursor, robot.tcp, sensor.state, self.contacts.values, s.state, frames,
-                   self.bounds.packed)
+                   self.bounds.packed, *(stops or NO_PROGRAMS).arrays())
         commanding = (s.state, setpoints.state, robot.tcp, controller.state, DT)
-        self.active = Activation(name, skill, prim, s, setpoints, task, angle_ref, model.tracking == "moving",
-                                 policy, sensing, commanding,
+        self.active = Activation(name, skill, prim, s, setpoints, task, angle_ref, moving, policy, sensing, commanding,
                                  tick.entry(tick.sense, *tick.SENSE_TICK_EXAMPLE, *sensing),
-                                 tick.entry(tick.command, *commanding))
+                                 tick.entry(tick.command, *commanding), compiled_stops=stops is not None)
         if model.tool is not None:
             world.gripper.command(model.tool == "close")
         # a force axis takes over the push the arm made on the last tick (bumpless): its target starts at the

@@ -20,6 +20,7 @@ import numpy as np
 from amp_dsl.lang import model as m
 from amp_dsl.lang.checker.trajectories import read_demonstration
 from amp_dsl.lang.worlds import CONTROL_RATE_HZ
+from amp_dsl.runtime.conditions import StopPrograms, compile_stops
 from amp_dsl.runtime.control import DEFAULT_STIFFNESS, FOLLOW, FORCE, MOTION, VELOCITY
 from amp_dsl.runtime.expressions import AXIS_INDEX, Compiled, Compiler, WindowSpec
 from amp_dsl.runtime.frames import BUILTIN, FrameResolver
@@ -76,6 +77,8 @@ class CompiledPrimitive:
     setpoints: tuple[Optional[Compiled], ...]  # per axis: the base set-point (None for learned and `step` axes)
     learning: Optional[Learning]
     pose_frames: tuple[str, ...] = ()      # the frames its expressions read the TCP's pose in (`Signals.frame_poses`)
+    #: its stop conditions as programs the sensing runs (`conditions.compile_stops`), None where they stay closures
+    stops: Optional[StopPrograms] = None
 
     @property
     def name(self) -> str:
@@ -151,7 +154,8 @@ def _primitive(prim: m.Primitive) -> CompiledPrimitive:
                       for a in AXES)
     learning = _learning(prim, compiler) if prim.learn is not None else None
     return CompiledPrimitive(prim, transitions, tuple(compiler.windows), modes, stiffness, speeds, setpoints,
-                             learning, tuple(compiler.pose_frames))
+                             learning, tuple(compiler.pose_frames),
+                             compile_stops([t.condition.expr for t in prim.transitions], compiler.pose_frames))
 
 
 def _learning(prim: m.Primitive, compiler: Compiler) -> Learning:

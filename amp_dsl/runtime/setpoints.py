@@ -53,10 +53,13 @@ class Setpoints:
         self._moving_targets = np.array([mode in ("velocity", "force") for mode in self.modes])
         self.learning = prim.learning
         self.learned: list[Optional[float]] = [None] * 6
-        # constant set-points are written once; time-dependent ones every tick (`expression_axes`); learned
-        # ones are combined with the policy's action (`learned_axes`); `step` axes move at decisions only
+        # constant set-points are written once; time-dependent ones every tick (`expression_axes`); residuals
+        # are combined with their base every tick (`learned_axes`); a learned set-point without a base is
+        # written when it is decided (`held_axes`: a decision comes before the first tick's torques), and
+        # `step` axes move at decisions only
         self.expression_axes: list = []
-        self.learned_axes: list[tuple[int, str, bool, object]] = []
+        self.learned_axes: list[tuple[int, str, object]] = []
+        self.held_axes: dict[int, np.ndarray] = {}
         self.paths: list[FollowedPath] = []   # followed segments (`follow`), given by the episode
         self.followed = np.zeros(6)            # this tick's followed coordinates: a residual's base
         targets = {"position": self.x, "velocity": self.v, "force": self.f}
@@ -64,8 +67,11 @@ class Setpoints:
             cmd, mode, value = model.axes[axis], self.modes[i], prim.setpoints[i]
             if mode == "step":
                 continue
+            if cmd.learned and not cmd.residual:
+                self.held_axes[i] = targets[mode]
+                continue
             if cmd.learned:
-                self.learned_axes.append((i, cmd.learned_mode, cmd.residual, value))
+                self.learned_axes.append((i, cmd.learned_mode, value))
                 continue
             if mode == "follow":
                 continue
@@ -100,10 +106,12 @@ class Setpoints:
             self.learned[axis.index] = value
             if axis.kind == "step":
                 self.x[axis.index] += value
+            elif axis.index in self.held_axes:
+                self.held_axes[axis.index][axis.index] = value
 
     def update(self, s: Signals) -> None:
-        """This tick's targets from the followed segments, the set-point expressions (`time`) and the held
-        decision."""
+        """This tick's targets from the followed segments, the set-point expressions (`time`) and the
+        residuals on their bases."""
         for path in self.paths:
             k = min(int(round(s.time / DT)), len(path.coordinates) - 1)
             for i in path.axes:
@@ -112,26 +120,23 @@ class Setpoints:
                 self.a[i] = path.accelerations[k, i]
         for target, i, value in self.expression_axes:
             target[i] = value(s)
-        for i, kind, residual, base in self.learned_axes:
+        for i, kind, base in self.learned_axes:
             mode = self.modes[i]
             learned = self.learned[i]
-            if learned is not None and not residual:
-                value = learned
-            else:
-                value = self.followed[i] if mode == "follow" else base(s) if base is not None else 0.0
-                if learned is not None:
-                    # a residual of the base's kind adds to it; a force on a motion axis feeds forward; a
-                    # velocity on a position base moves an offset; a position on a velocity base is an
-                    # offset of the moving target (bounded by its range, unlike an integrated velocity)
-                    if kind == mode:
-                        value += learned
-                    elif kind == "force":
-                        self.extra[i] = learned
-                    elif kind == "velocity":
-                        self.offset[i] += learned * DT
-                    else:
-                        self.x[i] += learned - self.offset[i]
-                        self.offset[i] = learned
+            value = self.followed[i] if mode == "follow" else base(s) if base is not None else 0.0
+            if learned is not None:
+                # a residual of the base's kind adds to it; a force on a motion axis feeds forward; a
+                # velocity on a position base moves an offset; a position on a velocity base is an
+                # offset of the moving target (bounded by its range, unlike an integrated velocity)
+                if kind == mode:
+                    value += learned
+                elif kind == "force":
+                    self.extra[i] = learned
+                elif kind == "velocity":
+                    self.offset[i] += learned * DT
+                else:
+                    self.x[i] += learned - self.offset[i]
+                    self.offset[i] = learned
             if mode in ("position", "follow"):
                 self.x[i] = value + self.offset[i]
             elif mode == "velocity":

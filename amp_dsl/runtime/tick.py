@@ -9,7 +9,8 @@ saturation), the calls cost more than the arithmetic (docs/results.md,
 
     sense:   TCP pose and twist from the link state, the contact wrench moved to the TCP, its
              statistics, the sensor's noise and filter, the signals in the task frame and the
-             TCP's pose in the frames the stop conditions read, the limits
+             TCP's pose in the frames the stop conditions read, the limits, and the stop conditions
+             where they are compiled (`conditions`)
     command: the torque law (`kernels.torques`), saturated at the effort limit
 
 The kernels compose the ones that define each step (`robot.tcp_motion`,
@@ -28,6 +29,7 @@ import numba
 from numba import njit
 
 from amp_dsl.runtime import kernels
+from amp_dsl.runtime.conditions import first_firing
 from amp_dsl.runtime.limits import check
 from amp_dsl.runtime.results import AXIS_PEAK, AXIS_SUM, FORCE, PEAK
 from amp_dsl.sim.robot import tcp_motion
@@ -35,8 +37,10 @@ from amp_dsl.sim.wrench import sensor_filter, wrench_at
 from amp_dsl.transforms import coordinates_kernel
 
 #: example values of `sense`'s per-tick arguments before its records: the link state (`robot.link`), the
-#: contact wrench (`world.contact_sum`), whether to fill the task signals, the net's time
-SENSE_TICK_EXAMPLE = ((0.0,) * 16, (0.0,) * 6, True, 0.0)
+#: contact wrench (`world.contact_sum`), whether to fill the task signals, the net's time, and what the stop
+#: conditions read besides the records (the primitive's time, its decisions, the tool's state) with whether
+#: to evaluate them
+SENSE_TICK_EXAMPLE = ((0.0,) * 16, (0.0,) * 6, True, 0.0, 0.0, 0.0, True, True, True)
 
 #: the columns of a row of `sense`'s `frames`: the frame's position, rotation and angle reference, and the
 #: TCP's coordinates in it
@@ -45,8 +49,11 @@ FRAME_POSE = slice(21, 27)
 
 
 @njit(cache=True)
-def sense(link, contact, fill, net_time, noise, cursor, tcp, sensor, statistics, signals, frames, bounds):
-    """One tick's sensing, written in place; returns the broken limit (`limits.check`'s code and value).
+def sense(link, contact, fill, net_time, time, steps, tool_done, tool_closed, stops, noise, cursor, tcp, sensor,
+          statistics, signals, frames, bounds, ops, ints, numbers, starts, stack):
+    """One tick's sensing, written in place; returns the broken limit (`limits.check`'s code and value) and,
+    with `stops` and no limit broken, the first of the primitive's compiled stop conditions that holds
+    (`conditions.first_firing` over the programs `ops` ... `stack`, -1 for none).
 
     `link`: the last link's state packed as in `robot.tcp_motion`; `contact`: the contact wrench on the
     held part about the world origin (`wrench.origin_wrench`); `noise[cursor[0]]`: this tick's sensor
@@ -75,7 +82,11 @@ def sense(link, contact, fill, net_time, noise, cursor, tcp, sensor, statistics,
         frame = frames[k]
         coordinates_kernel(t.p, t.r, frame[0:3], frame[3:12].reshape((3, 3)), frame[12:21].reshape((3, 3)),
                            frame[21:27])
-    return check(bounds, w.raw, t.twist, t.p, net_time)
+    code, value = check(bounds, w.raw, t.twist, t.p, net_time)
+    if code or not stops:
+        return code, value, -1
+    return code, value, first_firing(ops, ints, numbers, starts, stack, s.task_force, s.task_pose, s.task_velocity,
+                                     frames, time, net_time, steps, tool_done, tool_closed, statistics[FORCE])
 
 
 @njit(cache=True)

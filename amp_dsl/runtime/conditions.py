@@ -1,0 +1,238 @@
+"""A primitive's stop conditions compiled for the control loop's sensing (`tick.sense`), never `eval`.
+
+Evaluated as Python closures (`expressions.Compiler`), a primitive's stop
+conditions were the largest part of a tick's own work after the PyBullet
+calls (docs/results.md, "Control loop speed"). Where every condition of a
+primitive reads only what the sensing computes (the wrench, pose and
+velocity in the task frame, the TCP's pose in the frames `pose(F)` reads,
+the clocks, the tool and the ground-truth contact force), each is
+flattened here into a postfix program over those values, and the sensing
+runs the programs in the order of the transitions in the same compiled
+call. A primitive with anything else (a windowed function, a wrench or
+twist in another frame, `F.x`, `action`, a trajectory's phase, `exp`,
+`log`, `sin`, `cos`, `sqrt`) or a moving frame keeps the closures; both
+give the same results (a test compares them on random states).
+
+The programs compute what the closures do: conditions are pure, so `and`,
+`or` and chained comparisons may evaluate all their operands; `/` by zero
+is `expressions._divide`'s; a value is true where it is not 0 (NaN
+included, as Python's `bool`); `min`/`max` keep the first of equal or
+unordered values.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Optional, Sequence
+
+import numpy as np
+from numba import njit
+
+from amp_dsl.lang import model as m
+from amp_dsl.runtime.expressions import AXIS_INDEX
+
+(CONST, FORCE, POSE, VELOCITY, FRAME_POSE, TIME, NET_TIME, STEPS, TOOL_DONE, TOOL_CLOSED, TRUTH, NEG, NOT, ADD,
+ SUB, MUL, DIV, LT, LE, GT, GE, EQ, NE, AND, OR, ABS, MIN, MAX, NORM) = range(29)
+
+_SENSORS = {"force": FORCE, "torque": FORCE, "pose": POSE, "velocity": VELOCITY}
+_CLOCKS = {"time": TIME, "net_time": NET_TIME, "steps": STEPS}
+_ARITH = {"+": ADD, "-": SUB, "*": MUL, "/": DIV}
+_COMPARE = {"<": LT, "<=": LE, ">": GT, ">=": GE, "==": EQ, "!=": NE}
+_FUNCTIONS = {"min": MIN, "max": MAX, "norm": NORM}
+
+
+@dataclass(frozen=True)
+class StopPrograms:
+    """The programs of a primitive's stop conditions, concatenated: instruction k is `ops[k]` with its
+    integer and number operands `ints[k]`, `numbers[k]`; condition j runs `starts[j]` to `starts[j + 1]`;
+    `stack` is room for the deepest."""
+
+    ops: np.ndarray
+    ints: np.ndarray
+    numbers: np.ndarray
+    starts: np.ndarray
+    stack: np.ndarray
+
+    def arrays(self) -> tuple:
+        return self.ops, self.ints, self.numbers, self.starts, self.stack
+
+
+#: the programs of a primitive whose stop conditions stay closures: none to run
+NO_PROGRAMS = StopPrograms(np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros(0), np.zeros(1, np.int64),
+                           np.zeros(1))
+
+
+class _Unsupported(Exception):
+    pass
+
+
+def compile_stops(conditions: Sequence[m.Expr], pose_frames: Sequence[str]) -> Optional[StopPrograms]:
+    """The programs of `conditions` (the checked expressions of a primitive's transitions, in order), whose
+    `pose(F)` reads row k of the sensing's frames for `pose_frames[k]`; None if one reads what the sensing
+    does not compute."""
+    code: list[tuple[int, int, float]] = []
+    starts = [0]
+    deepest = 1
+    try:
+        for condition in conditions:
+            deepest = max(deepest, _emit(condition, code, tuple(pose_frames)))
+            starts.append(len(code))
+    except _Unsupported:
+        return None
+    return StopPrograms(np.array([c[0] for c in code], dtype=np.int64), np.array([c[1] for c in code], dtype=np.int64),
+                        np.array([c[2] for c in code], dtype=float), np.array(starts, dtype=np.int64),
+                        np.zeros(deepest))
+
+
+def _emit(e: m.Expr, code: list, frames: tuple) -> int:
+    """Append `e`'s program to `code`; returns the stack depth it needs."""
+    kind = e.kind
+    if kind == "const":
+        code.append((CONST, 0, float(e.value)))
+        return 1
+    if kind == "sensor":
+        i = AXIS_INDEX[e.axis]
+        if e.frame is None:
+            code.append((_SENSORS[e.quantity], i, 0.0))
+        elif e.quantity == "pose":
+            code.append((FRAME_POSE, frames.index(e.frame) * 6 + i, 0.0))
+        else:
+            raise _Unsupported
+        return 1
+    if kind == "clock":
+        code.append((_CLOCKS[e.which], 0, 0.0))
+        return 1
+    if kind == "tool":
+        code.append((TOOL_DONE if e.which == "done" else TOOL_CLOSED, 0, 0.0))
+        return 1
+    if kind == "ground_truth":
+        code.append((TRUTH, 0, 0.0))
+        return 1
+    if kind == "signal":
+        return _emit(e.expr, code, frames)
+    if kind == "unary":
+        depth = _emit(e.operand, code, frames)
+        code.append((NEG if e.op == "-" else NOT, 0, 0.0))
+        return depth
+    if kind in ("arith", "bool"):
+        left = _emit(e.left, code, frames)
+        right = _emit(e.right, code, frames)
+        code.append((_ARITH[e.op] if kind == "arith" else AND if e.op == "and" else OR, 0, 0.0))
+        return max(left, right + 1)
+    if kind == "compare":  # a < b < c: (a < b) and (b < c), each middle operand read twice
+        depth = 0
+        for k, op in enumerate(e.ops):
+            depth = max(depth, (1 if k else 0) + _emit(e.operands[k], code, frames),
+                        (2 if k else 1) + _emit(e.operands[k + 1], code, frames))
+            code.append((_COMPARE[op], 0, 0.0))
+            if k:
+                code.append((AND, 0, 0.0))
+        return depth
+    if kind == "func" and (e.name in _FUNCTIONS or e.name == "abs"):
+        depth = max(k + _emit(a, code, frames) for k, a in enumerate(e.args))
+        code.append((ABS, 0, 0.0) if e.name == "abs" else (_FUNCTIONS[e.name], len(e.args), 0.0))
+        return depth
+    raise _Unsupported
+
+
+@njit(cache=True)
+def first_firing(ops, ints, numbers, starts, stack, force, pose, velocity, frames, time, net_time, steps, tool_done,
+                 tool_closed, truth) -> int:
+    """The index of the first condition that holds, or -1. `force`, `pose`, `velocity`: the task-frame
+    signals; `frames[k, 21:27]`: the TCP's coordinates in the k-th frame `pose(F)` reads (`tick.sense`)."""
+    for j in range(starts.shape[0] - 1):
+        top = 0
+        for k in range(starts[j], starts[j + 1]):
+            op = ops[k]
+            if op <= TRUTH:
+                if op == CONST:
+                    v = numbers[k]
+                elif op == FORCE:
+                    v = force[ints[k]]
+                elif op == POSE:
+                    v = pose[ints[k]]
+                elif op == VELOCITY:
+                    v = velocity[ints[k]]
+                elif op == FRAME_POSE:
+                    v = frames[ints[k] // 6, 21 + ints[k] % 6]
+                elif op == TIME:
+                    v = time
+                elif op == NET_TIME:
+                    v = net_time
+                elif op == STEPS:
+                    v = steps
+                elif op == TOOL_DONE:
+                    v = 1.0 if tool_done else 0.0
+                elif op == TOOL_CLOSED:
+                    v = 1.0 if tool_closed else 0.0
+                else:
+                    v = truth
+                stack[top] = v
+                top += 1
+            elif op == NEG:
+                stack[top - 1] = -stack[top - 1]
+            elif op == NOT:
+                stack[top - 1] = 0.0 if stack[top - 1] != 0.0 else 1.0
+            elif op == ABS:
+                stack[top - 1] = abs(stack[top - 1])
+            elif op >= MIN:
+                n = ints[k]
+                top -= n
+                v = stack[top]
+                if op == NORM:
+                    v = _norm(stack, top, n)
+                else:
+                    for i in range(top + 1, top + n):
+                        if (stack[i] < v) if op == MIN else (stack[i] > v):
+                            v = stack[i]
+                stack[top] = v
+                top += 1
+            else:
+                top -= 1
+                a, b = stack[top - 1], stack[top]
+                stack[top - 1] = _binary(op, a, b)
+        if stack[0] != 0.0:
+            return j
+    return -1
+
+
+@njit(cache=True)
+def _binary(op, a, b) -> float:
+    if op == ADD:
+        return a + b
+    if op == SUB:
+        return a - b
+    if op == MUL:
+        return a * b
+    if op == DIV:  # `expressions._divide`
+        if b == 0.0:
+            return math.copysign(math.inf, a) if a != 0.0 else 0.0
+        return a / b
+    if op == AND:
+        return 1.0 if (a != 0.0 and b != 0.0) else 0.0
+    if op == OR:
+        return 1.0 if (a != 0.0 or b != 0.0) else 0.0
+    if op == LT:
+        truth = a < b
+    elif op == LE:
+        truth = a <= b
+    elif op == GT:
+        truth = a > b
+    elif op == GE:
+        truth = a >= b
+    elif op == EQ:
+        truth = a == b
+    else:
+        truth = a != b
+    return 1.0 if truth else 0.0
+
+
+@njit(cache=True)
+def _norm(values, start, n) -> float:
+    if n == 2:
+        return math.hypot(values[start], values[start + 1])
+    total = 0.0
+    for i in range(start, start + n):
+        total += values[i] * values[i]
+    return math.sqrt(total)

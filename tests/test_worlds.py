@@ -223,6 +223,33 @@ def test_a_part_slid_on_the_table_drags_with_the_worlds_friction_coefficient(fri
     assert drag / press == pytest.approx(friction, rel=0.05)
 
 
+@pytest.mark.parametrize("skill, friction", [("slide_friction", 0.3), ("slide_gear", 0.5)])
+def test_the_drag_a_sliding_part_reads_opposes_its_motion(skill, friction):
+    """Bullet's friction acts on the first body of a contact's manifold, and PyBullet turns only the normal
+    towards the part: the gear (a body of many boxes, first in its pairs) read its drag along its motion,
+    +4.0 N at +10 mm/s on the table, and a force axis at 0 N followed it round the shaft."""
+    (episode,) = run_episodes(check_file(SKILLS / f"{skill}.mpnet").model, 1, 0, policy="zero", record=True).episodes
+    assert episode.outcome == "success", episode.reason
+    t = episode.trace
+    sliding = np.flatnonzero(t.column("state") == "slide")[500:]
+    assert np.diff(t.column("tcp_x")[sliding]).mean() > 0.0
+    drag, press = t.column("force_x")[sliding].mean(), t.column("force_z")[sliding].mean()
+    assert drag / press == pytest.approx(-friction, rel=0.05)
+
+
+def test_a_seated_gear_pressed_with_its_sideways_axes_free_stays_where_it_is():
+    """With its drag read backwards the seated gear orbited the shaft at about 0.2 mm/s under `x, y: force
+    0 N`, 1.8 N sideways."""
+    (episode,) = run_episodes(check_file(SKILLS / "gear_seated_free.mpnet").model, 1, 0, policy="zero",
+                              record=True).episodes
+    assert episode.outcome == "success", episode.reason
+    t = episode.trace
+    rows = np.flatnonzero(t.column("state") == "hold")[200:]
+    x, y = t.column("tcp_x")[rows], t.column("tcp_y")[rows]
+    assert np.hypot(x - x[0], y - y[0]).max() < 5e-6
+    assert np.abs(np.hypot(t.column("force_x")[rows], t.column("force_y")[rows])).mean() < 0.1
+
+
 @pytest.mark.parametrize("speed", ["20 mm/s", "-20 mm/s"])
 def test_the_seated_object_slides_out_along_the_slot(speed):
     episode = push("slide_slot", vx=speed)

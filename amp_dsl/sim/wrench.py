@@ -3,8 +3,9 @@
 PyBullet's joint force/torque sensor misreads under torque control (it read
 189-434 N where the truth was 0.98 N on this build), so the reading is
 computed from the contacts on the held part: normal and both friction
-forces, shifted to the TCP. Gravity on the part is not a contact, so the
-reading is weight-compensated by construction. The sensor adds white noise
+forces (counted on the part whichever body Bullet put first in each pair:
+`origin_wrench`), shifted to the TCP. Gravity on the part is not a contact,
+so the reading is weight-compensated by construction. The sensor adds white noise
 and a first-order low-pass filter, like a strain-gauge sensor's electronics.
 """
 
@@ -37,9 +38,15 @@ def origin_wrench(contacts, extra_force=None) -> tuple[float, ...]:
     for cp in contacts:
         (px, py, pz), (nx, ny, nz), normal = cp[5], cp[7], cp[9]
         f1, (ax, ay, az), f2, (bx, by, bz) = cp[10], cp[11], cp[12], cp[13]
-        gx = normal * nx - f1 * ax - f2 * bx
-        gy = normal * ny - f1 * ay - f2 * by
-        gz = normal * nz - f1 * az - f2 * bz
+        # The friction forces act on the manifold's first body along its directions, which are
+        # `btPlaneSpace1` of its normal; PyBullet turns the normal towards the part but not the directions,
+        # so they tell which body was first: the first direction is +-plane_space(normal)'s first.
+        first = (az * ny - ay * nz) if abs(nz) > 0.7071067811865476 else (ay * nx - ax * ny)
+        if first < 0.0:
+            f1, f2 = -f1, -f2
+        gx = normal * nx + f1 * ax + f2 * bx
+        gy = normal * ny + f1 * ay + f2 * by
+        gz = normal * nz + f1 * az + f2 * bz
         fx += gx
         fy += gy
         fz += gz

@@ -9,7 +9,7 @@ import pytest
 from conftest import ROOT
 
 from amp_dsl.pipeline import check_file, check_text
-from amp_dsl.runtime.conditions import first_firing
+from amp_dsl.runtime.conditions import _norm, first_firing
 from amp_dsl.runtime.expressions import Signals
 from amp_dsl.runtime.program import compile_skill
 from amp_dsl.runtime.tick import FRAME_COLUMNS, FRAME_POSE
@@ -78,6 +78,22 @@ def test_compiled_stop_conditions_fire_as_their_closures_do(special):
             assert compiled == closures, (name, primitive.name)
             fired += compiled >= 0
     assert fired > 100  # the states reach the conditions' thresholds
+
+
+def test_a_compiled_norm_rounds_as_pythons_hypot():
+    """`norm` of 1, 3 or more arguments as the square root of the sum of squares rounded differently from
+    `math.hypot`, overflowed at 1e297 and lost NaN against infinity: conditions fired on other ticks."""
+    rng = np.random.default_rng(3)
+    cases = [[math.inf, math.nan, 0.0], [1e-203], [1e297, 0.0, 0.0], [1e-173] * 4, [3.0, 4.0], [-0.0, 0.0]]
+    for _ in range(20000):
+        n = int(rng.integers(1, 6))
+        values = rng.normal(size=n) * 10.0 ** rng.uniform(-290, 300)
+        if rng.random() < 0.05:
+            values[rng.integers(n)] = rng.choice([math.inf, -math.inf, math.nan, 0.0])
+        cases.append(list(values))
+    for values in cases:
+        compiled, python = _norm(np.array(values, dtype=float), 0, len(values)), math.hypot(*values)
+        assert compiled == python or (math.isnan(compiled) and math.isnan(python)), values
 
 
 SOURCE = """skill conditions {{

@@ -17,7 +17,7 @@ The programs compute what the closures do: conditions are pure, so `and`,
 `or` and chained comparisons may evaluate all their operands; `/` by zero
 is `expressions._divide`'s; a value is true where it is not 0 (NaN
 included, as Python's `bool`); `min`/`max` keep the first of equal or
-unordered values.
+unordered values; `norm` is CPython's `math.hypot`, step for step (`_norm`).
 """
 
 from __future__ import annotations
@@ -228,11 +228,61 @@ def _binary(op, a, b) -> float:
     return 1.0 if truth else 0.0
 
 
+#: Dekker's splitting constant, 2^27 + 1
+_SPLIT = 134217729.0
+_SMALLEST_NORMAL = 2.2250738585072014e-308
+
+
 @njit(cache=True)
 def _norm(values, start, n) -> float:
-    if n == 2:
-        return math.hypot(values[start], values[start + 1])
-    total = 0.0
+    """`math.hypot(*values[start:start + n])` as CPython 3.11 computes it (its `vector_norm`: the squares
+    summed without loss, then a differential correction), so that a compiled `norm` rounds as the closure's:
+    the same result on every finite, infinite and NaN argument but subnormal ones."""
+    largest = 0.0
+    nan = False
     for i in range(start, start + n):
-        total += values[i] * values[i]
-    return math.sqrt(total)
+        v = abs(values[i])
+        nan = nan or v != v
+        if v > largest:
+            largest = v
+    if math.isinf(largest):
+        return largest
+    if nan:
+        return math.nan
+    if largest == 0.0 or n <= 1:
+        return largest
+    shift = 1.0
+    if largest < _SMALLEST_NORMAL:
+        shift = _SMALLEST_NORMAL  # subnormals made normal first
+        largest /= shift
+    exponent = math.frexp(largest)[1]
+    scale = math.ldexp(1.0, -exponent)
+    total, low_squares, low_sums = 1.0, 0.0, 0.0
+    for i in range(start, start + n):
+        x = abs(values[i]) / shift * scale
+        square, square_low = _product(x, x)
+        summed = total + square
+        low_sums += (total - summed) + square
+        total = summed
+        low_squares += square_low
+    h = math.sqrt(total - 1.0 + (low_squares + low_sums))
+    square, square_low = _product(-h, h)
+    summed = total + square
+    low_sums += (total - summed) + square
+    total = summed
+    low_squares += square_low
+    h += (total - 1.0 + (low_squares + low_sums)) / (2.0 * h)
+    return h / scale * shift
+
+
+@njit(cache=True)
+def _product(x, y):
+    """x * y and its rounding error (Dekker)."""
+    t = x * _SPLIT
+    x_high = t - (t - x)
+    x_low = x - x_high
+    t = y * _SPLIT
+    y_high = t - (t - y)
+    y_low = y - y_high
+    z = x * y
+    return z, ((x_high * y_high - z) + x_high * y_low + x_low * y_high) + x_low * y_low

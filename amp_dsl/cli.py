@@ -235,12 +235,13 @@ def graph(
     set_: Optional[List[str]] = SetOption,
 ) -> int:
     """The checked net as a graph."""
-    from amp_dsl.files import WriteError, is_stream, write_text
+    from amp_dsl.files import WriteError, is_stream, suffix_of, write_text
     from amp_dsl.lang import report
 
+    if out == Path("-"):  # the usual name of stdout
+        out = Path("/dev/stdout")
     target = out or (Path(f"{file.stem}.png") if format == GraphFormat.png else None)
-    # the name that is written: a link's target (`/dev/stdout` redirected to a file), a pipe's none
-    suffix = "" if target is None else Path(os.path.realpath(target)).suffix.lower()
+    suffix = "" if target is None else suffix_of(target)
     if format == GraphFormat.png and suffix != ".png" and not is_stream(target):
         raise Fail(f"-o {target}: a PNG file must end in .png")
     if format != GraphFormat.png and suffix == ".png":
@@ -252,7 +253,7 @@ def graph(
     result = _checked_one(file, _sets(set_))
     if not result.ok:
         typer.echo(report.format_text(result.diagnostics, _texts([result])), err=True)
-        return EXIT_SKILL
+        raise SkillErrors(result.diagnostics)  # with the JSON format on stdout: the error document
     if target is not None:
         _not_read_by(target, result.model, flag)
     from amp_dsl.graph import build, render
@@ -876,9 +877,14 @@ def _wants_json(args: List[str]) -> bool:
     `check` and of `graph` printing to stdout (a failure still prints one, with the error)."""
     if "--json" in args:
         return True
-    formats = [b for a, b in zip(args, args[1:]) if a == "--format"] + [a[9:] for a in args if a.startswith("--format=")]
-    to_stdout = not any(a in ("-o", "--out") or a.startswith(("-o", "--out=")) for a in args)
-    return bool(args) and args[0] in ("check", "graph") and "json" in formats and to_stdout
+    if not args or args[0] not in ("check", "graph"):
+        return False
+    formats = [a[9:] if a.startswith("--format=") else b for a, b in zip(args, args[1:] + [""])
+               if a == "--format" or a.startswith("--format=")]
+    outs = ([b for a, b in zip(args, args[1:] + [""]) if a in ("-o", "--out")]
+            + [a[2:] for a in args if a.startswith("-o") and a != "-o"] + [a[6:] for a in args if a.startswith("--out=")])
+    to_file = args[0] == "graph" and any(out != "-" for out in outs)  # `check` has no -o; `-o -` is stdout
+    return bool(formats) and formats[-1] == "json" and not to_file  # the last `--format` is the one used
 
 
 def _invoke(argv: Optional[List[str]], json_out: bool) -> int:

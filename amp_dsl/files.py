@@ -51,9 +51,19 @@ def check_writable(path: Path, folders: bool = False) -> None:
 
 
 def is_stream(path: Path) -> bool:
-    """Whether `path` is a device or a pipe (`/dev/stdout`, a FIFO): written in place, not replaced."""
+    """Whether `path` is written in place, not replaced: a device or a pipe (a FIFO), or a name under
+    /dev or /proc (`/dev/stdout`, whatever the shell made of it: replacing the file it was redirected to
+    would drop what the shell appended there before)."""
     path = Path(path)
+    if str(path.absolute()).startswith(("/dev/", "/proc/")):
+        return path.exists()
     return path.exists() and not path.is_file() and not path.is_dir()
+
+
+def suffix_of(path: Path) -> str:
+    """The suffix of the name that is written: a link's target (`/dev/stdout` redirected to a file), lower
+    case; a device's or a pipe's none."""
+    return Path(os.path.realpath(path)).suffix.lower()
 
 
 def check_folder(folder: Path, subject: Optional[Path] = None) -> None:
@@ -133,7 +143,10 @@ def writing_together() -> Iterator[list]:
 
 @contextlib.contextmanager
 def open_replacing(path: Path, mode: str = "w", together: Optional[list] = None, **kwargs) -> Iterator[IO]:
-    """`open(path, mode)` for writing through `replacing`."""
+    """`open(path, mode)` for writing through `replacing`; a stream (`is_stream`) is appended to, as the
+    shell's `>>` asks and as its `>` has already emptied it."""
+    if is_stream(path):
+        mode = mode.replace("w", "a")
     with replacing(path, together=together) as temporary, open(temporary, mode, **kwargs) as handle:
         yield handle
 
@@ -193,10 +206,10 @@ def _keep_attributes(temporary: Path, path: Path) -> None:
         os.umask(umask)
         os.chmod(temporary, 0o666 & ~umask)
         return
-    os.chmod(temporary, stat.S_IMODE(replaced.st_mode))
     if (replaced.st_uid, replaced.st_gid) != (os.geteuid(), os.getegid()):
         with contextlib.suppress(OSError):  # only root may give a file away; the rest keep what they can
             os.chown(temporary, replaced.st_uid, replaced.st_gid)
+    os.chmod(temporary, stat.S_IMODE(replaced.st_mode))  # after the owner: a chown clears setuid and setgid
 
 
 __all__ = ["WriteError", "check_folder", "check_writable", "copy", "open_replacing", "replacing", "write_text",

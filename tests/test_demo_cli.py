@@ -109,3 +109,15 @@ def test_a_demonstration_saved_with_a_byte_order_mark_reads_as_without(tmp_path,
         assert run(["demo", "show", str(tmp_path / name), "--json"]) == 0
         shown.append(json.loads(capsys.readouterr().out))
     assert shown[0] == shown[1]
+
+
+def test_a_demonstration_can_be_recorded_to_stdout():
+    """`-o /dev/stdout` has no `.csv` to end in: it was refused by its name."""
+    import subprocess
+    import sys
+
+    done = subprocess.run([sys.executable, "-m", "amp_dsl.cli", "demo", "record", str(TEACH), "-o", "/dev/stdout"],
+                          capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stderr
+    lines = done.stdout.splitlines()
+    assert lines[0].startswith("# object gear_base") and lines[1].startswith("time_s,x,y,z") and len(lines) > 500

@@ -100,3 +100,51 @@ def test_the_caret_stands_under_the_span_after_wide_characters():
     found = Diagnostic("s.mpnet", Span(1, column, 1, column + len("forse.z")), "E011", "unknown name `forse.z`")
     line, caret = format_text([found], {"s.mpnet": text}).splitlines()[1:]
     assert caret == " " * (len("   1 | ") + column - 1 + 2) + "^~~~~~~"  # the two CJK characters take two columns each
+
+
+def test_a_sub_skills_speed_and_a_skill_it_calls_are_held_to_the_callers_limits(tmp_path: Path):
+    """E050 at a call reaches through nested calls and covers `speed`, naming the file as it is used."""
+    (tmp_path / "lib").mkdir()
+    (tmp_path / "lib" / "fast.mpnet").write_text("""skill fast {
+    world surface
+    limits {
+        velocity 200 mm/s
+    }
+    defaults {
+        a, b, c: position 0 rad
+    }
+    start move
+    primitive move {
+        speed x: 90 mm/s
+        x, y, z: position 0 mm
+        timeout 1 s -> success
+    }
+}
+""")
+    (tmp_path / "mid.mpnet").write_text("""skill mid {
+    world surface
+    use fast from "lib/fast.mpnet"
+    start fast
+    call fast {
+        on success -> success
+    }
+}
+""")
+    (tmp_path / "top.mpnet").write_text("""skill top {
+    world surface
+    use mid from "mid.mpnet"
+    limits {
+        velocity 50 mm/s
+        time 10 s
+    }
+    start mid
+    call mid {
+        on success -> success
+    }
+}
+""")
+    assert not [d for d in check_file(tmp_path / "mid.mpnet").diagnostics if d.code == "E050"]
+    (found,) = [d for d in check_file(tmp_path / "top.mpnet").diagnostics if d.code == "E050"]
+    assert found.span.line == 9
+    assert "`call mid` -> `fast` runs lib/fast.mpnet:10" in found.message and "speed of axis x" in found.message
+    assert "90 mm/s" in found.message and "50 mm/s" in found.message

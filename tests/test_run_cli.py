@@ -96,6 +96,7 @@ def test_with_json_a_command_that_cannot_work_still_prints_one_document(argv, co
     (["check", "--format", "json"], "Missing argument"),
     (["check", "--format=json", "missing.mpnet"], "no such file"),
     (["graph", "missing.mpnet", "--format", "json"], "no such file"),
+    (["check", "--format", "json", "--", "-odd.mpnet"], "no such file"),  # `check` has no -o
 ])
 def test_a_json_format_on_stdout_that_cannot_work_still_prints_one_document(argv, words, capsys):
     """`check --format json` and `graph --format json` are read by programs as `--json` is: a usage or I/O
@@ -107,9 +108,19 @@ def test_a_json_format_on_stdout_that_cannot_work_still_prints_one_document(argv
     assert captured.err
 
 
-def test_a_json_graph_written_to_a_file_prints_nothing_on_stdout_when_it_fails(tmp_path, capsys):
-    assert run(["graph", "missing.mpnet", "--format", "json", "-o", str(tmp_path / "g.json")]) == 2
+@pytest.mark.parametrize("argv", [
+    ["graph", "missing.mpnet", "--format", "json", "-o", "{tmp}/g.json"],
+    ["check", "--format=json", "--format", "text", "missing.mpnet"],  # the last --format is the one used
+])
+def test_without_a_json_document_on_stdout_a_failure_prints_nothing_there(argv, tmp_path, capsys):
+    assert run([a.format(tmp=tmp_path) for a in argv]) == 2
     assert capsys.readouterr().out == ""
+
+
+def test_a_json_graph_of_a_skill_that_does_not_check_prints_the_error_document(capsys):
+    assert run(["graph", str(Path(__file__).parent / "diagnostics" / "E021_axis_missing.mpnet"), "--format", "json"]) == 1
+    document = json.loads(capsys.readouterr().out)
+    assert document["exit_code"] == 1 and [d["code"] for d in document["diagnostics"]] == ["E021"]
 
 
 def test_with_json_an_interrupt_before_any_output_still_prints_one_document(monkeypatch, capsys):

@@ -256,14 +256,29 @@ def test_a_failed_fmt_write_leaves_the_skill_intact(tmp_path, limit, monkeypatch
     assert [p.name for p in tmp_path.iterdir()] == ["messy.mpnet"]
 
 
-@pytest.mark.parametrize("form, start", [("json", b"{"), ("png", b"\x89PNG")])
-def test_a_graph_written_to_dev_stdout_reaches_a_pipe(form, start):
+@pytest.mark.parametrize("form, out, start", [("json", "/dev/stdout", b"{"), ("png", "/dev/stdout", b"\x89PNG"),
+                                              ("json", "-", b"{"), ("png", "-", b"\x89PNG")])
+def test_a_graph_written_to_dev_stdout_reaches_a_pipe(form, out, start, tmp_path):
     """`-o /dev/stdout` with stdout a pipe: the link leads to `pipe:[N]`, which has no folder to judge; it
-    was refused as a link into a read-only folder."""
-    done = subprocess.run([sys.executable, "-m", "amp_dsl.cli", "graph", str(HAN), "--format", form, "-o",
-                           "/dev/stdout"], capture_output=True, timeout=120)
+    was refused as a link into a read-only folder. `-o -` wrote a file named `-`."""
+    done = subprocess.run([sys.executable, "-m", "amp_dsl.cli", "graph", str(HAN), "--format", form, "-o", out],
+                          capture_output=True, timeout=120, cwd=tmp_path)
     assert done.returncode == 0, done.stderr
     assert done.stdout.startswith(start) and len(done.stdout) > 1000
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_a_graph_written_to_dev_stdout_appends_to_the_file_the_shell_appends_to(tmp_path):
+    """`amp-run graph ... -o /dev/stdout >> log`: the file was replaced through the link, and the log lost
+    what it held."""
+    log = tmp_path / "log.txt"
+    log.write_text("earlier\n")
+    with open(log, "a") as appended:
+        done = subprocess.run([sys.executable, "-m", "amp_dsl.cli", "graph", str(HAN), "--format", "json", "-o",
+                               "/dev/stdout"], stdout=appended, stderr=subprocess.PIPE, timeout=120)
+    assert done.returncode == 0, done.stderr
+    text = log.read_text()
+    assert text.startswith("earlier\n{") and json.loads(text[len("earlier\n"):])["directed"] is True
 
 
 def test_a_stdout_closed_by_its_reader_ends_quietly_with_the_io_exit_code():
@@ -284,11 +299,11 @@ def test_fmt_by_root_keeps_the_skills_owner(tmp_path):
     messy = tmp_path / "messy.mpnet"
     messy.write_text(PEG.read_text().replace("    frame hole = object block.hole", "  frame   hole=object block.hole"))
     os.chown(messy, 4321, 4322)
-    messy.chmod(0o640)
+    messy.chmod(0o6754)  # a chown clears setuid and setgid: the mode is given after the owner
     assert run(["fmt", str(messy)]) == 0
     assert "  frame   hole" not in messy.read_text()
     info = messy.stat()
-    assert (info.st_uid, info.st_gid, stat.S_IMODE(info.st_mode)) == (4321, 4322, 0o640)
+    assert (info.st_uid, info.st_gid, stat.S_IMODE(info.st_mode)) == (4321, 4322, 0o6754)
 
 
 @pytest.mark.skipif(shutil.which("Xvfb") is None, reason="needs Xvfb")

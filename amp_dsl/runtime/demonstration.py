@@ -189,7 +189,7 @@ def checked_output(path: Optional[Path], suffix: str) -> None:
     """Refuse an output file with the wrong suffix or that could not be written, before any work."""
     if path is None:
         return
-    if path.suffix.lower() != suffix:
+    if files.suffix_of(path) != suffix and not files.is_stream(path):
         raise DemonstrationError(f"-o {path}: the file must end in {suffix}")
     try:
         files.check_writable(path)

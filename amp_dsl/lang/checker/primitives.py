@@ -3,8 +3,8 @@
 from __future__ import annotations
 
 import math
+import os
 from dataclasses import dataclass, field
-from pathlib import Path
 from typing import TYPE_CHECKING, Callable, Iterator, Optional
 
 from amp_dsl.lang import model as m
@@ -544,16 +544,17 @@ def check_call_against_limits(ck: "SkillChecker", call: n.CallState, sub: m.Skil
                 if state.name in skill.uses:
                     visit(skill.uses[state.name], f"{via} -> `{state.name}`")
                 continue
-            for axis, cmd in state.axes.items():
-                if cmd is None:
-                    continue
-                for kind, value, span, what in _limited_values(axis, cmd, state.learn):
-                    limit = getattr(limits, kind)
-                    if limit is not None and value > limit:
-                        ck.r.report("E050", call.name.span, f"{via} runs {Path(skill.file).name}:{span.line}, "
-                                    f"whose {what} on axis {axis} in `{state.name}` reaches "
-                                    f"{_limit_text(kind, value)}, beyond this skill's {kind} limit of "
-                                    f"{_limit_text(kind, limit)}, which bounds its sub-skills too")
+            where = os.path.relpath(skill.file, ck.base_dir)
+            values = [(kind, value, span, f"{what} on axis {axis}") for axis, cmd in state.axes.items()
+                      if cmd is not None for kind, value, span, what in _limited_values(axis, cmd, state.learn)]
+            values += [("velocity", value, state.span, f"speed of axis {axis}") for axis, value in state.speed.items()
+                       if axis in LINEAR_AXES]
+            for kind, value, span, what in values:
+                limit = getattr(limits, kind)
+                if limit is not None and value > limit:
+                    ck.r.report("E050", call.name.span, f"{via} runs {where}:{span.line}, whose {what} in "
+                                f"`{state.name}` reaches {_limit_text(kind, value)}, beyond this skill's {kind} "
+                                f"limit of {_limit_text(kind, limit)}, which bounds its sub-skills too")
 
     visit(sub, f"`call {call.name.name}`")
 

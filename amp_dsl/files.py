@@ -51,11 +51,11 @@ def check_writable(path: Path, folders: bool = False) -> None:
 
 
 def is_stream(path: Path) -> bool:
-    """Whether `path` is written in place, not replaced: a device or a pipe (a FIFO), or a name under
+    """Whether `path` is written in place, not replaced: a device or a pipe (a FIFO), or a link under
     /dev or /proc (`/dev/stdout`, whatever the shell made of it: replacing the file it was redirected to
     would drop what the shell appended there before)."""
     path = Path(path)
-    if str(path.absolute()).startswith(("/dev/", "/proc/")):
+    if path.is_symlink() and str(path.absolute()).startswith(("/dev/", "/proc/")):
         return path.exists()
     return path.exists() and not path.is_file() and not path.is_dir()
 
@@ -212,5 +212,5 @@ def _keep_attributes(temporary: Path, path: Path) -> None:
     os.chmod(temporary, stat.S_IMODE(replaced.st_mode))  # after the owner: a chown clears setuid and setgid
 
 
-__all__ = ["WriteError", "check_folder", "check_writable", "copy", "open_replacing", "replacing", "write_text",
-           "writing_together"]
+__all__ = ["WriteError", "check_folder", "check_writable", "copy", "is_stream", "open_replacing", "replacing",
+           "suffix_of", "write_text", "writing_together"]

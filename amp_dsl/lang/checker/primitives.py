@@ -530,8 +530,8 @@ def _limited_values(axis: str, cmd: m.AxisCommand, learn) -> Iterator[tuple[str,
 
 
 def check_call_against_limits(ck: "SkillChecker", call: n.CallState, sub: m.Skill) -> None:
-    """E050 at a call: a set-point or learned range of the called skill (or of skills it calls) beyond a limit
-    this skill writes, which bounds the sub-skill's run too. The defaults are left out: they bound the top
+    """E050 at a call: a set-point, learned range or translation speed of the called skill (or of skills it
+    calls) beyond a limit this skill writes, which bounds the sub-skill's run too. The defaults are left out: they bound the top
     skill only, and a sub-skill's own are checked where it is written."""
     limits, seen = ck.limits, set()
 

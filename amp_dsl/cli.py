@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import contextlib
+import errno
 import json
 import os
 import signal
@@ -820,6 +821,19 @@ def eval_command(
     return EXIT_INTERRUPTED if summary.interrupted else EXIT_OK
 
 
+class _ClosedStdout:
+    """Stands for a stdout the process was started without: writing to it is the I/O error it is."""
+
+    def write(self, text: str) -> int:
+        raise OSError(errno.EBADF, "stdout is closed; nothing could be printed")
+
+    def flush(self) -> None:
+        pass
+
+    def isatty(self) -> bool:
+        return False
+
+
 class _Interrupts:
     """SIGINT and SIGTERM while a command runs. The first lets the command stop cleanly (it keeps the
     finished episodes, or writes a checkpoint and the policy), a second stops it where it is; any
@@ -855,6 +869,8 @@ def _run(argv: Optional[List[str]], restore: bool) -> int:
     global _printed
     _printed = False
     os.environ.setdefault("PYDANTIC_DISABLE_PLUGINS", "__all__")  # no plugins used; saves the entry-point scan
+    if sys.stdout is None:  # started with stdout closed (`>&-`): what a command prints there must not vanish
+        sys.stdout = _ClosedStdout()
     interrupts = _Interrupts()
     json_out = _wants_json(sys.argv[1:] if argv is None else argv)
     try:

@@ -281,6 +281,14 @@ def test_a_graph_written_to_dev_stdout_appends_to_the_file_the_shell_appends_to(
     assert text.startswith("earlier\n{") and json.loads(text[len("earlier\n"):])["directed"] is True
 
 
+def test_a_command_started_without_stdout_says_its_output_could_not_be_printed():
+    """`amp-run graph ... >&-`: the graph went nowhere and the command exited 0."""
+    done = subprocess.run([sys.executable, "-m", "amp_dsl.cli", "graph", str(HAN), "--format", "json"],
+                          stderr=subprocess.PIPE, text=True, timeout=120, preexec_fn=lambda: os.close(1))
+    assert done.returncode == 2
+    assert done.stderr.strip().splitlines() == ["amp-run: error: I/O error: stdout is closed; nothing could be printed"]
+
+
 def test_a_stdout_closed_by_its_reader_ends_quietly_with_the_io_exit_code():
     """`amp-run graph ... | head -c 1`: typer answered the broken pipe with exit 1, "the skill is wrong"."""
     read, write = os.pipe()

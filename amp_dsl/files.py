@@ -103,6 +103,8 @@ def replacing(path: Path, suffix: str = ".tmp", together: Optional[list] = None)
     if is_stream(path):  # nothing to replace
         try:
             yield path
+        except BrokenPipeError:  # its reader stopped reading (`| head`): the command ends quietly
+            raise
         except OSError as error:
             raise _write_error(path, error)
         return

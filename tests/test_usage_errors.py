@@ -289,12 +289,14 @@ def test_a_command_started_without_stdout_says_its_output_could_not_be_printed()
     assert done.stderr.strip().splitlines() == ["amp-run: error: I/O error: stdout is closed; nothing could be printed"]
 
 
-def test_a_stdout_closed_by_its_reader_ends_quietly_with_the_io_exit_code():
-    """`amp-run graph ... | head -c 1`: typer answered the broken pipe with exit 1, "the skill is wrong"."""
+@pytest.mark.parametrize("out", [[], ["-o", "/dev/stdout"]])
+def test_a_stdout_closed_by_its_reader_ends_quietly_with_the_io_exit_code(out):
+    """`amp-run graph ... | head -c 1`: typer answered the broken pipe with exit 1, "the skill is wrong"; through
+    `-o /dev/stdout` it was a "cannot write" line."""
     read, write = os.pipe()
     os.close(read)  # the reader is gone before the first write
     try:
-        done = subprocess.run([sys.executable, "-m", "amp_dsl.cli", "graph", str(HAN), "--format", "json"],
+        done = subprocess.run([sys.executable, "-m", "amp_dsl.cli", "graph", str(HAN), "--format", "json", *out],
                               stdout=write, stderr=subprocess.PIPE, text=True, timeout=120)
     finally:
         os.close(write)

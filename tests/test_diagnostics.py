@@ -148,3 +148,48 @@ def test_a_sub_skills_speed_and_a_skill_it_calls_are_held_to_the_callers_limits(
     assert found.span.line == 9
     assert "`call mid` -> `fast` runs lib/fast.mpnet:10" in found.message and "speed of axis x" in found.message
     assert "90 mm/s" in found.message and "50 mm/s" in found.message
+
+
+def test_a_sub_skills_world_positions_are_held_to_the_callers_workspace(tmp_path: Path):
+    """E050 at a call: a used skill's position set-point in the world frame outside the caller's `workspace`
+    (its own has none), naming where it is written; a position in another frame is left to the runtime."""
+    (tmp_path / "reach.mpnet").write_text("""skill reach {
+    world surface
+    frame top = object table.top
+    defaults {
+        a, b, c: position 0 rad
+    }
+    start out
+    primitive out {
+        frame world fixed
+        x: position 900 mm
+        y: position 0 mm
+        z: position 300 mm
+        timeout 1 s -> near
+    }
+    primitive near {
+        frame top fixed
+        x: position 900 mm
+        y, z: position 0 mm
+        timeout 1 s -> success
+    }
+}
+""")
+    (tmp_path / "top.mpnet").write_text("""skill top {
+    world surface
+    use reach from "reach.mpnet"
+    limits {
+        time 10 s
+        workspace (300 mm, -300 mm, 100 mm) to (800 mm, 300 mm, 500 mm)
+    }
+    start reach
+    call reach {
+        on success -> success
+    }
+}
+""")
+    assert not [d for d in check_file(tmp_path / "reach.mpnet").diagnostics if d.code == "E050"]
+    (found,) = [d for d in check_file(tmp_path / "top.mpnet").diagnostics if d.code == "E050"]
+    assert found.span.line == 9
+    assert "`call reach` runs reach.mpnet:10, whose position on axis x in `out` reaches 900 mm" in found.message
+    assert "workspace limit (300 to 800 mm on x)" in found.message

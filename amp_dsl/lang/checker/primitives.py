@@ -414,7 +414,7 @@ def check_primitive(ck: "SkillChecker", prim: n.Primitive, defaults: Defaults) -
         learn = check_learn(ck, prim, learns[0], ctx, transitions)
         ok = ok and learn is not None
     if ok:
-        check_against_limits(ck, axes, learn, in_world=_is_world(ck, frame))
+        check_against_limits(ck, axes, learn, in_world=_is_world(ck.frames, frame))
     if not ok or checked is None:
         return None
     speed = {a: v for a, v in values["speed"].items() if axes[a].mode != "velocity"}
@@ -531,8 +531,9 @@ def _limited_values(axis: str, cmd: m.AxisCommand, learn) -> Iterator[tuple[str,
 
 def check_call_against_limits(ck: "SkillChecker", call: n.CallState, sub: m.Skill) -> None:
     """E050 at a call: a set-point, learned range or translation speed of the called skill (or of skills it
-    calls) beyond a limit this skill writes, which bounds the sub-skill's run too. The defaults are left out: they bound the top
-    skill only, and a sub-skill's own are checked where it is written."""
+    calls) beyond a limit this skill writes, which bounds the sub-skill's run too, and a position it commands
+    in the world frame outside this skill's workspace. The defaults are left out: they bound the top skill
+    only, and a sub-skill's own are checked where it is written."""
     limits, seen = ck.limits, set()
 
     def visit(skill: m.Skill, via: str) -> None:
@@ -555,17 +556,27 @@ def check_call_against_limits(ck: "SkillChecker", call: n.CallState, sub: m.Skil
                     ck.r.report("E050", call.name.span, f"{via} runs {where}:{span.line}, whose {what} in "
                                 f"`{state.name}` reaches {_limit_text(kind, value)}, beyond this skill's {kind} "
                                 f"limit of {_limit_text(kind, limit)}, which bounds its sub-skills too")
+            if limits.workspace is not None and _is_world(skill.frames, state.frame):
+                for i, axis in enumerate(LINEAR_AXES):
+                    cmd = state.axes.get(axis)
+                    outside = [] if cmd is None or cmd.mode != "position" else _outside(cmd, i, limits.workspace)
+                    if outside:
+                        low, high = limits.workspace[0][i], limits.workspace[1][i]
+                        ck.r.report("E050", call.name.span, f"{via} runs {where}:{cmd.span.line}, whose position "
+                                    f"on axis {axis} in `{state.name}` reaches {outside[0] * 1e3:g} mm in the world "
+                                    f"frame, outside this skill's workspace limit ({low * 1e3:g} to {high * 1e3:g} "
+                                    f"mm on {axis}), which bounds its sub-skills too")
 
     visit(sub, f"`call {call.name.name}`")
 
 
-def _is_world(ck, frame: str) -> bool:
+def _is_world(frames: dict[str, m.Frame], frame: str) -> bool:
     """Whether a frame is the world's (the robot's base at its origin): `world`, `base`, or declared on them
-    without an offset or turn."""
+    (in `frames`, a skill's declarations) without an offset or turn."""
     seen = set()
-    while frame in ck.frames and frame not in seen:
+    while frame in frames and frame not in seen:
         seen.add(frame)
-        declared = ck.frames[frame]
+        declared = frames[frame]
         if any(declared.offset) or any(declared.rotate) or declared.ref not in ("frame", "world", "base"):
             return False
         frame = declared.parent if declared.ref == "frame" else declared.ref
@@ -603,13 +614,17 @@ def _check_angle(ck, cmd: m.AxisCommand, axis: str) -> None:
 
 
 def _check_workspace(ck, cmd: m.AxisCommand, i: int, workspace) -> None:
+    outside = _outside(cmd, i, workspace)
+    if outside:
+        low, high, axis = workspace[0][i], workspace[1][i], LINEAR_AXES[i]
+        ck.r.report("E050", cmd.span, f"the position on axis {axis} reaches {outside[0] * 1e3:g} mm in the world "
+                    f"frame, outside the workspace limit ({low * 1e3:g} to {high * 1e3:g} mm on {axis})")
+
+
+def _outside(cmd: m.AxisCommand, i: int, workspace) -> list[float]:
+    """The positions a position set-point on linear axis `i` can command outside the workspace's range."""
     low, high = workspace[0][i], workspace[1][i]
-    for value in _positions(cmd):
-        if not low <= value <= high:
-            axis = LINEAR_AXES[i]
-            ck.r.report("E050", cmd.span, f"the position on axis {axis} reaches {value * 1e3:g} mm in the world "
-                        f"frame, outside the workspace limit ({low * 1e3:g} to {high * 1e3:g} mm on {axis})")
-            return
+    return [value for value in _positions(cmd) if not low <= value <= high]
 
 
 _LIMIT_UNITS = {"force": ("N", 1.0), "torque": ("Nm", 1.0), "velocity": ("mm/s", 1e3)}

@@ -3,9 +3,12 @@
 For each world, one skill is run by the interpreter while its joint torques
 are recorded; the world is then reset to the same seed and a bare loop
 replays those torques (a torque command, a joint-state read and a step per
-tick), so both loops step the same contact situations. The two alternate
-episode by episode for several rounds, and each takes the best of its
-rounds per episode (on a shared machine noise only adds time); the ratio of
+tick), so both loops step the same contact situations. The bare loop calls
+pybullet as directly as the interpreter does; the loop measured before
+(through the BulletClient, which wraps every call in a new partial) is
+timed beside it. They alternate episode by episode for several rounds, and
+each takes the best of its rounds per episode (on a shared machine noise
+only adds time); the ratio of
 the two rates is measured in one run (`benchmarks/tick_costs.py` shows
 where a tick's time goes). Writes `benchmarks/results/runtime_speed.json`
 and prints Markdown.
@@ -46,11 +49,16 @@ def measure(world_name: str, path: Path, episodes: int, rounds: int = 5) -> dict
     model = check_file(path).model
     world = open_world(model)
     runner = Episode(compile_skill(model), world, choose_policies(model, "random"))
-    send = world.robot.send
+    # the bare loop calls what the interpreter does, as directly (`Physics.id`): the same torque command,
+    # pybullet's joint-state read and the physics step without BulletClient's per-access wrapping; the
+    # loop measured before (issue 3's) called all three through the BulletClient, about 5 us a tick more
+    send, step, client = world.robot.send, world.physics.step, world.physics.id
     c = world.physics.client
     body, joints = world.robot.body, world.robot.joints
+    read_joints = pybullet.getJointStates
     runner.run(episodes)  # warm-up: compiled kernels load from their cache on first use
-    best = [[math.inf, math.inf, 0] for _ in range(episodes)]  # per episode: interpreter s, bare s, ticks
+    # per episode: interpreter s, bare s, bare through the BulletClient s, ticks
+    best = [[math.inf, math.inf, math.inf, 0] for _ in range(episodes)]
     for _ in range(rounds):
         for k in range(episodes):
             torques: list[list[float]] = []
@@ -69,16 +77,25 @@ def measure(world_name: str, path: Path, episodes: int, rounds: int = 5) -> dict
             runner.reset(k)
             start = time.perf_counter()
             for tau in torques:
+                send(tau)
+                read_joints(body, joints, client)
+                step()
+            bare = time.perf_counter() - start
+            runner.reset(k)
+            start = time.perf_counter()
+            for tau in torques:
                 c.setJointMotorControlArray(body, joints, pybullet.TORQUE_CONTROL, forces=tau)
                 c.getJointStates(body, joints)
                 c.stepSimulation()
-            bare = time.perf_counter() - start
-            best[k] = [min(best[k][0], interpreted), min(best[k][1], bare), len(torques)]
-    ticks = sum(b[2] for b in best)
-    interpreter_rate, bare_rate = ticks / sum(b[0] for b in best), ticks / sum(b[1] for b in best)
+            wrapped = time.perf_counter() - start
+            best[k] = [min(best[k][0], interpreted), min(best[k][1], bare), min(best[k][2], wrapped), len(torques)]
+    ticks = sum(b[3] for b in best)
+    interpreter_rate, bare_rate, wrapped_rate = (ticks / sum(b[i] for b in best) for i in range(3))
     world.close()
     return {"world": world_name, "skill": path.name, "ticks": ticks, "interpreter_ticks_per_s": interpreter_rate,
-            "bare_ticks_per_s": bare_rate, "ratio": interpreter_rate / bare_rate, "rounds": rounds}
+            "bare_ticks_per_s": bare_rate, "ratio": interpreter_rate / bare_rate,
+            "bare_through_client_ticks_per_s": wrapped_rate, "ratio_to_bare_through_client": interpreter_rate / wrapped_rate,
+            "rounds": rounds}
 
 
 def main() -> None:
@@ -88,11 +105,13 @@ def main() -> None:
     rows = [measure(name, path, args.episodes) for name, path in SKILLS.items()]
     RESULTS.mkdir(exist_ok=True)
     (RESULTS / "runtime_speed.json").write_text(json.dumps(rows, indent=2) + "\n")
-    print("| world | skill | interpreter ticks/s | bare stepping ticks/s | ratio |")
-    print("|---|---|---:|---:|---:|")
+    print("| world | skill | interpreter ticks/s | bare stepping ticks/s | ratio | bare through the BulletClient "
+          "ticks/s | ratio to it |")
+    print("|---|---|---:|---:|---:|---:|---:|")
     for r in rows:
         print(f"| {r['world']} | {r['skill']} | {r['interpreter_ticks_per_s']:,.0f} | {r['bare_ticks_per_s']:,.0f} "
-              f"| {r['ratio']:.0%} |")
+              f"| {r['ratio']:.0%} | {r['bare_through_client_ticks_per_s']:,.0f} "
+              f"| {r['ratio_to_bare_through_client']:.0%} |")
 
 
 if __name__ == "__main__":

@@ -50,7 +50,7 @@ def main() -> None:
     episode = Episode(compile_skill(model), world, choose_policies(model, "zero"))
     episode.reset(0)
     episode.advance(max_ticks=args.ticks)
-    c, robot, sensor = world.physics.client, world.robot, world.sensor
+    robot, sensor = world.robot, world.sensor
     active, controller = episode.active, episode.controller
     s = active.signals
     link, contact = robot.link(), world.contact_sum()
@@ -67,10 +67,9 @@ def main() -> None:
             for t in active.primitive.transitions:
                 t.condition(s)
 
-    bare = {
-        "setJointMotorControlArray": best_us(
-            lambda: c.setJointMotorControlArray(robot.body, robot.joints, pybullet.TORQUE_CONTROL, forces=tau)),
-        "getJointStates": best_us(lambda: c.getJointStates(robot.body, robot.joints)),
+    bare = {  # called as `runtime_speed`'s bare loop calls them
+        "setJointMotorControlArray": best_us(lambda: robot.send(tau)),
+        "getJointStates": best_us(lambda: pybullet.getJointStates(robot.body, robot.joints, world.physics.id)),
     }
     parts = {
         "link state (query, packing)": best_us(robot.link),

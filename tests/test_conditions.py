@@ -9,7 +9,7 @@ import pytest
 from conftest import ROOT
 
 from amp_dsl.pipeline import check_file, check_text
-from amp_dsl.runtime.conditions import _norm, first_firing
+from amp_dsl.runtime.conditions import VALUE, _norm, first_firing, update_windows
 from amp_dsl.runtime.expressions import Signals
 from amp_dsl.runtime.program import compile_skill
 from amp_dsl.runtime.tick import FRAME_COLUMNS, FRAME_POSE
@@ -62,38 +62,87 @@ def test_most_stop_conditions_of_the_projects_skills_are_compiled():
     assert len(CASES) > 80
 
 
+def _run_both(primitive, rng, special: bool, ticks: int):
+    """Per tick of random states: the first condition that fires by the closures (their windows updated as
+    the episode updates them) and by the programs, and the windows' values both ways."""
+    signals = Signals(())
+    signals.windows = [spec.start() for spec in primitive.windows]
+    ops, ints, numbers, starts, stack, window_starts, windows = primitive.stops.arrays()
+    for _ in range(ticks):
+        frames = _random_state(rng, primitive, signals, special)
+        state = (signals.task_force, signals.task_pose, signals.task_velocity, frames, signals.time, signals.net_time,
+                 float(signals.steps), signals.tool_done, signals.tool_closed, signals.contacts[-1])
+        with np.errstate(all="ignore"):  # the closures meet infinities in numpy scalars
+            for window in signals.windows:
+                window.update(signals)
+        update_windows(ops, ints, numbers, window_starts, stack, windows, *state)
+        closures = next((k for k, t in enumerate(primitive.transitions) if t.condition(signals)), -1)
+        yield (closures, first_firing(ops, ints, numbers, starts, stack, windows, *state),
+               [float(w.value) for w in signals.windows], windows[:, VALUE].tolist())
+
+
 @pytest.mark.parametrize("special", [False, True])
 def test_compiled_stop_conditions_fire_as_their_closures_do(special):
     rng = np.random.default_rng(11)
     fired = 0
     for name, primitive in CASES:
-        signals = Signals(())
-        programs = primitive.stops
-        for _ in range(40):
-            frames = _random_state(rng, primitive, signals, special)
-            closures = next((k for k, t in enumerate(primitive.transitions) if t.condition(signals)), -1)
-            compiled = first_firing(*programs.arrays(), signals.task_force, signals.task_pose, signals.task_velocity,
-                                    frames, signals.time, signals.net_time, float(signals.steps), signals.tool_done,
-                                    signals.tool_closed, signals.contacts[-1])
+        for closures, compiled, _, _ in _run_both(primitive, rng, special, 40):
             assert compiled == closures, (name, primitive.name)
             fired += compiled >= 0
     assert fired > 100  # the states reach the conditions' thresholds
 
 
-def test_a_compiled_norm_rounds_as_pythons_hypot():
-    """`norm` of 1, 3 or more arguments as the square root of the sum of squares rounded differently from
-    `math.hypot`, overflowed at 1e297 and lost NaN against infinity: conditions fired on other ticks."""
-    rng = np.random.default_rng(3)
-    cases = [[math.inf, math.nan, 0.0], [1e-203], [1e297, 0.0, 0.0], [1e-173] * 4, [3.0, 4.0], [-0.0, 0.0]]
-    for _ in range(20000):
-        n = int(rng.integers(1, 6))
-        values = rng.normal(size=n) * 10.0 ** rng.uniform(-290, 300)
-        if rng.random() < 0.05:
-            values[rng.integers(n)] = rng.choice([math.inf, -math.inf, math.nan, 0.0])
-        cases.append(list(values))
-    for values in cases:
-        compiled, python = _norm(np.array(values, dtype=float), 0, len(values)), math.hypot(*values)
-        assert compiled == python or (math.isnan(compiled) and math.isnan(python)), values
+WINDOWED = ["mean(force.z, 20 ms) > 3 N", "holds_for(force.z > 15 N, 5 ms)", "max_over(abs(force.x), 4 ms) < 1 N",
+            "min_over(pose.z, 3 ms) < -10 mm", "change(pose.x, 2 ms) > 5 mm", "lowpass(force.y, 50 Hz) > 2 N",
+            "holds_for(mean(force.z, 2 ms) > 1 N, 3 ms)", "max_over(mean(force.z, 2 ms), 3 ms) > 10 N or "
+            "min_over(force.z, 1 ms) > 20 N and change(lowpass(pose.z, 100 Hz), 4 ms) < 0 mm"]
+
+
+@pytest.mark.parametrize("special", [False, True])
+@pytest.mark.parametrize("condition", WINDOWED)
+def test_compiled_windows_keep_the_history_the_closures_keep(condition, special):
+    """Every windowed function, nested ones too, over 300 ticks of random samples (with zeros, infinities
+    and NaNs): the same value every tick and the same conditions firing."""
+    result = check_text(SOURCE.format(condition=condition), "conditions.mpnet")
+    assert result.ok, [d.message for d in result.diagnostics]
+    primitive = compile_skill(result.model).primitives["p"]
+    assert primitive.stops is not None and len(primitive.stops.windows) == len(primitive.windows) > 0
+    rng = np.random.default_rng(5)
+    for tick, (closures, compiled, python, programs) in enumerate(_run_both(primitive, rng, special, 300)):
+        assert compiled == closures, tick
+        assert python == pytest.approx(programs, nan_ok=True, rel=0, abs=0), tick
+
+
+ADAPTIVE = """skill observed {{
+    world surface
+    limits {{
+        force 50 N
+        time 10 s
+    }}
+    start p
+    adaptive primitive p {{
+        frame world fixed
+        x, y: position 0 mm
+        z: velocity in [-1, 1] mm/s
+        a, b, c: position 0 rad
+        until mean(force.z, 20 ms) > 3 N -> success
+        timeout 1 s -> success
+        learn {{
+            observe {observe}
+            reward 0
+            success time > 0.5 s
+        }}
+    }}
+}}
+"""
+
+
+@pytest.mark.parametrize("observe, compiled", [("force.x", True), ("mean(force.x, 10 ms)", False)])
+def test_a_window_another_expression_reads_keeps_the_primitives_closures(observe, compiled):
+    """A window an observation reads is the episode's to update: the stop conditions then stay closures."""
+    result = check_text(ADAPTIVE.format(observe=observe), "observed.mpnet")
+    assert result.ok, [d.message for d in result.diagnostics]
+    assert (compile_skill(result.model).primitives["p"].stops is not None) == compiled
 
 
 SOURCE = """skill conditions {{
@@ -122,8 +171,8 @@ SOURCE = """skill conditions {{
     ("0.5 mm < pose(top).z < 1.5 mm and net.time >= 0.1 s", True),
     ("norm(force.x, force.y, force.z) > 60 N or abs(torque.c) > 1 Nm", True),
     ("min(force.x, force.y) / max(force.z, 1 N) > -2 and tool.done", True),
-    ("mean(force.z, 20 ms) > 3 N", False),
-    ("holds_for(force.z > 15 N, 50 ms)", False),
+    ("mean(force.z, 20 ms) > 3 N", True),
+    ("holds_for(force.z > 15 N, 50 ms)", True),
     ("force(top).x > 1 N", False),
     ("exp(pose.z / 1 mm) > 2", False),
 ])

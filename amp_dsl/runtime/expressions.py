@@ -73,6 +73,14 @@ class Signals:
         self.stamp = next(STAMPS)          # renewed every tick: keys the per-tick caches
 
 
+def window_constants(name: str, param: float, dt: float) -> tuple[int, float, float]:
+    """A windowed function's samples `n` (window / tick), its low-pass gain per tick and the sign its samples
+    are taken with (min_over is max_over of the negated samples)."""
+    n = max(1, int(round(param / dt)))
+    alpha = dt / (dt + 1.0 / (2.0 * math.pi * param)) if name == "lowpass" else 0.0
+    return n, alpha, -1.0 if name == "min_over" else 1.0
+
+
 class Window:
     """A windowed function's state over the last `n` samples of its argument (n = window / tick).
 
@@ -84,9 +92,7 @@ class Window:
     def __init__(self, name: str, arg: Compiled, param: float, dt: float):
         self.name = name
         self.arg = arg
-        self.n = max(1, int(round(param / dt)))
-        self.alpha = dt / (dt + 1.0 / (2.0 * math.pi * param)) if name == "lowpass" else 0.0
-        self.sign = -1.0 if name == "min_over" else 1.0  # min_over is max_over of the negated samples
+        self.n, self.alpha, self.sign = window_constants(name, param, dt)
         self.count = 0
         self.value = False if name == "holds_for" else 0.0
         self.run = 0

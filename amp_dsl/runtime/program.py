@@ -143,6 +143,7 @@ def _primitive(prim: m.Primitive) -> CompiledPrimitive:
     compiler = Compiler(DT)
     transitions = tuple(Transition(compiler.compile(t.condition.expr), t.target, t.reason, t.condition.text,
                                    t.span.line) for t in prim.transitions)
+    windows_of_transitions = len(compiler.windows)  # the stops compile their windows if no other expression reads one
     modes = np.array([_MODES.get(prim.axes[a].mode, MOTION) for a in AXES])
     stiffness = DEFAULT_STIFFNESS.copy()
     for axis, value in prim.stiffness.items():
@@ -153,9 +154,10 @@ def _primitive(prim: m.Primitive) -> CompiledPrimitive:
     setpoints = tuple(compiler.compile(prim.axes[a].value.expr) if prim.axes[a].value is not None else None
                       for a in AXES)
     learning = _learning(prim, compiler) if prim.learn is not None else None
+    stops = compile_stops([t.condition.expr for t in prim.transitions], compiler.pose_frames, DT,
+                          windows=len(compiler.windows) == windows_of_transitions)
     return CompiledPrimitive(prim, transitions, tuple(compiler.windows), modes, stiffness, speeds, setpoints,
-                             learning, tuple(compiler.pose_frames),
-                             compile_stops([t.condition.expr for t in prim.transitions], compiler.pose_frames))
+                             learning, tuple(compiler.pose_frames), stops)
 
 
 def _learning(prim: m.Primitive, compiler: Compiler) -> Learning:

@@ -29,7 +29,7 @@ import numba
 from numba import njit
 
 from amp_dsl.runtime import kernels
-from amp_dsl.runtime.conditions import first_firing
+from amp_dsl.runtime.conditions import first_firing, update_windows
 from amp_dsl.runtime.limits import check
 from amp_dsl.runtime.results import AXIS_PEAK, AXIS_SUM, FORCE, PEAK
 from amp_dsl.sim.robot import tcp_motion
@@ -50,10 +50,11 @@ FRAME_POSE = slice(21, 27)
 
 @njit(cache=True)
 def sense(link, contact, fill, net_time, time, steps, tool_done, tool_closed, stops, noise, cursor, tcp, sensor,
-          statistics, signals, frames, bounds, ops, ints, numbers, starts, stack):
+          statistics, signals, frames, bounds, ops, ints, numbers, starts, stack, window_starts, windows):
     """One tick's sensing, written in place; returns the broken limit (`limits.check`'s code and value) and,
     with `stops` and no limit broken, the first of the primitive's compiled stop conditions that holds
-    (`conditions.first_firing` over the programs `ops` ... `stack`, -1 for none).
+    (`conditions.first_firing` over the programs `ops` ... `windows`, -1 for none). With no limit broken,
+    the compiled windows take their sample first, stops or not (`conditions.update_windows`).
 
     `link`: the last link's state packed as in `robot.tcp_motion`; `contact`: the contact wrench on the
     held part about the world origin (`wrench.origin_wrench`); `noise[cursor[0]]`: this tick's sensor
@@ -83,10 +84,15 @@ def sense(link, contact, fill, net_time, time, steps, tool_done, tool_closed, st
         coordinates_kernel(t.p, t.r, frame[0:3], frame[3:12].reshape((3, 3)), frame[12:21].reshape((3, 3)),
                            frame[21:27])
     code, value = check(bounds, w.raw, t.twist, t.p, net_time)
-    if code or not stops:
+    if code:
         return code, value, -1
-    return code, value, first_firing(ops, ints, numbers, starts, stack, s.task_force, s.task_pose, s.task_velocity,
-                                     frames, time, net_time, steps, tool_done, tool_closed, statistics[FORCE])
+    update_windows(ops, ints, numbers, window_starts, stack, windows, s.task_force, s.task_pose, s.task_velocity,
+                   frames, time, net_time, steps, tool_done, tool_closed, statistics[FORCE])
+    if not stops:
+        return code, value, -1
+    return code, value, first_firing(ops, ints, numbers, starts, stack, windows, s.task_force, s.task_pose,
+                                     s.task_velocity, frames, time, net_time, steps, tool_done, tool_closed,
+                                     statistics[FORCE])
 
 
 @njit(cache=True)

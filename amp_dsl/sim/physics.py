@@ -20,6 +20,7 @@ trips and wedges; 5 mm left 2 of 50 trips).
 from __future__ import annotations
 
 import contextlib
+import functools
 import logging
 import os
 import sys
@@ -131,7 +132,11 @@ class Physics:
             self.client.configureDebugVisualizer(pybullet.COV_ENABLE_GUI, 0)
         self.timestep = TIMESTEP_S
         self.asked: dict[int, int] = {}  # body -> collision shapes it was built with
-        self.step = self.client.stepSimulation  # bound once: BulletClient wraps every attribute access
+        #: the client's id: the control loop's calls pass it to pybullet's functions directly, because
+        #: BulletClient wraps every attribute access in a new partial that passes it by keyword (each
+        #: costing about 1 us a call, 0.2-0.5 us bound once: docs/results.md, "Control loop speed")
+        self.id = self.client._client
+        self.step = functools.partial(pybullet.stepSimulation, self.id)
         self._contacts = self.client.getContactPoints
 
     def close(self) -> None:

@@ -137,7 +137,7 @@ class Iiwa:
         self._jacobian = c.calculateJacobian
         self._mass_matrix = c.calculateMassMatrix
         self._inverse_dynamics = c.calculateInverseDynamics
-        self._motor = c.setJointMotorControlArray
+        self._client = physics.id  # for the calls of every tick (`Physics.id`)
 
     def set_armature(self, scale: float) -> None:
         """Give every link its joint's reflected drive inertia, `scale` times `ARMATURE_KGM2` (0: the
@@ -179,7 +179,8 @@ class Iiwa:
 
     def link(self) -> tuple:
         """The last link's state packed as `tcp_motion` reads it (one link-state query)."""
-        link = self._link_state(self.body, LAST_LINK, 1, 1)  # with velocity, by forward kinematics
+        # with velocity, by forward kinematics; called directly (`Physics.id`)
+        link = pybullet.getLinkState(self.body, LAST_LINK, 1, 1, self._client)
         return link[4] + link[5] + link[0] + link[6] + link[7]
 
     def read_tcp(self) -> RobotState:
@@ -221,7 +222,8 @@ class Iiwa:
 
     def send(self, torques: list[float]) -> None:
         """Joint torques (Nm) as they are: the caller saturated them."""
-        self._motor(self.body, self.joints, pybullet.TORQUE_CONTROL, forces=torques)
+        pybullet.setJointMotorControlArray(self.body, self.joints, pybullet.TORQUE_CONTROL, forces=torques,
+                                           physicsClientId=self._client)
 
     def set_joints(self, q: np.ndarray) -> None:
         for j, value in zip(self.joints, q):

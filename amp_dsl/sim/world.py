@@ -93,8 +93,9 @@ class World:
         self.part_in_tcp = part_in_tcp
         self.gripper = Gripper(self.physics, self.robot, self.part.body, self.tcp_local.compose(part_in_tcp))
         self.sensor = WristSensor(self.physics.timestep, np.random.default_rng(seed))
-        # bound once (BulletClient wraps every attribute access in a new partial)
-        self._part_contacts = functools.partial(self.physics.client.getContactPoints, bodyA=self.part.body)
+        # every link of the part (-2) against every body (-1) and link (-2), called directly (`Physics.id`)
+        self._part_contacts = functools.partial(pybullet.getContactPoints, self.part.body, -1, -2, -2,
+                                                self.physics.id)
         self.true_wrench = self.sensor.truth  # on the held part, world axes about the TCP, this tick (in place)
         self._extra = None
         for obj in self.objects.values():

@@ -35,13 +35,11 @@ def origin_wrench(contacts, extra_force=None) -> tuple[float, ...]:
         point, force = extra_force
         contacts = (*contacts, (0, 0, 0, 0, 0, point, point, force, 0.0, 1.0, 0.0, (0.0,) * 3, 0.0, (0.0,) * 3))
     fx = fy = fz = mx = my = mz = 0.0
-    for cp in contacts:
-        (px, py, pz), (nx, ny, nz), normal = cp[5], cp[7], cp[9]
-        f1, (ax, ay, az), f2, (bx, by, bz) = cp[10], cp[11], cp[12], cp[13]
+    for _, _, _, _, _, (px, py, pz), _, (nx, ny, nz), _, normal, f1, (ax, ay, az), f2, (bx, by, bz) in contacts:
         # The friction forces act on the manifold's first body along its directions, which are
         # `btPlaneSpace1` of its normal; PyBullet turns the normal towards the part but not the directions,
         # so they tell which body was first: the first direction is +-plane_space(normal)'s first.
-        first = (az * ny - ay * nz) if abs(nz) > 0.7071067811865476 else (ay * nx - ax * ny)
+        first = (az * ny - ay * nz) if nz > 0.7071067811865476 or nz < -0.7071067811865476 else (ay * nx - ax * ny)
         if first < 0.0:
             f1, f2 = -f1, -f2
         gx = normal * nx + f1 * ax + f2 * bx

@@ -6,7 +6,9 @@ This runs a skill for `--ticks` ticks, then calls every part of a tick on
 that state many times (best of 7 batches: on a shared machine noise only
 adds time) and prints microseconds per call, next to the bare loop's own
 calls beside its step. The sum of the interpreter's parts beyond the bare loop's is what
-separates the two rates of `benchmarks/runtime_speed.py`.
+separates the two rates of `benchmarks/runtime_speed.py`, together with what
+the last line shows: timed in a whole episode, the physics step itself is
+slower beside the interpreter's work than in the bare loop.
 
     python benchmarks/tick_costs.py [--skill skills/han_modular.mpnet] [--ticks 3000]
 """
@@ -38,6 +40,44 @@ def best_us(call, n: int = 3000, batches: int = 7) -> float:
             call()
         best = min(best, (time.perf_counter() - start) / n)
     return best * 1e6
+
+
+def steps_in_place(episode, rounds: int = 4) -> tuple[float, float, float, float]:
+    """Microseconds per tick and per physics step of a whole episode (seed 1) run by the interpreter, and of
+    the bare loop replaying its torques (best of `rounds`): the parts above are timed in tight loops, where
+    caches stay warm; in a running loop the step itself takes longer beside the interpreter's work."""
+    world = episode.world
+    physics, robot = world.physics, world.robot
+    step, send, clock = physics.step, robot.send, time.perf_counter
+    spent = [0.0]
+
+    def timed_step():
+        start = clock()
+        step()
+        spent[0] += clock() - start
+
+    best = [math.inf] * 4
+    for _ in range(rounds):
+        torques: list = []
+        robot.send = lambda tau: (torques.append(tau), send(tau))
+        physics.step, spent[0] = timed_step, 0.0
+        episode.reset(1)
+        start = clock()
+        episode.advance()
+        interpreted, interpreted_step = clock() - start, spent[0]
+        robot.send = send
+        episode.reset(1)
+        spent[0] = 0.0
+        start = clock()
+        for tau in torques:
+            send(tau)
+            pybullet.getJointStates(robot.body, robot.joints, physics.id)
+            timed_step()
+        bare, bare_step = clock() - start, spent[0]
+        physics.step = step
+        n = len(torques)
+        best = [min(b, v / n * 1e6) for b, v in zip(best, (interpreted, interpreted_step, bare, bare_step))]
+    return tuple(best)
 
 
 def main() -> None:
@@ -74,7 +114,7 @@ def main() -> None:
     parts = {
         "link state (query, packing)": best_us(robot.link),
         "contact wrench (getContactPoints, sum)": best_us(world.contact_sum),
-        "  of which getContactPoints": best_us(lambda: world.physics.contacts(world.part.body)),
+        "  of which getContactPoints": best_us(world._part_contacts),  # the query the tick makes
         "compiled sensing (TCP, wrench, sensor, signals, limits, compiled stop conditions)": best_us(sense),
         "clocks and tool state": best_us(lambda: episode._fill(active, frame_signals=False)),
         "windows and stop conditions": best_us(transitions),
@@ -87,11 +127,15 @@ def main() -> None:
         lambda: controller.refresh(episode._read_dynamics()), 300) / controller.DYNAMICS_PERIOD
     print(f"{args.skill.name}, tick {args.ticks}, state `{active.name}`, {len(world.physics.contacts(world.part.body))}"
           " contact points\n")
+    in_place = steps_in_place(episode)
     world.close()
     print("| part of a tick | us per call |")
     print("|---|---:|")
     for name, us in {**{f"bare: {k}": v for k, v in bare.items()}, **parts}.items():
         print(f"| {name} | {us:.2f} |")
+    tick_i, step_i, tick_b, step_b = in_place
+    print(f"\nA whole episode (seed 1): the interpreter's tick {tick_i:.1f} us, of which the physics step "
+          f"{step_i:.1f} us; the bare loop's tick {tick_b:.1f} us, of which the step {step_b:.1f} us.")
 
 
 if __name__ == "__main__":

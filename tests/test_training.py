@@ -480,3 +480,23 @@ def test_a_run_that_never_updated_says_so(tmp_path, capsys):
     assert run(["train", str(skill), "--episodes", "5", "--out", str(tmp_path)]) == 0
     notes = [line for line in capsys.readouterr().err.splitlines() if line.startswith("amp-run: note:")]
     assert len(notes) == 1 and "never updated" in notes[0] and "untrained" in notes[0]
+
+
+def test_a_resume_names_the_settings_the_checkpoint_keeps(tmp_path):
+    """SB3 restores a resumed model's settings from its checkpoint, learning rate included: hyperparameters
+    changed in the learn block since then do not apply, and one note names each with both values."""
+    skill = tmp_path / "search.mpnet"
+    text = (ROOT / "examples" / "learned_search.mpnet").read_text()
+    assert text.count("            noise gaussian(0.2)\n") == 1
+    skill.write_text(text.replace("            noise gaussian(0.2)\n", "            noise gaussian(0.2)\n"
+                                  "            hyper {\n                buffer_size = 5000\n            }\n"))
+    train(skill, "search", episodes=3, out=tmp_path)
+    notes = []
+    train(skill, "search", episodes=4, out=tmp_path, resume=True, note=notes.append)
+    assert not [n for n in notes if "keeps" in n]
+    skill.write_text(skill.read_text().replace("buffer_size = 5000", "buffer_size = 8000,\n                "
+                                               "learning_rate = 1e-3"))
+    train(skill, "search", episodes=5, out=tmp_path, resume=True, note=notes.append)
+    (kept,) = [n for n in notes if "keeps" in n]
+    assert "buffer_size = 5000 (the learn block: 8000)" in kept
+    assert "learning_rate = 0.0003 (the learn block: 0.001)" in kept

@@ -197,6 +197,8 @@ def train(skill_path: Path, primitive: Optional[str] = None, algorithm: Optional
                                         f"{str(bool(model.use_sde)).lower()}, the learn block now says otherwise; "
                                         "train without --resume to start afresh")
                 model.set_random_seed(_episode_stream(seed, state["episodes"]))  # loading re-seeds with `seed`
+                if note is not None and (kept := _kept_settings(model, fresh, learn)):
+                    note(f"--resume: the checkpoint keeps {kept}; train without --resume for the new values")
                 if ALGORITHMS[algorithm].family != ON_POLICY:
                     _resumed_replay(model, fresh, replay_file, note)
         except BaseException:
@@ -536,6 +538,19 @@ def _resumed_state(work: Path, algorithm: Optional[str]) -> dict:
         raise TrainingError(f"--resume --algo {algorithm}: the checkpoint in {work} was trained with {trained}; "
                             f"resume without --algo, or train afresh with --algo {algorithm}")
     return state
+
+
+def _kept_settings(model, fresh, learn: m.Learn) -> str:
+    """The learn block's hyperparameters whose values a resumed model keeps from its checkpoint where they
+    differ from the block's now (SB3's `load` restores a model's settings from the checkpoint and rebuilds
+    its learning-rate schedule from them), as `name = kept (the learn block: new)`, or "" if none."""
+    kept = []
+    for name in learn.hyper:
+        old, new = getattr(model, name, None), getattr(fresh, name, None)
+        numbers = all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in (old, new))
+        if numbers and old != new:
+            kept.append(f"{name} = {old:g} (the learn block: {new:g})")
+    return ", ".join(kept)
 
 
 def _resumed_model(fresh, vec, checkpoint: Path, statistics_file: Path):

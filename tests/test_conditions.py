@@ -9,7 +9,7 @@ import pytest
 from conftest import ROOT
 
 from amp_dsl.pipeline import check_file, check_text
-from amp_dsl.runtime.conditions import VALUE, _norm, first_firing, update_windows
+from amp_dsl.runtime.conditions import VALUE, WINDOW_COLUMNS, _norm, first_firing, update_windows
 from amp_dsl.runtime.expressions import Signals
 from amp_dsl.runtime.program import compile_skill
 from amp_dsl.runtime.tick import FRAME_COLUMNS, FRAME_POSE
@@ -95,7 +95,8 @@ def test_compiled_stop_conditions_fire_as_their_closures_do(special):
 WINDOWED = ["mean(force.z, 20 ms) > 3 N", "holds_for(force.z > 15 N, 5 ms)", "max_over(abs(force.x), 4 ms) < 1 N",
             "min_over(pose.z, 3 ms) < -10 mm", "change(pose.x, 2 ms) > 5 mm", "lowpass(force.y, 50 Hz) > 2 N",
             "holds_for(mean(force.z, 2 ms) > 1 N, 3 ms)", "max_over(mean(force.z, 2 ms), 3 ms) > 10 N or "
-            "min_over(force.z, 1 ms) > 20 N and change(lowpass(pose.z, 100 Hz), 4 ms) < 0 mm"]
+            "min_over(force.z, 1 ms) > 20 N and change(lowpass(pose.z, 100 Hz), 4 ms) < 0 mm",
+            "-1 N < mean(force.z, 3 ms) < 1 N"]  # the middle operand read twice, one window
 
 
 @pytest.mark.parametrize("special", [False, True])
@@ -135,6 +136,17 @@ ADAPTIVE = """skill observed {{
     }}
 }}
 """
+
+
+def test_a_compiled_window_keeps_only_the_history_it_reads():
+    """A low-pass keeps no samples (its `n` is its cut-off over the tick, 500 000 at 500 Hz: rows of
+    1.5M numbers, copied at every activation, made a primitive that loops to itself five times slower)."""
+    result = check_text(SOURCE.format(condition="lowpass(force.z, 500 Hz) > 1 N and holds_for(force.z > 0 N, 2 s)"),
+                        "conditions.mpnet")
+    assert compile_skill(result.model).primitives["p"].stops.windows.shape == (2, WINDOW_COLUMNS)
+    result = check_text(SOURCE.format(condition="mean(force.z, 20 ms) > 1 N or lowpass(force.z, 500 Hz) > 1 N"),
+                        "conditions.mpnet")
+    assert compile_skill(result.model).primitives["p"].stops.windows.shape == (2, WINDOW_COLUMNS + 3 * 21)
 
 
 @pytest.mark.parametrize("observe, compiled", [("force.x", True), ("mean(force.x, 10 ms)", False)])

@@ -21,7 +21,11 @@ The programs compute what the closures do: conditions are pure, so `and`,
 `or` and chained comparisons may evaluate all their operands; `/` by zero
 is `expressions._divide`'s; a value is true where it is not 0 (NaN
 included, as Python's `bool`); `min`/`max` keep the first of equal or
-unordered values; `norm` is CPython's `math.hypot`, step for step (`_norm`).
+unordered values; `norm` is CPython's `math.hypot`, step for step (`_norm`),
+but for subnormal arguments. Where two NaNs of opposite sign are added, the
+sign of the sum can differ from the closures' (IEEE leaves it open, and
+CPython's own choice changes once it specialises its float addition); a
+condition sees it only by dividing by zero.
 """
 
 from __future__ import annotations
@@ -87,12 +91,14 @@ class _Unsupported(Exception):
 
 @dataclass
 class _Windows:
-    """The windows met while emitting, numbered as `expressions.Compiler` numbers them (an inner window
-    before the one that reads it): each as (kind, its samples, gain and sign, its argument's program)."""
+    """The windows met while emitting, numbered in the order they must update (an inner window before the
+    one that reads it): each as (kind, its samples, gain and sign, its argument's program, its depth). A
+    window read twice (the middle of `a < mean(x, T) < b`, a named signal in two conditions) is one."""
 
     dt: float
     allowed: bool
     found: list = field(default_factory=list)
+    index: dict = field(default_factory=dict)  # id of a window's expression -> its number
 
 
 def compile_stops(conditions: Sequence[m.Expr], pose_frames: Sequence[str], dt: float,
@@ -116,7 +122,9 @@ def compile_stops(conditions: Sequence[m.Expr], pose_frames: Sequence[str], dt: 
         code += program
         window_starts.append(len(code))
         deepest = max(deepest, depth)
-    capacity = max((n + 1 for _, n, _, _, _, _ in found.found), default=0)
+    # the samples a window keeps: `mean` and `change` a ring, `max_over` and `min_over` a queue (`lowpass`
+    # and `holds_for` none; a low-pass's `n` is its cut-off over the tick, no count of samples)
+    capacity = max((n + 1 for kind, n, *_ in found.found if kind in (MEAN, CHANGE, MAX_OVER, MIN_OVER)), default=0)
     table = np.zeros((len(found.found), WINDOW_COLUMNS + 3 * capacity))
     for row, (kind, n, alpha, sign, _, _) in zip(table, found.found):
         row[KIND], row[SAMPLES], row[ALPHA], row[SIGN] = kind, n, alpha, sign
@@ -132,11 +140,13 @@ def _emit(e: m.Expr, code: list, frames: tuple, windows: _Windows) -> int:
     if kind == "window":
         if not windows.allowed:
             raise _Unsupported
-        argument: list = []
-        depth = _emit(e.arg, argument, frames, windows)
-        windows.found.append((WINDOW_KINDS.index(e.name), *window_constants(e.name, e.param, windows.dt), argument,
-                              depth))
-        code.append((WINDOW, len(windows.found) - 1, 0.0))
+        if id(e) not in windows.index:
+            argument: list = []
+            depth = _emit(e.arg, argument, frames, windows)
+            windows.found.append((WINDOW_KINDS.index(e.name), *window_constants(e.name, e.param, windows.dt),
+                                  argument, depth))
+            windows.index[id(e)] = len(windows.found) - 1
+        code.append((WINDOW, windows.index[id(e)], 0.0))
         return 1
     if kind == "const":
         code.append((CONST, 0, float(e.value)))

@@ -102,6 +102,18 @@ def test_the_caret_stands_under_the_span_after_wide_characters():
     assert caret == " " * (len("   1 | ") + column - 1 + 2) + "^~~~~~~"  # the two CJK characters take two columns each
 
 
+def _the_callers_e050(folder: Path, used: str, limits: str):
+    """The one E050 of `top.mpnet`, a skill whose only state (line 9) calls `used` (from `USED.mpnet` in
+    `folder`) under `limits`; the used skill itself has none."""
+    (folder / "top.mpnet").write_text(f"skill top {{\n    world surface\n    use {used} from \"{used}.mpnet\"\n"
+                                      f"    limits {{\n{limits}    }}\n    start {used}\n    call {used} {{\n"
+                                      "        on success -> success\n    }\n}\n")
+    assert not [d for d in check_file(folder / f"{used}.mpnet").diagnostics if d.code == "E050"]
+    (found,) = [d for d in check_file(folder / "top.mpnet").diagnostics if d.code == "E050"]
+    assert found.span.line == 9
+    return found
+
+
 def test_a_sub_skills_speed_and_a_skill_it_calls_are_held_to_the_callers_limits(tmp_path: Path):
     """E050 at a call reaches through nested calls and covers `speed`, naming the file as it is used."""
     (tmp_path / "lib").mkdir()
@@ -130,22 +142,7 @@ def test_a_sub_skills_speed_and_a_skill_it_calls_are_held_to_the_callers_limits(
     }
 }
 """)
-    (tmp_path / "top.mpnet").write_text("""skill top {
-    world surface
-    use mid from "mid.mpnet"
-    limits {
-        velocity 50 mm/s
-        time 10 s
-    }
-    start mid
-    call mid {
-        on success -> success
-    }
-}
-""")
-    assert not [d for d in check_file(tmp_path / "mid.mpnet").diagnostics if d.code == "E050"]
-    (found,) = [d for d in check_file(tmp_path / "top.mpnet").diagnostics if d.code == "E050"]
-    assert found.span.line == 9
+    found = _the_callers_e050(tmp_path, "mid", "        velocity 50 mm/s\n        time 10 s\n")
     assert "`call mid` -> `fast` runs lib/fast.mpnet:10" in found.message and "speed of axis x" in found.message
     assert "90 mm/s" in found.message and "50 mm/s" in found.message
 
@@ -175,21 +172,7 @@ def test_a_sub_skills_world_positions_are_held_to_the_callers_workspace(tmp_path
     }
 }
 """)
-    (tmp_path / "top.mpnet").write_text("""skill top {
-    world surface
-    use reach from "reach.mpnet"
-    limits {
-        time 10 s
-        workspace (300 mm, -300 mm, 100 mm) to (800 mm, 300 mm, 500 mm)
-    }
-    start reach
-    call reach {
-        on success -> success
-    }
-}
-""")
-    assert not [d for d in check_file(tmp_path / "reach.mpnet").diagnostics if d.code == "E050"]
-    (found,) = [d for d in check_file(tmp_path / "top.mpnet").diagnostics if d.code == "E050"]
-    assert found.span.line == 9
+    found = _the_callers_e050(tmp_path, "reach", "        time 10 s\n        workspace (300 mm, -300 mm, 100 mm) to "
+                              "(800 mm, 300 mm, 500 mm)\n")
     assert "`call reach` runs reach.mpnet:10, whose position on axis x in `out` reaches 900 mm" in found.message
     assert "workspace limit (300 to 800 mm on x)" in found.message

@@ -192,3 +192,15 @@ def test_what_the_sensing_computes_is_compiled_and_the_rest_stays_closures(condi
     result = check_text(SOURCE.format(condition=condition), "conditions.mpnet")
     assert result.ok, [d.message for d in result.diagnostics]
     assert (compile_skill(result.model).primitives["p"].stops is not None) == compiled
+
+
+def test_a_named_window_read_by_two_conditions_is_one_and_fires_as_the_closures_do():
+    text = SOURCE.format(condition="settled > 3 N -> success\n        until settled < -3 N").replace(
+        "    frame top = object table.top\n", "    frame top = object table.top\n    signal settled = mean(force.z, 4 ms)\n")
+    result = check_text(text, "conditions.mpnet")
+    assert result.ok, [d.message for d in result.diagnostics]
+    primitive = compile_skill(result.model).primitives["p"]
+    assert len(primitive.stops.windows) == 1 and len(primitive.windows) == 2
+    fired = [closures for closures, compiled, _, _ in _run_both(primitive, np.random.default_rng(2), False, 300)
+             if closures == compiled]
+    assert len(fired) == 300 and {0, 1} <= set(fired)

@@ -22,7 +22,7 @@ from typing import Optional
 
 PACKAGE = Path(__file__).resolve().parent
 #: every module with `njit(cache=True)` kernels (tests/test_compiled.py keeps the list complete)
-KERNEL_MODULES = ("transforms.py", "runtime/conditions.py", "runtime/kernels.py", "runtime/limits.py",
+KERNEL_MODULES = ("transforms.py", "runtime/kernels.py", "runtime/limits.py", "runtime/stack_machine.py",
                   "runtime/tick.py", "sim/robot.py", "sim/wrench.py")
 STAMP = "kernel-sources.stamp"
 

@@ -9,7 +9,7 @@ import pytest
 from conftest import ROOT
 
 from amp_dsl.pipeline import check_file, check_text
-from amp_dsl.runtime.conditions import VALUE, WINDOW_COLUMNS, _norm, first_firing, update_windows
+from amp_dsl.runtime.stack_machine import VALUE, WINDOW_COLUMNS, _norm, first_firing, update_windows
 from amp_dsl.runtime.expressions import Signals
 from amp_dsl.runtime.program import compile_skill
 from amp_dsl.runtime.tick import FRAME_COLUMNS, FRAME_POSE

@@ -2,16 +2,19 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Callable, Optional
 
 import numpy as np
 
 from amp_dsl.runtime import tick
+from amp_dsl.runtime.conditions import NO_PROGRAMS
 from amp_dsl.runtime.expressions import Signals
 from amp_dsl.runtime.policy import Policy
 from amp_dsl.runtime.program import CompiledPrimitive, CompiledSkill
+from amp_dsl.runtime.results import FORCE as CONTACT_FORCE
 from amp_dsl.runtime.setpoints import Setpoints
+from amp_dsl.runtime.stack_machine import update_windows
 from amp_dsl.transforms import Pose
 
 
@@ -34,6 +37,20 @@ class Activation:
     command: Callable = tick.command
     tick: int = 0
     compiled_stops: bool = False  # whether `sense` evaluates the stop conditions (`conditions`)
+    programs: tuple = NO_PROGRAMS.arrays()  # their programs and windows (`conditions.StopPrograms.arrays`)
+    frames: np.ndarray = field(default_factory=lambda: np.zeros((0, tick.FRAME_COLUMNS)))  # `tick.sense`'s
 
     def observation(self) -> np.ndarray:
         return np.array([f(self.signals) for f in self.primitive.learning.observe], dtype=float)
+
+    def sample_windows(self) -> None:
+        """This tick's sample of every window, the closures' and the compiled ones, as `tick.sense` and the
+        episode take it on the ticks after (the tick a primitive is entered, measured in its frame)."""
+        s = self.signals
+        for window in s.windows:
+            window.update(s)
+        ops, ints, numbers, _, stack, window_starts, windows = self.programs
+        if len(windows):
+            update_windows(ops, ints, numbers, window_starts, stack, windows, s.task_force, s.task_pose,
+                           s.task_velocity, self.frames, s.time, s.net_time, float(s.steps), s.tool_done,
+                           s.tool_closed, s.contacts[CONTACT_FORCE])

@@ -32,7 +32,7 @@ from amp_dsl.lang import model as m
 from amp_dsl.lang.checker.expressions import SEGMENTS
 from amp_dsl.runtime import kernels, tick
 from amp_dsl.runtime.activation import Activation
-from amp_dsl.runtime.conditions import NO_PROGRAMS, update_windows
+from amp_dsl.runtime.conditions import NO_PROGRAMS
 from amp_dsl.runtime.control import FORCE, ControlFault, HybridController, axis_speeds, taken_over_push
 from amp_dsl.runtime.expressions import STAMPS, Signals
 from amp_dsl.runtime.following import fit_movements, followed_path, followed_segments
@@ -40,7 +40,6 @@ from amp_dsl.runtime.limits import Bounds, bounds, describe
 from amp_dsl.runtime.policy import Policy
 from amp_dsl.runtime.program import AXES, DT, CompiledPrimitive, CompiledSkill, learned_columns
 from amp_dsl.runtime.randomize import sample
-from amp_dsl.runtime.results import FORCE as CONTACT_FORCE
 from amp_dsl.runtime.results import ContactStatistics, EpisodeResult
 from amp_dsl.runtime.setpoints import Setpoints
 from amp_dsl.runtime.trace import Trace
@@ -322,9 +321,8 @@ class Episode:
         s.state["task_p"], s.state["task_r"], s.state["angle_ref"] = task.p, task.r, angle_ref
         moving = model.tracking == "moving"
         stops = prim.stops if prim.stops is not None and not moving else None  # a moving frame's signals: `_fill`
-        programs = (stops or NO_PROGRAMS).arrays()
-        windows = programs[-1]  # the compiled windows' history, this activation's own
-        s.windows = [] if len(windows) else [spec.start() for spec in prim.windows]
+        programs = (stops or NO_PROGRAMS).arrays()  # with the compiled windows' history, this activation's own
+        s.windows = [] if len(programs[-1]) else [spec.start() for spec in prim.windows]
         s.segments = self.segment_phases.setdefault(
             id(skill), {f"{name}.{segment}": [0.0] for name in skill.demonstrations for segment in SEGMENTS})
         current = coordinates(tcp.p, tcp.r, task.p, task.r, angle_ref)
@@ -348,7 +346,8 @@ class Episode:
         commanding = (s.state, setpoints.state, robot.tcp, controller.state, DT)
         self.active = Activation(name, skill, prim, s, setpoints, task, angle_ref, moving, policy, sensing, commanding,
                                  tick.entry(tick.sense, *tick.SENSE_TICK_EXAMPLE, *sensing),
-                                 tick.entry(tick.command, *commanding), compiled_stops=stops is not None)
+                                 tick.entry(tick.command, *commanding), compiled_stops=stops is not None,
+                                 programs=programs, frames=frames)
         if model.tool is not None:
             world.gripper.command(model.tool == "close")
         # a force axis takes over the push the arm made on the last tick (bumpless): its target starts at the
@@ -357,13 +356,7 @@ class Episode:
                                        prim.stiffness)
         self._fill(self.active, frame_signals=True)
         if self._ticking:  # entered by a stop condition: this tick, measured in its frame, is its first sample
-            for window in s.windows:
-                window.update(s)
-            if len(windows):
-                ops, ints, numbers, _, stack, window_starts, _ = programs
-                update_windows(ops, ints, numbers, window_starts, stack, windows, s.task_force, s.task_pose,
-                               s.task_velocity, frames, s.time, s.net_time, float(s.steps), s.tool_done, s.tool_closed,
-                               self.contacts.values[CONTACT_FORCE])
+            self.active.sample_windows()
 
     def _fire(self, active: Activation, t) -> None:
         self.fired = t

@@ -29,7 +29,7 @@ import numba
 from numba import njit
 
 from amp_dsl.runtime import kernels
-from amp_dsl.runtime.conditions import first_firing, update_windows
+from amp_dsl.runtime.stack_machine import first_firing, update_windows
 from amp_dsl.runtime.limits import check
 from amp_dsl.runtime.results import AXIS_PEAK, AXIS_SUM, FORCE, PEAK
 from amp_dsl.sim.robot import tcp_motion
@@ -53,8 +53,8 @@ def sense(link, contact, fill, net_time, time, steps, tool_done, tool_closed, st
           statistics, signals, frames, bounds, ops, ints, numbers, starts, stack, window_starts, windows):
     """One tick's sensing, written in place; returns the broken limit (`limits.check`'s code and value) and,
     with `stops` and no limit broken, the first of the primitive's compiled stop conditions that holds
-    (`conditions.first_firing` over the programs `ops` ... `windows`, -1 for none). With no limit broken,
-    the compiled windows take their sample first, stops or not (`conditions.update_windows`).
+    (`stack_machine.first_firing` over the programs `ops` ... `windows`, -1 for none). With no limit broken,
+    the compiled windows take their sample first, stops or not (`stack_machine.update_windows`).
 
     `link`: the last link's state packed as in `robot.tcp_motion`; `contact`: the contact wrench on the
     held part about the world origin (`wrench.origin_wrench`); `noise[cursor[0]]`: this tick's sensor

@@ -92,6 +92,22 @@ def test_compiled_stop_conditions_fire_as_their_closures_do(special):
     assert fired > 100  # the states reach the conditions' thresholds
 
 
+def test_a_compiled_norm_rounds_as_pythons_hypot():
+    """`norm` of 1, 3 or more arguments as the square root of the sum of squares rounded differently from
+    `math.hypot`, overflowed at 1e297 and lost NaN against infinity: conditions fired on other ticks."""
+    rng = np.random.default_rng(3)
+    cases = [[math.inf, math.nan, 0.0], [1e-203], [1e297, 0.0, 0.0], [1e-173] * 4, [3.0, 4.0], [-0.0, 0.0]]
+    for _ in range(20000):
+        n = int(rng.integers(1, 6))
+        values = rng.normal(size=n) * 10.0 ** rng.uniform(-290, 300)
+        if rng.random() < 0.05:
+            values[rng.integers(n)] = rng.choice([math.inf, -math.inf, math.nan, 0.0])
+        cases.append(list(values))
+    for values in cases:
+        compiled, python = _norm(np.array(values, dtype=float), 0, len(values)), math.hypot(*values)
+        assert compiled == python or (math.isnan(compiled) and math.isnan(python)), values
+
+
 WINDOWED = ["mean(force.z, 20 ms) > 3 N", "holds_for(force.z > 15 N, 5 ms)", "max_over(abs(force.x), 4 ms) < 1 N",
             "min_over(pose.z, 3 ms) < -10 mm", "change(pose.x, 2 ms) > 5 mm", "lowpass(force.y, 50 Hz) > 2 N",
             "holds_for(mean(force.z, 2 ms) > 1 N, 3 ms)", "max_over(mean(force.z, 2 ms), 3 ms) > 10 N or "

@@ -8,7 +8,7 @@ from pathlib import Path
 import pytest
 
 from amp_dsl.lang.diagnostics import CODES
-from amp_dsl.pipeline import check_file
+from amp_dsl.pipeline import check_file, check_text
 
 FIXTURES = Path(__file__).parent / "diagnostics"
 EXPECT = re.compile(r"#\s*expect:\s*([A-Z0-9, ]+)")
@@ -176,3 +176,42 @@ def test_a_sub_skills_world_positions_are_held_to_the_callers_workspace(tmp_path
                               "(800 mm, 300 mm, 500 mm)\n")
     assert "`call reach` runs reach.mpnet:10, whose position on axis x in `out` reaches 900 mm" in found.message
     assert "workspace limit (300 to 800 mm on x)" in found.message
+
+
+WORKSPACE_SKILL = """skill edge {{
+    world surface
+    limits {{
+        time 10 s
+        workspace (0.3 m, -0.3 m, 0.1 m) to (0.7 m, 0.3 m, 0.5 m)
+    }}
+    defaults {{
+        a, b, c: position 0 rad
+    }}
+    start p
+    adaptive primitive p {{
+        frame world fixed
+        x: {x}
+        y: position 0 mm
+        z: position 300 mm
+        timeout 1 s -> success
+        learn {{
+            observe force.x
+            reward 0
+            success time > 0.5 s
+        }}
+    }}
+}}
+"""
+
+
+@pytest.mark.parametrize("x, outside", [
+    ("position 700 mm with residual position in [-1, 1] mm", "701 mm"),
+    ("position 70 cm with residual position in [-1, 0] mm", None),  # 700 mm is 0.7000000000000001 m: on the edge
+    ("position 900 mm with residual position in [-250, -200] mm", None),  # the base alone is never commanded
+    ("position 900 mm with residual position in [-250, 10] mm", "910 mm"),
+    ("position in [400, 700.001] mm", "700.001 mm"),
+])
+def test_the_workspace_holds_what_a_position_can_command_however_its_length_is_written(x: str, outside):
+    found = [d.message for d in check_text(WORKSPACE_SKILL.format(x=x), "edge.mpnet").diagnostics if d.code == "E050"]
+    assert found == ([] if outside is None else [f"the position on axis x reaches {outside} in the world frame, "
+                                                  "outside the workspace limit (300 to 700 mm on x)"])

@@ -502,7 +502,7 @@ def check_against_limits(ck: "SkillChecker", axes: dict[str, m.AxisCommand], lea
             _check_angle(ck, cmd, axis)
         for kind, value, span, what in _limited_values(axis, cmd, learn):
             limit = getattr(limits, kind)
-            if value > limit:
+            if _beyond(value, limit):
                 ck.r.report("E050", span, f"the {what} on axis {axis} reaches {_limit_text(kind, value)}, beyond "
                             + _limit_source(ck, kind, limit))
 
@@ -552,7 +552,7 @@ def check_call_against_limits(ck: "SkillChecker", call: n.CallState, sub: m.Skil
                        if axis in LINEAR_AXES]
             for kind, value, span, what in values:
                 limit = getattr(limits, kind)
-                if limit is not None and value > limit:
+                if limit is not None and _beyond(value, limit):
                     ck.r.report("E050", call.name.span, f"{via} runs {where}:{span.line}, whose {what} in "
                                 f"`{state.name}` reaches {_limit_text(kind, value)}, beyond this skill's {kind} "
                                 f"limit of {_limit_text(kind, limit)}, which bounds its sub-skills too")
@@ -590,14 +590,24 @@ def _constant(cmd: m.AxisCommand) -> Optional[float]:
 
 def _positions(cmd: m.AxisCommand) -> list[float]:
     """The constant positions a position set-point can command: its value, a learned range's ends, or its
-    constant base moved by its residual's ends."""
+    constant base moved by its residual's ends (not the base alone: the policy decides before the first
+    tick, so a range without 0 never commands it)."""
     base = _constant(cmd)
-    values = [] if base is None else [base]
     if cmd.learned and not cmd.residual:
-        values += [cmd.low, cmd.high]
-    elif cmd.learned and base is not None and cmd.learned_mode == "position":  # it moves its constant base
-        values += [base + cmd.low, base + cmd.high]  # (a force or velocity residual is no position)
-    return values
+        return [cmd.low, cmd.high]
+    if cmd.learned and base is not None and cmd.learned_mode == "position":  # it moves its constant base
+        return [base + cmd.low, base + cmd.high]  # (a force or velocity residual is no position)
+    return [] if base is None else [base]
+
+
+#: how far a value may pass a bound and still be on it, relative to the bound (at least 1): the same length
+#: written in other units rounds differently (`700 mm` is 0.7000000000000001 m, `0.7 m` is 0.7)
+ROUNDING = 1e-9
+
+
+def _beyond(value: float, bound: float) -> bool:
+    """Whether `value` passes `bound` (upwards) by more than rounding."""
+    return value - bound > ROUNDING * max(1.0, abs(bound))
 
 
 def _check_angle(ck, cmd: m.AxisCommand, axis: str) -> None:
@@ -624,7 +634,7 @@ def _check_workspace(ck, cmd: m.AxisCommand, i: int, workspace) -> None:
 def _outside(cmd: m.AxisCommand, i: int, workspace) -> list[float]:
     """The positions a position set-point on linear axis `i` can command outside the workspace's range."""
     low, high = workspace[0][i], workspace[1][i]
-    return [value for value in _positions(cmd) if not low <= value <= high]
+    return [value for value in _positions(cmd) if _beyond(value, high) or _beyond(low, value)]
 
 
 _LIMIT_UNITS = {"force": ("N", 1.0), "torque": ("Nm", 1.0), "velocity": ("mm/s", 1e3)}

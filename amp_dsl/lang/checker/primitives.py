@@ -561,11 +561,10 @@ def check_call_against_limits(ck: "SkillChecker", call: n.CallState, sub: m.Skil
                     cmd = state.axes.get(axis)
                     outside = [] if cmd is None or cmd.mode != "position" else _outside(cmd, i, limits.workspace)
                     if outside:
-                        low, high = limits.workspace[0][i], limits.workspace[1][i]
                         ck.r.report("E050", call.name.span, f"{via} runs {where}:{cmd.span.line}, whose position "
                                     f"on axis {axis} in `{state.name}` reaches {outside[0] * 1e3:g} mm in the world "
-                                    f"frame, outside this skill's workspace limit ({low * 1e3:g} to {high * 1e3:g} "
-                                    f"mm on {axis}), which bounds its sub-skills too")
+                                    f"frame, outside this skill's workspace limit {_range_text(limits.workspace, i)}, "
+                                    "which bounds its sub-skills too")
 
     visit(sub, f"`call {call.name.name}`")
 
@@ -626,9 +625,13 @@ def _check_angle(ck, cmd: m.AxisCommand, axis: str) -> None:
 def _check_workspace(ck, cmd: m.AxisCommand, i: int, workspace) -> None:
     outside = _outside(cmd, i, workspace)
     if outside:
-        low, high, axis = workspace[0][i], workspace[1][i], LINEAR_AXES[i]
-        ck.r.report("E050", cmd.span, f"the position on axis {axis} reaches {outside[0] * 1e3:g} mm in the world "
-                    f"frame, outside the workspace limit ({low * 1e3:g} to {high * 1e3:g} mm on {axis})")
+        ck.r.report("E050", cmd.span, f"the position on axis {LINEAR_AXES[i]} reaches {outside[0] * 1e3:g} mm in the "
+                    f"world frame, outside the workspace limit {_range_text(workspace, i)}")
+
+
+def _range_text(workspace, i: int) -> str:
+    """The workspace's range on linear axis `i`, as a message gives it."""
+    return f"({workspace[0][i] * 1e3:g} to {workspace[1][i] * 1e3:g} mm on {LINEAR_AXES[i]})"
 
 
 def _outside(cmd: m.AxisCommand, i: int, workspace) -> list[float]:

@@ -59,7 +59,9 @@ def test_a_sub_skill_called_after_its_time_limit_fails_at_once_saying_whose_limi
 
 @pytest.mark.parametrize("tcp, broken", [((0.6, 0.0, 0.25), None), ((0.6, 0.0, 0.31), "z 310.0000 mm > 300 mm"),
                                          ((0.39, 0.0, 0.25), "x 390.0000 mm < 400 mm"),
-                                         ((0.6, -0.00001, 0.3000004), "z 300.0004 mm > 300 mm")])
+                                         ((0.6, -0.00001, 0.3000004), "z 300.0004 mm > 300 mm"),
+                                         ((0.7000000312, 0.0, 0.25), "x 700.00003 mm > 700 mm"),
+                                         ((0.6, 0.0, 0.1999999999996), "z 199.9999999996 mm < 200 mm")])
 def test_workspaces_of_the_stack_intersect_and_a_breach_names_its_axis_and_bound(tcp, broken):
     b = bounds([m.Limits.make(workspace=((0.4, -0.2, 0.2), (0.8, 0.2, 0.4))),
                 m.Limits.make(workspace=((0.3, -0.1, 0.1), (0.7, 0.1, 0.3)))])

@@ -101,12 +101,22 @@ def describe(b: Bounds, code: int, value: float, tcp) -> str:
     if code == 4:
         return f"limit: time {value:.3f} s > {b.time:g} s" + _default(b, "time")
     at = ", ".join(_millimetres(v) for v in tcp)
-    for axis, v, low, high in zip("xyz", tcp, b.low, b.high):  # the value to 0.1 um: it is just past
+    for axis, v, low, high in zip("xyz", tcp, b.low, b.high):
         if v < low:
-            return f"limit: workspace {axis} {v * 1e3:.4f} mm < {low * 1e3:g} mm (tcp at {at} mm)"
+            return f"limit: workspace {axis} {_past(v, low)} mm < {low * 1e3:g} mm (tcp at {at} mm)"
         if v > high:
-            return f"limit: workspace {axis} {v * 1e3:.4f} mm > {high * 1e3:g} mm (tcp at {at} mm)"
+            return f"limit: workspace {axis} {_past(v, high)} mm > {high * 1e3:g} mm (tcp at {at} mm)"
     return f"limit: workspace (tcp at {at} mm)"  # not finite
+
+
+def _past(v: float, bound: float) -> str:
+    """A coordinate just past its bound, in mm to 0.1 um, or with as many more digits as show that it is
+    past: a position target on the workspace's edge settles a hair beyond it."""
+    for digits in range(4, 13):
+        text = f"{v * 1e3:.{digits}f}"
+        if float(text) != bound * 1e3:
+            return text
+    return text
 
 
 def _millimetres(v: float) -> str:

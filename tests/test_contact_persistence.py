@@ -17,9 +17,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from amp_dsl.pipeline import check_file, check_text
+from amp_dsl.pipeline import check_file
+from amp_dsl.runtime.episode import Episode
 from amp_dsl.runtime.policy import choose_policies
-from amp_dsl.runtime.session import run_episodes
+from amp_dsl.runtime.program import compile_skill
+from amp_dsl.runtime.session import open_world, run_episodes
+from amp_dsl.transforms import Pose
 
 SKILLS = Path(__file__).parent / "sim_skills"
 
@@ -33,28 +36,24 @@ def test_a_chamfered_tight_hole_takes_a_peg_within_its_chamfer_and_catches_one_b
         assert result.reason == "caught on the rim"
 
 
-class Replay:
-    """The actions of one episode of a learned extraction policy (the slot at 10 deg): ten steps at the
-    x bound, weaving in y, that slide the object 10 cm out along the slot."""
-
-    ACTIONS = [[1.0, -0.322], [1.0, 0.078], [1.0, 0.213], [1.0, 0.371], [1.0, -0.65], [1.0, 0.625],
-               [1.0, -0.728], [1.0, 0.674], [1.0, -0.797], [1.0, 0.509], [1.0, -0.435]]
-
-    def reset(self) -> None:
-        self.next = 0
-
-    def act(self, observation, rng):
-        action = np.array(self.ACTIONS[min(self.next, len(self.ACTIONS) - 1)])
-        self.next += 1
-        return action
-
-
 def test_an_episode_does_not_inherit_the_last_ones_contact_points():
-    """The extracted object, put back 10 cm along the normal of the slot's end wall, kept a contact point
-    at -100 mm: the next episode ended at its first tick on a 10 kN force."""
-    skill = Path(__file__).parents[1] / "skills" / "slot_extraction_td3.mpnet"
-    text = skill.read_text().replace("fixture.c ~ uniform(0 deg, 180 deg)", "fixture.c ~ uniform(10 deg, 10 deg)")
-    model = check_text(text, str(skill)).model
-    episodes = run_episodes(model, 3, 100_000, policy=choose_policies(model, "zero") | {"extract": Replay()}).episodes
-    assert [e.outcome for e in episodes] == ["success"] * 3, [e.reason for e in episodes]
-    assert max(e.peak_force_n for e in episodes) < 60.0
+    """A part that touched the fixture's outer wall and is put back into the slot, 60 mm along that wall's
+    normal, kept its points at -60 mm: the next episode ended within five ticks on a 10 kN force."""
+    model = check_file(SKILLS / "extract_along_slot.mpnet").model   # the slot at 10 deg
+    world = open_world(model)
+    try:
+        episode = Episode(compile_skill(model), world, choose_policies(model, "zero"))
+        episode.reset(0)
+        part, client = world.part.body, world.physics.client
+        seated, turn = client.getBasePositionAndOrientation(part)
+        normal = np.array([-np.sin(np.radians(10.0)), np.cos(np.radians(10.0)), 0.0])  # the wall's, outwards
+        beside = Pose(np.array(seated) + 0.0599 * normal, np.reshape(client.getMatrixFromQuaternion(turn), (3, 3)))
+        world.physics.move(part, beside)      # 0.1 mm into the fixture's outer wall
+        client.performCollisionDetection()
+        assert min(c[8] for c in world._part_contacts()) == pytest.approx(-1e-4, abs=1e-5)
+        episode.reset(0)                      # seated again: moved back along the normal
+        assert min(c[8] for c in world._part_contacts()) > -1e-3
+        episode.advance(max_ticks=5)
+        assert episode.outcome is None and episode.contacts.peak < 1.0, episode.reason
+    finally:
+        world.close()

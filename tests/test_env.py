@@ -353,3 +353,34 @@ def test_a_directly_made_environments_spec_is_json():
         assert json.loads(env.spec.to_json())["kwargs"]["skill"] == str(TUTORIAL)
     finally:
         env.close()
+
+
+@pytest.mark.parametrize("pull, outcome, decisions", [
+    ("along the slot", "success", 10),      # 1 cm a decision: 10 cm in ten
+    ("at both bounds", "success", 8),       # 14 mm a decision along a slot at 45 deg
+    ("along x", "failure", None),           # against the slot's wall: the critical force
+])
+def test_the_extraction_steps_in_the_table_plane_so_the_pull_depends_on_the_rotation(pull, outcome, decisions):
+    """The extraction skills' actions move the TCP along the robot's x and y, as the paper's do: the pull that
+    extracts depends on the slot's rotation, which the policy observes, and a diagonal slot lets a policy at
+    both bounds extract in fewer decisions."""
+    from amp_dsl.pipeline import check_text
+
+    text = (ROOT / "skills" / "slot_extraction_ddpg.mpnet").read_text()
+    text = text.replace("fixture.c ~ uniform(0 deg, 180 deg)", "fixture.c ~ uniform(45 deg, 45 deg)")
+    env = AdaptivePrimitiveEnv(check_text(text).model)
+    action = {"along the slot": [-np.sqrt(0.5), -np.sqrt(0.5)], "at both bounds": [-1.0, -1.0],
+              "along x": [-1.0, 0.0]}[pull]
+    try:
+        env.reset(seed=0)
+        steps, done = 0, False
+        while not done:
+            _, _, terminated, truncated, info = env.step(np.array(action))
+            steps, done = steps + 1, terminated or truncated
+        assert info["is_success"] == (outcome == "success"), info
+        if decisions is not None:
+            assert steps == decisions
+        else:
+            assert info["condition"] is not None and "60 N" in info["condition"], info
+    finally:
+        env.close()

@@ -50,9 +50,13 @@ def test_an_episode_does_not_inherit_the_last_ones_contact_points():
         beside = Pose(np.array(seated) + 0.0599 * normal, np.reshape(client.getMatrixFromQuaternion(turn), (3, 3)))
         world.physics.move(part, beside)      # 0.1 mm into the fixture's outer wall
         client.performCollisionDetection()
-        assert min(c[8] for c in world._part_contacts()) == pytest.approx(-1e-4, abs=1e-5)
+
+        def deepest():  # the least contact distance of the part's points (m)
+            return min(point[8] for point in world.physics.contacts(part))
+
+        assert deepest() == pytest.approx(-1e-4, abs=1e-5)
         episode.reset(0)                      # seated again: moved back along the normal
-        assert min(c[8] for c in world._part_contacts()) > -1e-3
+        assert deepest() > -1e-3
         episode.advance(max_ticks=5)
         assert episode.outcome is None and episode.contacts.peak < 1.0, episode.reason
     finally:

@@ -178,6 +178,60 @@ def test_a_sub_skills_world_positions_are_held_to_the_callers_workspace(tmp_path
     assert "workspace limit (300 to 800 mm on x)" in found.message
 
 
+PRESS = """skill press {
+    world surface
+    param push = 10 N
+    limits {
+        force 100 N
+        time 10 s
+    }
+    defaults {
+        a, b, c: position 0 rad
+    }
+    start down
+    primitive down {
+        x, y: position 0 mm
+        z: force push
+        timeout 1 s -> success
+    }
+}
+"""
+
+
+def _caller(name: str, used: str, given: str, limits: str = "") -> str:
+    """A skill that uses `used` with `given` (its `with` on line 3) and calls it."""
+    return (f"skill {name} {{\n    world surface\n    use {used} from \"{used}.mpnet\" with ({given})\n{limits}"
+            f"    start {used}\n    call {used} {{\n        on success -> success\n    }}\n}}\n")
+
+
+def test_a_callers_e050_names_the_value_its_with_gave_and_where(tmp_path: Path):
+    """The sub-skill's file says `force push`; the 50 N that passes the caller's limit is in the caller's `with`,
+    and through a skill between them, in that one's."""
+    (tmp_path / "press.mpnet").write_text(PRESS)
+    limits = "    limits {\n        force 30 N\n        time 10 s\n    }\n"
+    (tmp_path / "top.mpnet").write_text(_caller("top", "press", "push = 50 N", limits))
+    (found,) = [d for d in check_file(tmp_path / "top.mpnet").diagnostics if d.code == "E050"]
+    assert "runs press.mpnet:14, whose set-point on axis z in `down` reaches 50 N (`push` = 50 N given at " in found.message
+    assert found.message.split("given at ")[1].startswith(f"{tmp_path / 'top.mpnet'}:3)")
+    (tmp_path / "mid.mpnet").write_text(_caller("mid", "press", "push = p").replace(
+        "    world surface\n", "    world surface\n    param p = 10 N\n", 1))
+    (tmp_path / "top.mpnet").write_text(_caller("top", "mid", "p = 50 N", limits))
+    (found,) = [d for d in check_file(tmp_path / "top.mpnet").diagnostics if d.code == "E050"]
+    assert "`call mid` -> `press` runs press.mpnet:14" in found.message
+    assert f"reaches 50 N (`push` = p given at {tmp_path / 'mid.mpnet'}:4)" in found.message
+
+
+def test_a_used_skills_own_finding_at_a_value_its_caller_gave_names_the_caller(tmp_path: Path):
+    """Checked alone, press.mpnet is clean; under a caller's 150 N its own force limit is passed, at a line
+    that says `force push`: the message names the value and the caller's line."""
+    (tmp_path / "press.mpnet").write_text(PRESS)
+    (tmp_path / "top.mpnet").write_text(_caller("top", "press", "push = 150 N"))
+    assert not check_file(tmp_path / "press.mpnet").diagnostics
+    (found,) = [d for d in check_file(tmp_path / "top.mpnet").diagnostics if d.code == "E050"]
+    assert found.file.endswith("press.mpnet") and found.span.line == 14
+    assert found.message.endswith(f"beyond the force limit of 100 N (`push` = 150 N given at {tmp_path / 'top.mpnet'}:3)")
+
+
 WORKSPACE_SKILL = """skill edge {{
     world surface
     limits {{

@@ -345,6 +345,14 @@ class CallState(Model):
     span: Span
 
 
+class GivenRead(Model):
+    """A read of a param given from outside the file (a caller's `use ... with`, `--set`): a caller's finding
+    there names the value and where it was given."""
+
+    text: str  # " (`push` = 50 N given at top.mpnet:3)"
+    span: Span  # the read, in the skill's own file
+
+
 class Skill(Model):
     name: str
     description: Optional[str] = None
@@ -361,4 +369,5 @@ class Skill(Model):
     start: str
     states: dict[str, Union[Primitive, CallState]]
     span: Span
+    given: tuple[GivenRead, ...] = ()
 

@@ -23,6 +23,11 @@ class Span:
         end = max((self.end_line, self.end_column), (other.end_line, other.end_column))
         return Span(start[0], start[1], end[0], end[1])
 
+    def within(self, outer: "Span") -> bool:
+        """Whether this range lies inside `outer`."""
+        return ((outer.line, outer.column) <= (self.line, self.column)
+                and (self.end_line, self.end_column) <= (outer.end_line, outer.end_column))
+
 
 class Node(Frozen):
     """Base of syntax nodes; the parser builds them with `make`."""

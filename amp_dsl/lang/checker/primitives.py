@@ -546,16 +546,21 @@ def check_call_against_limits(ck: "SkillChecker", call: n.CallState, sub: m.Skil
                     visit(skill.uses[state.name], f"{via} -> `{state.name}`")
                 continue
             where = os.path.relpath(skill.file, ck.base_dir)
-            values = [(kind, value, span, f"{what} on axis {axis}") for axis, cmd in state.axes.items()
+
+            def given(span: Optional[n.Span]) -> str:
+                """The params given from outside its file that a value reads: what they are and where given."""
+                return "".join(g.text for g in skill.given if span is not None and g.span.within(span))
+
+            values = [(kind, value, span, span, f"{what} on axis {axis}") for axis, cmd in state.axes.items()
                       if cmd is not None for kind, value, span, what in _limited_values(axis, cmd, state.learn)]
-            values += [("velocity", value, state.span, f"speed of axis {axis}") for axis, value in state.speed.items()
-                       if axis in LINEAR_AXES]
-            for kind, value, span, what in values:
+            values += [("velocity", value, state.span, None, f"speed of axis {axis}")  # (no span of its own)
+                       for axis, value in state.speed.items() if axis in LINEAR_AXES]
+            for kind, value, span, written, what in values:
                 limit = getattr(limits, kind)
                 if limit is not None and _beyond(value, limit):
                     ck.r.report("E050", call.name.span, f"{via} runs {where}:{span.line}, whose {what} in "
-                                f"`{state.name}` reaches {_limit_text(kind, value)}, beyond this skill's {kind} "
-                                f"limit of {_limit_text(kind, limit)}, which bounds its sub-skills too")
+                                f"`{state.name}` reaches {_limit_text(kind, value)}{given(written)}, beyond this "
+                                f"skill's {kind} limit of {_limit_text(kind, limit)}, which bounds its sub-skills too")
             if limits.workspace is not None and _is_world(skill.frames, state.frame):
                 for i, axis in enumerate(LINEAR_AXES):
                     cmd = state.axes.get(axis)
@@ -563,8 +568,8 @@ def check_call_against_limits(ck: "SkillChecker", call: n.CallState, sub: m.Skil
                     if outside:
                         ck.r.report("E050", call.name.span, f"{via} runs {where}:{cmd.span.line}, whose position "
                                     f"on axis {axis} in `{state.name}` reaches {outside[0] * 1e3:g} mm in the world "
-                                    f"frame, outside this skill's workspace limit {_range_text(limits.workspace, i)}, "
-                                    "which bounds its sub-skills too")
+                                    f"frame{given(cmd.span)}, outside this skill's workspace limit "
+                                    f"{_range_text(limits.workspace, i)}, which bounds its sub-skills too")
 
     visit(sub, f"`call {call.name.name}`")
 

@@ -35,6 +35,11 @@ class Override:
     file: Optional[str] = None   # None: from the command line
     span: Optional[n.Span] = None
 
+    @property
+    def origin(self) -> str:
+        """Where the value was given, as a finding at its read names it: it is not in the read's file."""
+        return "from --set" if self.file is None else f"given at {self.file}:{self.span.line}"
+
     def apply(self, ck: "SkillChecker", item: n.Param, dim: Dim, default: float) -> float:
         if self.dim == dim or (self.value == 0 and self.dim.is_dimensionless):
             return self.value
@@ -85,18 +90,17 @@ class SkillChecker:
         self.transition_infos: dict[tuple[str, int], tuple[n.Transition, Info]] = {}
         self.state_names = {i.name.name for i in self.skill.items if isinstance(i, (n.Primitive, n.CallState))}
 
-    def _name_set_values(self) -> None:
-        """A finding at a read of a param given by `--set` names that value: it is not in the file."""
-        given = {name: o for name, o in self.overrides.items() if o.file is None}
-        if not given:
+    def _name_given_values(self) -> None:
+        """A finding at a read of a param given by `--set` or a caller's `with` names that value and where it
+        was given: it is not in the file."""
+        if not self.overrides:
             return
         named = []
         for d in self.r.diagnostics:
-            reads = [name for name in given if d.file == self.path
-                     and any(_inside(read, d.span) for read in self.expr.param_reads.get(name, ()))]
+            reads = [name for name in self.overrides if d.file == self.path
+                     and any(read.within(d.span) for read in self.expr.param_reads.get(name, ()))]
             if reads:
-                d = replace(d, message=d.message + "".join(f" (`{name}` = {given[name].text} from --set)"
-                                                           for name in reads))
+                d = replace(d, message=d.message + "".join(_given_text(name, self.overrides[name]) for name in reads))
             named.append(d)
         self.r.diagnostics = named
 
@@ -130,15 +134,20 @@ class SkillChecker:
         flow.check_reachability(self)
         flow.check_unused(self)
         declarations.place_param_misreads(self)
-        self._name_set_values()
+        self._name_given_values()
         if self.r.has_errors or self.world is None or self.start is None:
             return None, self.r.diagnostics
         return m.Skill.make(
             name=self.skill.name.name, description=self.skill.description, file=self.path, world=self.world,
             params=self.params, frames=self.frames, signals=self.signals, trajectories=self.trajectories,
             uses=self.uses, limits=self.limits, randomize=tuple(self.randomize), verify=self.verify,
-            start=self.start, states=self.states, span=self.skill.span,
+            start=self.start, states=self.states, span=self.skill.span, given=self._given_reads(),
         ), self.r.diagnostics
+
+    def _given_reads(self) -> tuple[m.GivenRead, ...]:
+        """The reads of params a caller's `use ... with` gave, for the caller's findings about this skill."""
+        return tuple(m.GivenRead(text=_given_text(name, o), span=read) for name, o in self.overrides.items()
+                     for read in sorted(self.expr.param_reads.get(name, ()), key=lambda s: (s.line, s.column)))
 
     def _check_uses(self) -> None:
         for item in (i for i in self.skill.items if isinstance(i, n.Use)):
@@ -201,9 +210,8 @@ class SkillChecker:
         return path
 
 
-def _inside(inner: n.Span, outer: n.Span) -> bool:
-    return ((outer.line, outer.column) <= (inner.line, inner.column)
-            and (inner.end_line, inner.end_column) <= (outer.end_line, outer.end_column))
+def _given_text(name: str, given: Override) -> str:
+    return f" (`{name}` = {given.text} {given.origin})"
 
 
 def check(source: n.SourceFile, path: str, overrides: Optional[dict[str, Override]] = None,

@@ -168,21 +168,46 @@ def solved(case: dict) -> bool:
     return case["successes"] > case["episodes"] / 2
 
 
+#: an action component at 99% of its bound or more is "at a bound" (the paper: TD3 acts at the bounds)
+AT_BOUND = 0.99
+
+
+def per_fifth(curve: list[list]) -> list[float]:
+    """The share of training episodes that extracted, in each fifth of the session's steps."""
+    steps = np.cumsum([c[1] for c in curve])
+    fifth = np.minimum((5 * (steps - 1)) // max(1, steps[-1]), 4)
+    return [statistics.fmean(c[2] for c, k in zip(curve, fifth) if k == f) if (fifth == f).any() else float("nan")
+            for f in range(5)]
+
+
+def action_contrast(cases: list[dict]) -> tuple[Optional[float], Optional[float], Optional[float]]:
+    """The paper's two contrasts in a rotation sweep: the mean length over the angles where every episode
+    extracted (the shorter episodes), the share of decisions with a component at a bound and the mean
+    action norm (inside, or at the bounds); None where there is nothing to measure."""
+    full = [c["mean_length"] for c in cases if c["mean_length"] is not None and c["successes"] == c["episodes"]]
+    actions = np.array([a for c in cases for a in c.get("actions", [])])
+    if not len(actions):
+        return (statistics.fmean(full) if full else None), None, None
+    bound = float(np.mean((np.abs(actions) >= AT_BOUND).any(axis=1)))
+    return (statistics.fmean(full) if full else None), bound, float(np.mean(np.linalg.norm(actions, axis=1)))
+
+
 def report(mode: str, rows: list[dict]) -> None:
     if mode == "train":
-        print("| row | session | steps | episodes | training time | extracted, last 100 episodes "
-              "| mean length, last 100 |")
-        print("|---|---:|---:|---:|---:|---:|---:|")
+        print("| row | session | steps | episodes | training time | extracted, per fifth of the steps "
+              "| extracted, last 100 episodes | mean length, last 100 |")
+        print("|---|---:|---:|---:|---:|---|---:|---:|")
         for row in rows:
             for run in row["runs"]:
                 last = run["curve"][-100:]
+                fifths = ", ".join(f"{share:.0%}" for share in per_fifth(run["curve"]))
                 print(f"| {row['row']} | {run['session']} | {run['steps']:,} | {run['episodes']} | "
-                      f"{run['train_wall_s']:.0f} s | {sum(c[2] for c in last)} of {len(last)} | "
+                      f"{run['train_wall_s']:.0f} s | {fifths} | {sum(c[2] for c in last)} of {len(last)} | "
                       f"{statistics.fmean(c[1] for c in last):.1f} |")
         return
     print("| row | session | cases | solved (more than half extracted) | episodes extracted | mean length "
-          "| peak contact force | sweep time |")
-    print("|---|---:|---:|---:|---:|---:|---:|---:|")
+          "| length where all extracted | at a bound, mean action norm | peak contact force | sweep time |")
+    print("|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
     shares: dict[str, list[float]] = {}
     for row in rows:
         cases = row["cases"]
@@ -190,10 +215,12 @@ def report(mode: str, rows: list[dict]) -> None:
         shares.setdefault(row["row"], []).append(sum(map(solved, cases)) / len(cases))
         session = "-" if row.get("session") is None else row["session"]
         length = f"{statistics.fmean(lengths):.1f}" if lengths else "-"
+        full, bound, norm = action_contrast(cases)
         wall = f"{row['wall_s']:.0f} s" if row.get("wall_s") else "-"
         print(f"| {row['row']} | {session} | {len(cases)} | {shares[row['row']][-1]:.1%} | "
-              f"{sum(c['successes'] for c in cases)} of {sum(c['episodes'] for c in cases)} | "
-              f"{length} | {max(c['peak_force_n'] for c in cases):.1f} N | {wall} |")
+              f"{sum(c['successes'] for c in cases)} of {sum(c['episodes'] for c in cases)} | {length} | "
+              f"{'-' if full is None else f'{full:.1f}'} | {'-' if bound is None else f'{bound:.0%}, {norm:.2f}'} | "
+              f"{max(c['peak_force_n'] for c in cases):.1f} N | {wall} |")
     for name, values in shares.items():
         if len(values) > 1:
             print(f"\n{name}: {statistics.fmean(values):.1%} +- {statistics.pstdev(values):.1%} of the cases solved "

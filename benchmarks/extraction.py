@@ -250,22 +250,28 @@ def plot(mode: str, rows: list[dict], out: Path) -> None:
                 axes[k].set_xlabel("environment steps")
                 axes[k].set_ylabel(f"{label} (20-episode mean; mean +- std over sessions)")
         axes[0].legend()
-    elif mode == "rotation":
-        fig, axes = plt.subplots(1, 2, figsize=(10, 3.5), dpi=110)
+    elif mode == "rotation":  # the paper's Fig. 7 (per angle: successes, mean reward, mean length) and Fig. 6
+        fig, grid = plt.subplots(2, 2, figsize=(10, 7), dpi=110, constrained_layout=True)
+        per_angle = (("successes", "share of episodes extracted"), ("mean_reward", "mean reward"),
+                     ("mean_length", "mean length (decisions)"))
         for row in rows:
-            angles = [c["angle_deg"] for c in row["cases"]]
+            cases = row["cases"]
+            angles = [c["angle_deg"] for c in cases]
             label = row["row"] if row.get("session") is None else f"{row['row']} session {row['session']}"
-            axes[0].plot(angles, [c["successes"] / c["episodes"] for c in row["cases"]], marker=".", label=label)
-            actions = np.array([a for c in row["cases"] for a in c["actions"]])
-            if len(actions):
-                axes[1].scatter(actions[:, 0], actions[:, 1], s=2, alpha=0.3, label=label)
-        axes[0].set_xlabel("slot rotation (deg)")
-        axes[0].set_ylabel("share of episodes extracted")
-        axes[0].legend()
-        axes[1].set_xlabel("action x (of 1 cm)")
-        axes[1].set_ylabel("action y (of 1 cm)")
-        axes[1].set_aspect("equal")
-        axes[1].set_title("actions taken (Fig. 6)", fontsize=9)
+            for axis, (key, _) in zip(grid.flat, per_angle):
+                values = [np.nan if c[key] is None else c[key] / (c["episodes"] if key == "successes" else 1)
+                          for c in cases]
+                axis.plot(angles, values, marker=".", label=label)
+            actions = np.array([a for c in cases for a in c["actions"]])
+            grid[1][1].scatter(*(actions.T if len(actions) else ([], [])), s=2, alpha=0.3, label=label)
+        for axis, (_, title) in zip(grid.flat, per_angle):
+            axis.set_xlabel("slot rotation (deg)")
+            axis.set_ylabel(title)
+        grid[0][0].legend(fontsize=7)
+        grid[1][1].set_xlabel("action x (of 1 cm)")
+        grid[1][1].set_ylabel("action y (of 1 cm)")
+        grid[1][1].set_aspect("equal")
+        grid[1][1].set_title("actions taken (Fig. 6)", fontsize=9)
     else:
         fig, axes = plt.subplots(len(rows), 2, figsize=(7, 3 * len(rows)), dpi=110, squeeze=False,
                                  constrained_layout=True)

@@ -5,7 +5,7 @@ from __future__ import annotations
 import contextlib
 import gc
 import os
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Optional, Union
 
@@ -14,6 +14,8 @@ from amp_dsl.lang import model as m
 from amp_dsl.lang import nodes as n
 from amp_dsl.lang.checker import Override, UsageError, check
 from amp_dsl.lang.checker.expressions import Context, ExpressionChecker, Scope
+from amp_dsl.lang.checker.given import suffix
+from amp_dsl.lang.checker.skill import SkillChecker
 from amp_dsl.lang.diagnostics import Diagnostic, Reporter, unique_sorted
 from amp_dsl.lang.parser import parse, parse_expression
 
@@ -85,30 +87,44 @@ class UsedSkills:
     (resolved file, values of its overrides), however many paths lead to it.
 
     A result is the same whichever path reached it: every `use` cycle it reports is a real cycle, and
-    one that passes through it is found by the file that closes it. Findings at the overrides of the
-    first caller (a `with` param of the wrong dimension or unknown) are moved to each later caller's.
+    one that passes through it is found by the file that closes it. What differs between callers is
+    where their values were written: each caller's copy of the findings names its own `with`
+    (`` (`push` = 50 N given at top.mpnet:3) ``), and findings at a caller's `with` (a param of the
+    wrong dimension, or unknown) are moved to that caller's.
     """
 
     def __init__(self) -> None:
-        self._checked: dict[tuple, tuple[Optional[m.Skill], list[Diagnostic], dict[str, Override]]] = {}
+        self._checked: dict[tuple, tuple[Optional[m.Skill], list[Diagnostic], dict, dict[str, Override]]] = {}
 
     def __call__(self, path: Path, overrides: dict[str, Override], stack: tuple[Path, ...]):
         key = (path, tuple(sorted((name, o.value, o.dim, o.text) for name, o in overrides.items())))
-        found = self._checked.get(key)
-        if found is None:
-            found = self._checked[key] = (*self._check(path, overrides, stack), overrides)
-        model, diagnostics, first = found
-        return model, [_moved(d, first, overrides) for d in diagnostics]
+        if key not in self._checked:
+            self._checked[key] = (*self._check(path, overrides, stack), overrides)
+        model, diagnostics, named, first = self._checked[key]
+        return model, [_for_caller(d, named, first, overrides) for d in diagnostics]
 
     def _check(self, path: Path, overrides: dict[str, Override], stack: tuple[Path, ...]):
         display = _shown(path)
         text, diagnostics = read_source(path, display)
         if text is None:
-            return None, diagnostics
+            return None, diagnostics, {}
         source, diagnostics = parse(text, display)
         if source is None:
-            return None, diagnostics
-        return check(source, display, overrides, self, stack + (path,))
+            return None, diagnostics, {}
+        checker = SkillChecker(source.skill, display, overrides, self, stack + (path,))
+        model, diagnostics = checker.run()
+        return model, diagnostics, checker.given_findings
+
+
+def _for_caller(d: Diagnostic, named: dict, first: dict[str, Override], now: dict[str, Override]) -> Diagnostic:
+    """A used file's finding as this caller sees it: naming the values its `with` gave that the finding
+    reads, and at this caller's `with` if it was reported at the first caller's."""
+    if id(d) in named:
+        return replace(d, message=d.message + suffix(now[name].given(name) for name in named[id(d)][1]))
+    for name, override in first.items():
+        if override.file == d.file and override.span == d.span and now[name] is not override:
+            return Diagnostic(now[name].file, now[name].span, d.code, d.message)
+    return d
 
 
 def _shown(path: Path) -> str:
@@ -116,14 +132,6 @@ def _shown(path: Path) -> str:
     it reads like (and is reported once with) the same file named on the command line."""
     relative = os.path.relpath(path)
     return str(path) if relative.startswith("..") else relative
-
-
-def _moved(d: Diagnostic, first: dict[str, Override], now: dict[str, Override]) -> Diagnostic:
-    """`d` at the same override of the current caller, if it was reported at one of the first caller's."""
-    for name, override in first.items():
-        if override.file == d.file and override.span == d.span and now[name] is not override:
-            return Diagnostic(now[name].file, now[name].span, d.code, d.message)
-    return d
 
 
 def input_files(skill: m.Skill) -> list[Path]:

@@ -26,3 +26,24 @@ def all_skill_files() -> list[Path]:
     """Every skill of the project: skills/ (with lib/) and examples/."""
     files = sorted(SKILLS.rglob("*.mpnet")) + sorted(EXAMPLES.rglob("*.mpnet"))
     return [p for p in files if not p.name.startswith(".")]
+
+
+#: a used skill pressing with its param `push`, whose callers give it other values (`use ... with`)
+PRESS_SKILL = """skill press {
+    world surface
+    param push = 10 N
+    limits {
+        force 100 N
+        time 10 s
+    }
+    defaults {
+        a, b, c: position 0 rad
+    }
+    start down
+    primitive down {
+        x, y: position 0 mm
+        z: force push
+        timeout 1 s -> success
+    }
+}
+"""

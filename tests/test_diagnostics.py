@@ -6,6 +6,7 @@ import re
 from pathlib import Path
 
 import pytest
+from conftest import PRESS_SKILL
 
 from amp_dsl.lang.diagnostics import CODES
 from amp_dsl.pipeline import check_file, check_text
@@ -115,7 +116,8 @@ def _the_callers_e050(folder: Path, used: str, limits: str):
 
 
 def test_a_sub_skills_speed_and_a_skill_it_calls_are_held_to_the_callers_limits(tmp_path: Path):
-    """E050 at a call reaches through nested calls and covers `speed`, naming the file as it is used."""
+    """E050 at a call reaches through nested calls and covers `speed`, naming the file as it is used and the
+    line the `speed` is written on."""
     (tmp_path / "lib").mkdir()
     (tmp_path / "lib" / "fast.mpnet").write_text("""skill fast {
     world surface
@@ -143,7 +145,7 @@ def test_a_sub_skills_speed_and_a_skill_it_calls_are_held_to_the_callers_limits(
 }
 """)
     found = _the_callers_e050(tmp_path, "mid", "        velocity 50 mm/s\n        time 10 s\n")
-    assert "`call mid` -> `fast` runs lib/fast.mpnet:10" in found.message and "speed of axis x" in found.message
+    assert "`call mid` -> `fast` runs lib/fast.mpnet:11" in found.message and "speed of axis x" in found.message
     assert "90 mm/s" in found.message and "50 mm/s" in found.message
 
 
@@ -178,24 +180,6 @@ def test_a_sub_skills_world_positions_are_held_to_the_callers_workspace(tmp_path
     assert "workspace limit (300 to 800 mm on x)" in found.message
 
 
-PRESS = """skill press {
-    world surface
-    param push = 10 N
-    limits {
-        force 100 N
-        time 10 s
-    }
-    defaults {
-        a, b, c: position 0 rad
-    }
-    start down
-    primitive down {
-        x, y: position 0 mm
-        z: force push
-        timeout 1 s -> success
-    }
-}
-"""
 
 
 def _caller(name: str, used: str, given: str, limits: str = "") -> str:
@@ -207,29 +191,134 @@ def _caller(name: str, used: str, given: str, limits: str = "") -> str:
 def test_a_callers_e050_names_the_value_its_with_gave_and_where(tmp_path: Path):
     """The sub-skill's file says `force push`; the 50 N that passes the caller's limit is in the caller's `with`,
     and through a skill between them, in that one's."""
-    (tmp_path / "press.mpnet").write_text(PRESS)
+    (tmp_path / "press.mpnet").write_text(PRESS_SKILL)
     limits = "    limits {\n        force 30 N\n        time 10 s\n    }\n"
     (tmp_path / "top.mpnet").write_text(_caller("top", "press", "push = 50 N", limits))
     (found,) = [d for d in check_file(tmp_path / "top.mpnet").diagnostics if d.code == "E050"]
     assert "runs press.mpnet:14, whose set-point on axis z in `down` reaches 50 N (`push` = 50 N given at " in found.message
-    assert found.message.split("given at ")[1].startswith(f"{tmp_path / 'top.mpnet'}:3)")
+    assert found.message.split("given at ")[1].startswith("top.mpnet:3)")  # as this file names files
     (tmp_path / "mid.mpnet").write_text(_caller("mid", "press", "push = p").replace(
         "    world surface\n", "    world surface\n    param p = 10 N\n", 1))
     (tmp_path / "top.mpnet").write_text(_caller("top", "mid", "p = 50 N", limits))
     (found,) = [d for d in check_file(tmp_path / "top.mpnet").diagnostics if d.code == "E050"]
     assert "`call mid` -> `press` runs press.mpnet:14" in found.message
-    assert f"reaches 50 N (`push` = p given at {tmp_path / 'mid.mpnet'}:4)" in found.message
+    assert "reaches 50 N (`push` = p = 50 N given at mid.mpnet:4)" in found.message
 
 
 def test_a_used_skills_own_finding_at_a_value_its_caller_gave_names_the_caller(tmp_path: Path):
     """Checked alone, press.mpnet is clean; under a caller's 150 N its own force limit is passed, at a line
     that says `force push`: the message names the value and the caller's line."""
-    (tmp_path / "press.mpnet").write_text(PRESS)
+    (tmp_path / "press.mpnet").write_text(PRESS_SKILL)
     (tmp_path / "top.mpnet").write_text(_caller("top", "press", "push = 150 N"))
     assert not check_file(tmp_path / "press.mpnet").diagnostics
     (found,) = [d for d in check_file(tmp_path / "top.mpnet").diagnostics if d.code == "E050"]
     assert found.file.endswith("press.mpnet") and found.span.line == 14
     assert found.message.endswith(f"beyond the force limit of 100 N (`push` = 150 N given at {tmp_path / 'top.mpnet'}:3)")
+
+
+def _e050s(path: Path) -> list[str]:
+    return [d.message for d in check_file(path).diagnostics if d.code == "E050"]
+
+
+def test_each_use_of_one_sub_skill_names_its_own_with(tmp_path: Path):
+    """Two uses of press.mpnet with the same value, on two lines of one caller and in two callers: each
+    finding names the line and file that gave it (the checked sub-skill is not shared between them)."""
+    (tmp_path / "press.mpnet").write_text(PRESS_SKILL)
+    limits = "    limits {\n        force 30 N\n        time 10 s\n    }\n"
+    twice = _caller("top", "p1", "push = 50 N", limits).replace('"p1.mpnet"', '"press.mpnet"').replace(
+        "    use p1", '    use p2 from "press.mpnet" with (push = 50 N)\n    use p1', 1).replace(
+        "        on success -> success\n", "        on success -> p2\n    }\n    call p2 {\n        on success -> success\n", 1)
+    (tmp_path / "top.mpnet").write_text(twice)
+    assert sorted(m.split("given at ")[1][:len("top.mpnet:3")] for m in _e050s(tmp_path / "top.mpnet")) == [
+        "top.mpnet:3", "top.mpnet:4"]
+    for caller in ("m1", "m2"):
+        (tmp_path / f"{caller}.mpnet").write_text(_caller(caller, "press", "push = 50 N", limits))
+    (tmp_path / "both.mpnet").write_text(_caller("both", "m1", "").replace(" with ()", "").replace(
+        "    use m1", '    use m2 from "m2.mpnet"\n    use m1', 1).replace(
+        "        on success -> success\n", "        on success -> m2\n    }\n    call m2 {\n        on success -> success\n", 1))
+    found = {d.file.split("/")[-1]: d.message for d in check_file(tmp_path / "both.mpnet").diagnostics if d.code == "E050"}
+    assert "given at m1.mpnet:3" in found["m1.mpnet"] and "given at m2.mpnet:3" in found["m2.mpnet"]
+
+
+def test_a_with_value_names_only_what_the_value_reads_once_and_what_it_comes_to(tmp_path: Path):
+    """A learned range names the params of its range, not of its base; a step the decision rate it is
+    multiplied by; a residual with its base both, each once; a `speed` its own line; an expression of the
+    caller's params what it comes to; a refused value (E030) nothing, since the default stands; a limit
+    given by the caller and a param defined through a given one are named too."""
+    (tmp_path / "sub.mpnet").write_text("""skill sub {
+    world surface
+    param push = 10 N
+    param lim = 10 N
+    param st = 1 mm
+    param r = 10 Hz
+    param v = 10 mm/s
+    param fl = 1000 N
+    param twice = push * 2
+    limits {
+        force fl
+        velocity 1000 mm/s
+        time 10 s
+    }
+    defaults {
+        a, b, c: position 0 rad
+    }
+    start s
+    adaptive primitive s {
+        speed x: v
+        x: step in [-st, st]
+        y: position 0 mm
+        z: force lim with residual force in [-push, push]
+        timeout 1 s -> success
+        learn {
+            observe force.z
+            reward 0
+            rate r
+            success time > 0.5 s
+        }
+    }
+    primitive t {
+        x, y: position 0 mm
+        z: force twice
+        timeout 1 s -> success
+    }
+}
+""")
+    limits = "    limits {\n        force 30 N\n        velocity 100 mm/s\n        time 10 s\n    }\n"
+    (tmp_path / "top.mpnet").write_text(_caller("top", "sub", "push = 20 N * 3, lim = 50 N, r = 200 Hz, v = 300 mm/s",
+                                                limits))
+    found = _e050s(tmp_path / "top.mpnet")
+    assert any("learned range on axis z in `s` reaches 60 N (`push` = 20 N * 3 = 60 N given at top.mpnet:3)," in m
+               for m in found)
+    assert any("set-point with its residual on axis z in `s` reaches 110 N (`lim` = 50 N, `push` = 20 N * 3 = 60 N "
+               "given at top.mpnet:3)," in m for m in found)
+    assert any("sub.mpnet:21, whose step per decision at the decision rate on axis x in `s` reaches 200 mm/s "
+               "(`r` = 200 Hz given at top.mpnet:3)," in m for m in found)
+    assert any("sub.mpnet:20, whose speed of axis x in `s` reaches 300 mm/s (`v` = 300 mm/s given at top.mpnet:3)"
+               in m for m in found)
+    assert any("whose set-point on axis z in `t` reaches 120 N (`push` = 20 N * 3 = 60 N given at top.mpnet:3)" in m
+               for m in found)
+    assert all(m.count("`push` =") <= 1 for m in found)
+    (tmp_path / "top.mpnet").write_text(_caller("top", "sub", "push = 5 mm, fl = 10 N, lim = 50 N"))
+    found = check_file(tmp_path / "top.mpnet").diagnostics
+    assert [d.code for d in found if d.file.endswith("top.mpnet") and d.is_error] == ["E030"]
+    (beyond,) = [d.message for d in found if d.code == "E050" and "set-point on axis z reaches 50 N" in d.message]
+    assert beyond.endswith("beyond the force limit of 10 N (`lim` = 50 N, `fl` = 10 N given at "
+                           f"{tmp_path / 'top.mpnet'}:3)") and "`push`" not in beyond
+
+
+def test_a_finding_about_a_whole_primitive_names_no_value_and_is_reported_once(tmp_path: Path, capsys):
+    """W100 and W102 are about a primitive, not a value in it: checked through a caller's `with` they read
+    as checked alone, so checking both files shows each once."""
+    (tmp_path / "sub.mpnet").write_text(PRESS_SKILL.replace("        timeout 1 s -> success\n", "        until force.z > push -> success\n").replace(
+        "}\n}\n", "}\n    primitive orphan {\n        x, y: position 0 mm\n        z: force push\n"
+        "        timeout 1 s -> success\n    }\n}\n"))
+    (tmp_path / "top.mpnet").write_text(_caller("top", "sub", "push = 20 N", "    limits {\n        time 10 s\n    }\n"))
+    from amp_dsl.cli import run
+
+    warnings = [d for d in check_file(tmp_path / "top.mpnet").diagnostics if d.code in ("W100", "W102")]
+    assert sorted(d.code for d in warnings) == ["W100", "W102"] and not any("given at" in d.message for d in warnings)
+    assert run(["check", str(tmp_path / "top.mpnet"), str(tmp_path / "sub.mpnet")]) == 0
+    assert "2 files checked: 0 errors, 2 warnings" in capsys.readouterr().err
 
 
 WORKSPACE_SKILL = """skill edge {{

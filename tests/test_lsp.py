@@ -6,6 +6,7 @@ import shutil
 from pathlib import Path
 
 import pytest
+from conftest import PRESS_SKILL
 
 from amp_dsl.lang.formatter import format_source
 from amp_dsl.lang.parser import parse
@@ -389,3 +390,21 @@ def test_exit_without_shutdown_ends_the_server_with_1_and_a_second_initialize_is
     assert reply["error"]["code"] == -32600 and "already initialized" in reply["error"]["message"]
     client.send("exit")  # the protocol: exit code 1 when no shutdown came first
     assert client.process.wait(timeout=10) == 1
+
+
+def test_a_used_files_finding_is_shown_at_the_use_that_gave_its_value(client, tmp_path):
+    """Three uses of one file: each finding at the `use` whose `with` caused it, naming this file's line."""
+    (tmp_path / "lib").mkdir()
+    (tmp_path / "lib" / "press.mpnet").write_text(PRESS_SKILL)
+    uses = "".join(f'    use p{k} from "lib/press.mpnet" with (push = {force} N)\n'
+                   for k, force in ((1, 150), (2, 150), (3, 160)))
+    calls = "".join(f"    call p{k} {{\n        on success -> {'success' if k == 3 else f'p{k + 1}'}\n    }}\n"
+                    for k in (1, 2, 3))
+    text = f"skill top {{\n    world surface\n{uses}    limits {{\n        time 10 s\n    }}\n    start p1\n{calls}}}\n"
+    (tmp_path / "top.mpnet").write_text(text)
+    found = client.open(tmp_path / "top.mpnet", text)["diagnostics"]
+    shown = sorted((d["range"]["start"]["line"], d["message"]) for d in found)
+    assert [line for line, _ in shown] == [2, 3, 4]
+    for (line, message), force in zip(shown, (150, 150, 160)):
+        assert message.startswith("in lib/press.mpnet, line 14: the set-point on axis z reaches")
+        assert message.endswith(f"(`push` = {force} N given at line {line + 1})")

@@ -29,7 +29,7 @@ def _axis(cmd: m.AxisCommand) -> dict[str, Any]:
 
 
 def _learn(learn: m.Learn) -> dict[str, Any]:
-    data = learn.model_dump(mode="json", exclude={"span"})
+    data = learn.model_dump(mode="json", exclude={"span", "rate_span"})
     for key in ("observe",):
         data[key] = [e.text for e in getattr(learn, key)]
     for key in ("reward", "reward_success", "reward_failure", "reward_end", "success"):

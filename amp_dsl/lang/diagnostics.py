@@ -99,10 +99,23 @@ class Reporter:
     def __init__(self, file: str):
         self.file = file
         self.diagnostics: list[Diagnostic] = []
+        #: id of a finding -> (the finding, kept so that its id is not reused; where the values it is about
+        #: are written, when that is not just its own span)
+        self.about: dict[int, tuple[Diagnostic, tuple[Span, ...]]] = {}
 
-    def report(self, code: str, span: Span, message: str, file: Optional[str] = None) -> None:
+    def report(self, code: str, span: Span, message: str, file: Optional[str] = None,
+               about: Optional[tuple[Span, ...]] = None) -> None:
         assert code in CODES, code
         self.diagnostics.append(Diagnostic(file or self.file, span, code, message))
+        if about is not None:
+            self.about[id(self.diagnostics[-1])] = (self.diagnostics[-1], about)
+
+    def spans_about(self, d: Diagnostic) -> tuple[Span, ...]:
+        """Where the values a finding is about are written: as its report said, or else its own span if that
+        is one line (a finding that spans lines is about a whole declaration, not a value in it)."""
+        if id(d) in self.about:
+            return self.about[id(d)][1]
+        return (d.span,) if d.span.line == d.span.end_line else ()
 
     def extend(self, diagnostics: Iterable[Diagnostic]) -> None:
         self.diagnostics.extend(diagnostics)

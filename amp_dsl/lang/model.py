@@ -255,6 +255,7 @@ class AxisCommand(Model):
     unit: str
     learned_unit: Optional[str] = None  # SI unit of low/high; for a residual it differs from `unit`
     span: Span
+    range_span: Optional[Span] = None  # where a learned axis's `in [LOW, HIGH]` is written
 
 
 class Transition(Model):
@@ -312,6 +313,7 @@ class Learn(Model):
     normalize: bool = True
     policy: str
     span: Span
+    rate_span: Optional[Span] = None  # where `rate` is written, if it is
 
 
 class Primitive(Model):
@@ -329,6 +331,7 @@ class Primitive(Model):
     transitions: tuple[Transition, ...]
     learn: Optional[Learn] = None
     span: Span
+    speed_spans: dict[str, Span] = {}  # axis -> where its `speed` is written (in the primitive or `defaults`)
 
     @property
     def learned_axes(self) -> tuple[str, ...]:
@@ -346,11 +349,18 @@ class CallState(Model):
 
 
 class GivenRead(Model):
-    """A read of a param given from outside the file (a caller's `use ... with`, `--set`): a caller's finding
-    there names the value and where it was given."""
+    """A read of a param whose value is given from outside the file (a caller's `use ... with`), directly or
+    through params defined by it: a caller's finding about a value that reads it names what it gave."""
 
-    text: str  # " (`push` = 50 N given at top.mpnet:3)"
+    param: str  # the given param
     span: Span  # the read, in the skill's own file
+
+
+class GivenValue(Model):
+    """What one `use ... with` entry gave: the value as a finding names it, and the entry's line."""
+
+    value: str  # as written, with what it comes to when that is not a plain quantity
+    line: int
 
 
 class Skill(Model):
@@ -370,4 +380,6 @@ class Skill(Model):
     states: dict[str, Union[Primitive, CallState]]
     span: Span
     given: tuple[GivenRead, ...] = ()
+    #: use name -> param -> what this skill's `use ... with` gave it
+    use_values: dict[str, dict[str, GivenValue]] = {}
 

@@ -204,6 +204,14 @@ def speed_dim(axis: str) -> Dim:
     return setpoint_dim(axis, "velocity")
 
 
+def quantity_text(value: float, dim: Dim) -> str:
+    """An SI value in the unit a person would write it in (0.05 m/s as `50 mm/s`)."""
+    unit = example_unit(dim)
+    if unit == "1":
+        return f"{value:g}"
+    return f"{value / UNITS[unit][0]:g} {unit}" if unit in UNITS else f"{value:g} {unit}"
+
+
 def example_unit(dim: Dim) -> str:
     """A unit a person would write for `dim`, for 'write 2 mm' style hints."""
     for symbol, (_, d) in UNITS.items():

@@ -10,6 +10,7 @@ typed.
 from __future__ import annotations
 
 import functools
+import os
 import re
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -91,20 +92,20 @@ def analyse(text: str, path: str) -> Analysis:
     checker = SkillChecker(source.skill, path, {}, UsedSkills(), (Path(path).absolute(),))
     _, diagnostics = checker.run()
     ordered = sorted(_declarations(source.skill, text), key=lambda d: (d.span.line, d.span.column))
-    return Analysis(text, path, _here(unique_sorted(diagnostics), path, source.skill), source, checker, ordered)
+    return Analysis(text, path, _here(unique_sorted(diagnostics), path, checker), source, checker, ordered)
 
 
-def _here(diagnostics: list[Diagnostic], path: str, skill: n.Skill) -> list[Diagnostic]:
-    """This file's findings, and each used file's at the `use` that names it (an editor shows one file)."""
-    uses = [item for item in skill.items if isinstance(item, n.Use)]
+def _here(diagnostics: list[Diagnostic], path: str, checker: SkillChecker) -> list[Diagnostic]:
+    """This file's findings, and each used file's at the `use` it came through (an editor shows one file)."""
     out = []
     for d in diagnostics:
         if d.file == path:
             out.append(d)
-            continue
-        use = next((u for u in uses if Path(d.file).name == Path(u.path).name), uses[0] if uses else None)
-        if use is not None:
-            out.append(Diagnostic(path, use.path_span, d.code, f"in {d.file}, line {d.span.line}: {d.message}"))
+        elif id(d) in checker.through:
+            use = checker.through[id(d)][1]
+            shown = os.path.relpath(d.file, Path(path).parent)
+            message = d.message.replace(f" given at {path}:", " given at line ")  # this file's own lines
+            out.append(Diagnostic(path, use.path_span, d.code, f"in {shown}, line {d.span.line}: {message}"))
     return out
 
 

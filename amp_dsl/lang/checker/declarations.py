@@ -424,6 +424,7 @@ def check_limits(ck: "SkillChecker") -> None:
                                     "on every axis")
                     else:
                         values["workspace"] = (low, high)
+                        ck.limit_spans["workspace"] = entry.span
                 continue
             what = f"the `{entry.kind}` limit"
             value = ck.expr.quantity(entry.value, _LIMIT_DIMS[entry.kind], what)
@@ -431,6 +432,7 @@ def check_limits(ck: "SkillChecker") -> None:
                 ck.r.report("E023", entry.value.span, f"{what} must be positive")
             elif value is not None:
                 values[entry.kind] = value
+                ck.limit_spans[entry.kind] = entry.value.span
     ck.limits = m.Limits.make(**values)
 
 

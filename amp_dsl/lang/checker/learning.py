@@ -96,7 +96,7 @@ def check_learn(ck: "SkillChecker", prim: n.Primitive, learn: n.Learn, ctx: Cont
                 ck.r.report("E023", item.value.span, f"the decision rate of {rate:g} Hz is above the control rate "
                             f"of {CONTROL_RATE_HZ:g} Hz; decide at most once per control tick")
             elif rate is not None:
-                values["rate"] = rate
+                values["rate"], values["rate_span"] = rate, item.value.span
         elif isinstance(item, n.LearnValue) and item.key == "episodes":
             values["episodes"] = _count(ck, item.value, "`episodes`")
         elif isinstance(item, n.LearnValue) and item.key == "success":
@@ -144,7 +144,7 @@ def check_learn(ck: "SkillChecker", prim: n.Primitive, learn: n.Learn, ctx: Cont
         reward_end=values.get("reward_end"), rate=rate, horizon=horizon,
         horizon_fixed=values.get("horizon_fixed", False), episodes=values.get("episodes") or DEFAULT_EPISODES,
         success=values.get("success"), noise=values.get("noise"), curriculum=values.get("curriculum"),
-        hyper=hyper, net=net, normalize=normalize, policy=policy, span=learn.span,
+        hyper=hyper, net=net, normalize=normalize, policy=policy, span=learn.span, rate_span=values.get("rate_span"),
     )
 
 

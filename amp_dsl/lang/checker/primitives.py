@@ -11,6 +11,7 @@ from amp_dsl.lang import model as m
 from amp_dsl.lang import nodes as n
 from amp_dsl.lang.checker.declarations import frame_root
 from amp_dsl.lang.checker.expressions import BUILTIN_FRAMES, ERROR, SEGMENTS, Context
+from amp_dsl.lang.checker.given import Given, suffix
 from amp_dsl.lang.diagnostics import did_you_mean
 from amp_dsl.lang.printer import expression as expression_text
 from amp_dsl.lang.units import (
@@ -207,7 +208,7 @@ def _command(ck: "SkillChecker", sp: n.Setpoint, axis: str, label: str) -> Optio
                               low=low, high=high,
                               unit=setpoint_dim(axis, "position" if mode == "follow" else mode).si_unit(),
                               learned_unit=setpoint_dim(axis, learned_mode).si_unit() if learned else None,
-                              span=sp.span)
+                              span=sp.span, range_span=sp.range.span if learned else None)
 
 
 def _within_impedance_range(ck: "SkillChecker", line: n.AxisValueLine, what: str, axis: str, value: float) -> bool:
@@ -226,7 +227,7 @@ def _within_velocity_limit(ck: "SkillChecker", line: n.AxisValueLine, what: str,
     if axis not in LINEAR_AXES or value <= limit:
         return True
     ck.r.report("E050", line.value.span, f"the {what} reaches {_limit_text('velocity', value)}, beyond "
-                + _limit_source(ck, "velocity", limit))
+                + _limit_source(ck, "velocity", limit), about=(line.value.span, *_limit_span(ck, "velocity")))
     return False
 
 
@@ -249,8 +250,9 @@ AXIS_VALUES = {
 class Defaults:
     frame: Optional[n.FrameUse] = None
     axes: dict[str, AxisSetting] = field(default_factory=dict)
-    #: keyword of an axis-value line ("stiffness", "speed") -> axis -> SI value
+    #: keyword of an axis-value line ("stiffness", "speed") -> axis -> SI value, and where it is written
     values: dict[str, dict[str, float]] = field(default_factory=lambda: {word: {} for word in AXIS_VALUES})
+    spans: dict[str, dict[str, n.Span]] = field(default_factory=lambda: {word: {} for word in AXIS_VALUES})
 
 
 def _axis_values(ck: "SkillChecker", line: n.AxisValueLine, axes: list[n.Ident]) -> dict[str, float]:
@@ -309,6 +311,7 @@ def check_defaults(ck: "SkillChecker") -> Defaults:
         elif isinstance(item, n.AxisValueLine):
             axes = _axis_names(ck, item.axes, seen_values[item.keyword], f"the default {item.keyword}")
             d.values[item.keyword].update(_axis_values(ck, item, axes))
+            d.spans[item.keyword].update({a.name: item.value.span for a in axes})
     return d
 
 
@@ -331,6 +334,7 @@ def check_primitive(ck: "SkillChecker", prim: n.Primitive, defaults: Defaults) -
     axes: dict[str, Optional[m.AxisCommand]] = {}
     lines: dict[str, n.AxisLine] = {}
     values = {word: dict(given) for word, given in defaults.values.items()}
+    value_spans = {word: dict(given) for word, given in defaults.spans.items()}
     speed_lines: list[tuple[n.SpeedLine, list[n.Ident]]] = []
     tool = None
     transitions: list[n.Transition] = []
@@ -360,6 +364,7 @@ def check_primitive(ck: "SkillChecker", prim: n.Primitive, defaults: Defaults) -
         elif isinstance(item, n.AxisValueLine):
             names = _axis_names(ck, item.axes, seen_values[item.keyword], f"the {item.keyword}")
             values[item.keyword].update(_axis_values(ck, item, names))
+            value_spans[item.keyword].update({a.name: item.value.span for a in names})
             if isinstance(item, n.SpeedLine):
                 speed_lines.append((item, names))
         elif isinstance(item, n.ToolLine):
@@ -421,7 +426,8 @@ def check_primitive(ck: "SkillChecker", prim: n.Primitive, defaults: Defaults) -
     return m.Primitive.make(kind="adaptive" if prim.adaptive else "primitive", name=prim.name.name,
                        description=prim.description, frame=frame, tracking=tracking,
                        axes={a: axes[a] for a in AXES}, stiffness=values["stiffness"], speed=speed, tool=tool,
-                       transitions=tuple(checked), learn=learn, span=prim.span)
+                       transitions=tuple(checked), learn=learn, span=prim.span,
+                       speed_spans={a: value_spans["speed"][a] for a in speed})
 
 
 def check_target(ck: "SkillChecker", target: n.Target) -> Optional[str]:
@@ -500,33 +506,41 @@ def check_against_limits(ck: "SkillChecker", axes: dict[str, m.AxisCommand], lea
             _check_workspace(ck, cmd, LINEAR_AXES.index(axis), limits.workspace)
         if axis in ANGULAR_AXES and cmd.mode == "position":
             _check_angle(ck, cmd, axis)
-        for kind, value, span, what in _limited_values(axis, cmd, learn):
+        for kind, value, span, reads, what in _limited_values(axis, cmd, learn):
             limit = getattr(limits, kind)
             if _beyond(value, limit):
                 ck.r.report("E050", span, f"the {what} on axis {axis} reaches {_limit_text(kind, value)}, beyond "
-                            + _limit_source(ck, kind, limit))
+                            + _limit_source(ck, kind, limit), about=reads + _limit_span(ck, kind))
 
 
-def _limited_values(axis: str, cmd: m.AxisCommand, learn) -> Iterator[tuple[str, float, n.Span, str]]:
-    """What a limit bounds in one axis's command: (the limit's kind, the value, where it is written, what it
-    is) for a constant velocity or force set-point, a learned range and a residual with its base."""
+def _limited_values(axis: str, cmd: m.AxisCommand, learn) -> Iterator[tuple[str, float, n.Span, tuple, str]]:
+    """What a limit bounds in one axis's command: (the limit's kind, the value, where a finding about it is
+    reported, where what it is computed from is written, what it is) for a constant velocity or force
+    set-point, a learned range (a step: at the decision rate) and a residual with its base."""
     checks = []
     base = _constant(cmd)
     if base is not None and cmd.mode in ("velocity", "force"):
-        checks.append((cmd.mode, abs(base), cmd.value.span, "set-point"))
+        checks.append((cmd.mode, abs(base), cmd.value.span, (cmd.value.span,), "set-point"))
     if cmd.learned:
         bound = max(abs(cmd.low), abs(cmd.high))
         if cmd.learned_mode == "step" and learn is not None:
-            checks.append(("velocity", bound * learn.rate, cmd.span, "step per decision at the decision rate"))
+            rate = () if learn.rate_span is None else (learn.rate_span,)
+            checks.append(("velocity", bound * learn.rate, cmd.span, (cmd.range_span, *rate),
+                           "step per decision at the decision rate"))
         else:
-            checks.append((cmd.learned_mode, bound, cmd.span, "learned range"))
+            checks.append((cmd.learned_mode, bound, cmd.span, (cmd.range_span,), "learned range"))
         if cmd.residual and cmd.learned_mode == cmd.mode and base is not None:  # the residual adds to it
             checks.append((cmd.mode, max(abs(base + cmd.low), abs(base + cmd.high)), cmd.span,
-                           "set-point with its residual"))
-    for mode, value, span, what in checks:
+                           (cmd.value.span, cmd.range_span), "set-point with its residual"))
+    for mode, value, span, reads, what in checks:
         kind = {"velocity": "velocity", "force": "force" if axis in LINEAR_AXES else "torque"}.get(mode)
         if kind is not None and not (kind == "velocity" and axis not in LINEAR_AXES):
-            yield kind, value, span, what
+            yield kind, value, span, reads, what
+
+
+def _limit_span(ck: "SkillChecker", kind: str) -> tuple[n.Span, ...]:
+    """Where the skill writes its `kind` limit, if it does (a finding beyond it is about that value too)."""
+    return (ck.limit_spans[kind],) if kind in ck.limit_spans else ()
 
 
 def check_call_against_limits(ck: "SkillChecker", call: n.CallState, sub: m.Skill) -> None:
@@ -536,31 +550,42 @@ def check_call_against_limits(ck: "SkillChecker", call: n.CallState, sub: m.Skil
     only, and a sub-skill's own are checked where it is written."""
     limits, seen = ck.limits, set()
 
-    def visit(skill: m.Skill, via: str) -> None:
-        if id(skill) in seen:
+    def gave(file: str, values: dict[str, m.GivenValue]) -> dict[str, Given]:
+        """What a `use ... with` in `file` gave, as this file's findings name it."""
+        return {param: Given(param, v.value, (os.path.relpath(file, ck.base_dir), v.line)) for param, v in values.items()}
+
+    def visit(skill: m.Skill, via: str, given_to: dict[str, Given]) -> None:
+        """`skill`, used with the values `given_to` (named where its values read them)."""
+        key = (id(skill), tuple(sorted(given_to.items())))  # a shared sub-skill once per values given to it
+        if key in seen:
             return
-        seen.add(id(skill))
+        seen.add(key)
         for state in skill.states.values():
             if isinstance(state, m.CallState):
                 if state.name in skill.uses:
-                    visit(skill.uses[state.name], f"{via} -> `{state.name}`")
+                    visit(skill.uses[state.name], f"{via} -> `{state.name}`",
+                          gave(skill.file, skill.use_values.get(state.name, {})))
                 continue
             where = os.path.relpath(skill.file, ck.base_dir)
 
-            def given(span: Optional[n.Span]) -> str:
-                """The params given from outside its file that a value reads: what they are and where given."""
-                return "".join(g.text for g in skill.given if span is not None and g.span.within(span))
+            def given(spans: tuple[n.Span, ...]) -> str:
+                """What the caller gave that a value written at `spans` reads, and where (as this file names
+                files)."""
+                return suffix(given_to[g.param] for g in skill.given
+                              if g.param in given_to and any(g.span.within(span) for span in spans))
 
-            values = [(kind, value, span, span, f"{what} on axis {axis}") for axis, cmd in state.axes.items()
-                      if cmd is not None for kind, value, span, what in _limited_values(axis, cmd, state.learn)]
-            values += [("velocity", value, state.span, None, f"speed of axis {axis}")  # (no span of its own)
+            values = [(kind, value, span, reads, f"{what} on axis {axis}") for axis, cmd in state.axes.items()
+                      if cmd is not None
+                      for kind, value, span, reads, what in _limited_values(axis, cmd, state.learn)]
+            values += [("velocity", value, state.speed_spans[axis], (state.speed_spans[axis],), f"speed of axis {axis}")
                        for axis, value in state.speed.items() if axis in LINEAR_AXES]
-            for kind, value, span, written, what in values:
+            for kind, value, span, reads, what in values:
                 limit = getattr(limits, kind)
                 if limit is not None and _beyond(value, limit):
                     ck.r.report("E050", call.name.span, f"{via} runs {where}:{span.line}, whose {what} in "
-                                f"`{state.name}` reaches {_limit_text(kind, value)}{given(written)}, beyond this "
-                                f"skill's {kind} limit of {_limit_text(kind, limit)}, which bounds its sub-skills too")
+                                f"`{state.name}` reaches {_limit_text(kind, value)}{given(reads)}, beyond this "
+                                f"skill's {kind} limit of {_limit_text(kind, limit)}, which bounds its sub-skills too",
+                                about=_limit_span(ck, kind))
             if limits.workspace is not None and _is_world(skill.frames, state.frame):
                 for i, axis in enumerate(LINEAR_AXES):
                     cmd = state.axes.get(axis)
@@ -568,10 +593,11 @@ def check_call_against_limits(ck: "SkillChecker", call: n.CallState, sub: m.Skil
                     if outside:
                         ck.r.report("E050", call.name.span, f"{via} runs {where}:{cmd.span.line}, whose position "
                                     f"on axis {axis} in `{state.name}` reaches {outside[0] * 1e3:g} mm in the world "
-                                    f"frame{given(cmd.span)}, outside this skill's workspace limit "
-                                    f"{_range_text(limits.workspace, i)}, which bounds its sub-skills too")
+                                    f"frame{given((cmd.span,))}, outside this skill's workspace limit "
+                                    f"{_range_text(limits.workspace, i)}, which bounds its sub-skills too",
+                                    about=_limit_span(ck, "workspace"))
 
-    visit(sub, f"`call {call.name.name}`")
+    visit(sub, f"`call {call.name.name}`", gave(ck.path, ck.use_values.get(call.name.name, {})))
 
 
 def _is_world(frames: dict[str, m.Frame], frame: str) -> bool:
@@ -631,7 +657,8 @@ def _check_workspace(ck, cmd: m.AxisCommand, i: int, workspace) -> None:
     outside = _outside(cmd, i, workspace)
     if outside:
         ck.r.report("E050", cmd.span, f"the position on axis {LINEAR_AXES[i]} reaches {outside[0] * 1e3:g} mm in the "
-                    f"world frame, outside the workspace limit {_range_text(workspace, i)}")
+                    f"world frame, outside the workspace limit {_range_text(workspace, i)}",
+                    about=(cmd.span, *_limit_span(ck, "workspace")))
 
 
 def _range_text(workspace, i: int) -> str:

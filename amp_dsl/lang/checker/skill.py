@@ -11,10 +11,11 @@ from amp_dsl.lang import model as m
 from amp_dsl.lang import nodes as n
 from amp_dsl.lang.checker import declarations, flow, primitives
 from amp_dsl.lang.checker.expressions import Context, ExpressionChecker, Info, Scope
+from amp_dsl.lang.checker.given import Given, literal, read_within, sources, suffix
 from amp_dsl.lang.checker.trajectories import check_trajectories
 from amp_dsl.lang.diagnostics import Diagnostic, Reporter, did_you_mean
 from amp_dsl.lang.printer import expression as expression_text
-from amp_dsl.lang.units import Dim
+from amp_dsl.lang.units import Dim, quantity_text
 from amp_dsl.lang.worlds import WorldSpec
 
 #: the longest chain of `use` from the checked file (each level costs stack frames; real nets use two or three)
@@ -34,11 +35,12 @@ class Override:
     text: str
     file: Optional[str] = None   # None: from the command line
     span: Optional[n.Span] = None
+    literal: bool = True  # `text` is a plain quantity (as `--set` takes), not an expression of the caller's
 
-    @property
-    def origin(self) -> str:
-        """Where the value was given, as a finding at its read names it: it is not in the read's file."""
-        return "from --set" if self.file is None else f"given at {self.file}:{self.span.line}"
+    def given(self, param: str) -> Given:
+        """This value as a finding at a read of `param` names it."""
+        shown = self.text if self.literal else f"{self.text} = {quantity_text(self.value, self.dim)}"
+        return Given(param, shown, None if self.file is None else (self.file, self.span.line))
 
     def apply(self, ck: "SkillChecker", item: n.Param, dim: Dim, default: float) -> float:
         if self.dim == dim or (self.value == 0 and self.dim.is_dimensionless):
@@ -47,6 +49,7 @@ class Override:
         if self.file is None:
             raise UsageError(f"--set {item.name.name}={self.text}: {message}")
         ck.r.report("E030", self.span, message, file=self.file)
+        ck.rejected.add(item.name.name)  # the default stands: findings do not name this value
         return default
 
     def unknown(self, ck: "SkillChecker", name: str, params: list[str]) -> None:
@@ -89,18 +92,35 @@ class SkillChecker:
         self.states: dict[str, object] = {}
         self.transition_infos: dict[tuple[str, int], tuple[n.Transition, Info]] = {}
         self.state_names = {i.name.name for i in self.skill.items if isinstance(i, (n.Primitive, n.CallState))}
+        self.rejected: set[str] = set()  # given params whose value was refused (E030): their defaults stand
+        self.limit_spans: dict[str, n.Span] = {}  # limit kind or "workspace" -> where its value is written
+        #: id of a used file's finding -> (the finding, the `use` it came through), for an editor showing this file
+        self.through: dict[int, tuple[Diagnostic, n.Use]] = {}
+        #: id of a finding -> (the finding, the params a caller's `with` gave that it reads), for the caller to name
+        self.given_findings: dict[int, tuple[Diagnostic, tuple[str, ...]]] = {}
+        self.use_values: dict[str, dict[str, m.GivenValue]] = {}  # use name -> what its `with` gave
+
+    def _given_sources(self) -> dict[str, set[str]]:
+        """Param -> the given params (whose values stand) that its value comes from."""
+        params = [i for i in self.skill.items if isinstance(i, n.Param)]
+        given = {name for name in self.overrides if name not in self.rejected}
+        return sources(params, self.expr.param_reads, given) if given else {}
 
     def _name_given_values(self) -> None:
-        """A finding at a read of a param given by `--set` or a caller's `with` names that value and where it
-        was given: it is not in the file."""
-        if not self.overrides:
+        """A finding about a value that reads a param given by `--set` names that value: it is not in the file.
+        One that reads a param a caller's `with` gave is kept in `given_findings`, for each caller to name
+        its own value and line (the checked sub-skill is shared by the callers that give the same values)."""
+        came_from = self._given_sources()
+        if not came_from:
             return
         named = []
         for d in self.r.diagnostics:
-            reads = [name for name in self.overrides if d.file == self.path
-                     and any(read.within(d.span) for read in self.expr.param_reads.get(name, ()))]
-            if reads:
-                d = replace(d, message=d.message + "".join(_given_text(name, self.overrides[name]) for name in reads))
+            names = read_within(self.r.spans_about(d), self.expr.param_reads, came_from) if d.file == self.path else []
+            from_set = [name for name in names if self.overrides[name].file is None]
+            if from_set:
+                d = replace(d, message=d.message + suffix(self.overrides[name].given(name) for name in from_set))
+            if len(from_set) < len(names):
+                self.given_findings[id(d)] = (d, tuple(name for name in names if name not in from_set))
             named.append(d)
         self.r.diagnostics = named
 
@@ -142,12 +162,16 @@ class SkillChecker:
             params=self.params, frames=self.frames, signals=self.signals, trajectories=self.trajectories,
             uses=self.uses, limits=self.limits, randomize=tuple(self.randomize), verify=self.verify,
             start=self.start, states=self.states, span=self.skill.span, given=self._given_reads(),
+            use_values=self.use_values,
         ), self.r.diagnostics
 
     def _given_reads(self) -> tuple[m.GivenRead, ...]:
-        """The reads of params a caller's `use ... with` gave, for the caller's findings about this skill."""
-        return tuple(m.GivenRead(text=_given_text(name, o), span=read) for name, o in self.overrides.items()
-                     for read in sorted(self.expr.param_reads.get(name, ()), key=lambda s: (s.line, s.column)))
+        """The reads of params whose values a caller's `use ... with` gave, for the caller's findings about
+        this skill."""
+        reads = self.expr.param_reads
+        return tuple(sorted((m.GivenRead(param=source, span=read) for name, found in self._given_sources().items()
+                             for source in found if self.overrides[source].file is not None
+                             for read in reads.get(name, ())), key=lambda g: (g.span.line, g.span.column, g.param)))
 
     def _check_uses(self) -> None:
         for item in (i for i in self.skill.items if isinstance(i, n.Use)):
@@ -170,11 +194,14 @@ class SkillChecker:
                 value = self.expr.constant(kw.value, info, f"`{kw.name.name}`")
                 if value is not None:
                     overrides[kw.name.name] = Override(value, info.dim, expression_text(kw.value),
-                                                       file=self.path, span=kw.span)
+                                                       file=self.path, span=kw.span, literal=literal(kw.value))
+            self.use_values[name] = {param: m.GivenValue(value=o.given(param).value, line=o.span.line)
+                                     for param, o in overrides.items()}
             if self.loader is None:
                 continue
             sub, diagnostics = self.loader(path, overrides, self.stack)
             self.r.extend(diagnostics)
+            self.through.update({id(d): (d, item) for d in diagnostics})
             if sub is None:
                 continue
             if self.world is not None and sub.world.name != self.world.name:
@@ -208,10 +235,6 @@ class SkillChecker:
             self.r.report("E002", item.path_span, f"used skill file `{item.path}` {reason}")
             return None
         return path
-
-
-def _given_text(name: str, given: Override) -> str:
-    return f" (`{name}` = {given.text} {given.origin})"
 
 
 def check(source: n.SourceFile, path: str, overrides: Optional[dict[str, Override]] = None,

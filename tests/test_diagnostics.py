@@ -196,7 +196,7 @@ def test_a_callers_e050_names_the_value_its_with_gave_and_where(tmp_path: Path):
     (tmp_path / "top.mpnet").write_text(_caller("top", "press", "push = 50 N", limits))
     (found,) = [d for d in check_file(tmp_path / "top.mpnet").diagnostics if d.code == "E050"]
     assert "runs press.mpnet:14, whose set-point on axis z in `down` reaches 50 N (`push` = 50 N given at " in found.message
-    assert found.message.split("given at ")[1].startswith("top.mpnet:3)")  # as this file names files
+    assert found.message.split("given at ")[1].startswith("line 3)")  # the finding is in the caller's file
     (tmp_path / "mid.mpnet").write_text(_caller("mid", "press", "push = p").replace(
         "    world surface\n", "    world surface\n    param p = 10 N\n", 1))
     (tmp_path / "top.mpnet").write_text(_caller("top", "mid", "p = 50 N", limits))
@@ -229,15 +229,17 @@ def test_each_use_of_one_sub_skill_names_its_own_with(tmp_path: Path):
         "    use p1", '    use p2 from "press.mpnet" with (push = 50 N)\n    use p1', 1).replace(
         "        on success -> success\n", "        on success -> p2\n    }\n    call p2 {\n        on success -> success\n", 1)
     (tmp_path / "top.mpnet").write_text(twice)
-    assert sorted(m.split("given at ")[1][:len("top.mpnet:3")] for m in _e050s(tmp_path / "top.mpnet")) == [
-        "top.mpnet:3", "top.mpnet:4"]
+    assert sorted(m.split("given at ")[1][:len("line 3")] for m in _e050s(tmp_path / "top.mpnet")) == [
+        "line 3", "line 4"]
     for caller in ("m1", "m2"):
         (tmp_path / f"{caller}.mpnet").write_text(_caller(caller, "press", "push = 50 N", limits))
     (tmp_path / "both.mpnet").write_text(_caller("both", "m1", "").replace(" with ()", "").replace(
         "    use m1", '    use m2 from "m2.mpnet"\n    use m1', 1).replace(
         "        on success -> success\n", "        on success -> m2\n    }\n    call m2 {\n        on success -> success\n", 1))
     found = {d.file.split("/")[-1]: d.message for d in check_file(tmp_path / "both.mpnet").diagnostics if d.code == "E050"}
-    assert "given at m1.mpnet:3" in found["m1.mpnet"] and "given at m2.mpnet:3" in found["m2.mpnet"]
+    assert all("given at line 3)" in found[name] for name in ("m1.mpnet", "m2.mpnet"))
+    press = [d.message for d in check_file(tmp_path / "both.mpnet").diagnostics if d.file.endswith("press.mpnet")]
+    assert press == []  # within its own limits: only the callers' are passed
 
 
 def test_a_with_value_names_only_what_the_value_reads_once_and_what_it_comes_to(tmp_path: Path):
@@ -287,15 +289,15 @@ def test_a_with_value_names_only_what_the_value_reads_once_and_what_it_comes_to(
     (tmp_path / "top.mpnet").write_text(_caller("top", "sub", "push = 20 N * 3, lim = 50 N, r = 200 Hz, v = 300 mm/s",
                                                 limits))
     found = _e050s(tmp_path / "top.mpnet")
-    assert any("learned range on axis z in `s` reaches 60 N (`push` = 20 N * 3 = 60 N given at top.mpnet:3)," in m
+    assert any("learned range on axis z in `s` reaches 60 N (`push` = 20 N * 3 = 60 N given at line 3)," in m
                for m in found)
     assert any("set-point with its residual on axis z in `s` reaches 110 N (`lim` = 50 N, `push` = 20 N * 3 = 60 N "
-               "given at top.mpnet:3)," in m for m in found)
+               "given at line 3)," in m for m in found)
     assert any("sub.mpnet:21, whose step per decision at the decision rate on axis x in `s` reaches 200 mm/s "
-               "(`r` = 200 Hz given at top.mpnet:3)," in m for m in found)
-    assert any("sub.mpnet:20, whose speed of axis x in `s` reaches 300 mm/s (`v` = 300 mm/s given at top.mpnet:3)"
+               "(`r` = 200 Hz given at line 3)," in m for m in found)
+    assert any("sub.mpnet:20, whose speed of axis x in `s` reaches 300 mm/s (`v` = 300 mm/s given at line 3)"
                in m for m in found)
-    assert any("whose set-point on axis z in `t` reaches 120 N (`push` = 20 N * 3 = 60 N given at top.mpnet:3)" in m
+    assert any("whose set-point on axis z in `t` reaches 120 N (`push` = 20 N * 3 = 60 N given at line 3)" in m
                for m in found)
     assert all(m.count("`push` =") <= 1 for m in found)
     (tmp_path / "top.mpnet").write_text(_caller("top", "sub", "push = 5 mm, fl = 10 N, lim = 50 N"))
@@ -319,6 +321,60 @@ def test_a_finding_about_a_whole_primitive_names_no_value_and_is_reported_once(t
     assert sorted(d.code for d in warnings) == ["W100", "W102"] and not any("given at" in d.message for d in warnings)
     assert run(["check", str(tmp_path / "top.mpnet"), str(tmp_path / "sub.mpnet")]) == 0
     assert "2 files checked: 0 errors, 2 warnings" in capsys.readouterr().err
+
+
+def test_the_values_behind_a_finding_are_named_however_it_is_laid_out_and_whatever_it_compares(tmp_path: Path):
+    """A `uniform` spread over lines names both ends; W104 beyond the force limit names the limit's value
+    too; W109 (about a line's axis) and W104 for a repeated condition name nothing, so checking both files
+    shows each once; an intermediate skill's call names where the value its own `with` passes on came from."""
+    (tmp_path / "sub.mpnet").write_text("""skill sub {
+    world surface
+    param lo = 1 mm
+    param hi = 2 mm
+    param th = 5 N
+    param fl = 100 N
+    param v = 10 mm/s
+    limits {
+        force fl
+        time 10 s
+    }
+    randomize {
+        start.x ~ uniform(
+            lo,
+            hi)
+    }
+    defaults {
+        a, b, c: position 0 rad
+    }
+    start down
+    primitive down {
+        speed x: v
+        x: velocity v
+        y: position 0 mm
+        z: force 1 N
+        until force.z > th -> success
+        until force.z > th -> failure
+        timeout 1 s -> success
+    }
+}
+""")
+    (tmp_path / "top.mpnet").write_text(_caller("top", "sub", "lo = 5 mm, th = 50 N, fl = 20 N, v = 20 mm/s"))
+    found = {d.code: d.message for d in check_file(tmp_path / "top.mpnet").diagnostics if d.file.endswith("sub.mpnet")}
+    assert found["E023"].endswith(f"(`lo` = 5 mm given at {tmp_path / 'top.mpnet'}:3)")
+    beyond, repeated = sorted(d.message for d in check_file(tmp_path / "top.mpnet").diagnostics if d.code == "W104")
+    assert "the same condition on line 26" in repeated and "given at" not in repeated
+    assert beyond.endswith(f"(`th` = 50 N, `fl` = 20 N given at {tmp_path / 'top.mpnet'}:3)")
+    assert "given at" not in found["W109"]
+    (tmp_path / "mid.mpnet").write_text(_caller("mid", "press", "push = p", "    limits {\n        force fl\n"
+                                                "        time 10 s\n    }\n").replace(
+        "    world surface\n", "    world surface\n    param fl = 300 N\n    param p = 10 N\n", 1))
+    (tmp_path / "press.mpnet").write_text(PRESS_SKILL)
+    (tmp_path / "top.mpnet").write_text(_caller("top", "mid", "fl = 20 N, p = q").replace(
+        "    world surface\n", "    world surface\n    param q = 50 N\n", 1))
+    (found,) = [d for d in check_file(tmp_path / "top.mpnet").diagnostics if d.code == "E050"]
+    assert Path(found.file).name == "mid.mpnet" and found.message.endswith(
+        "reaches 50 N (`push` = p = 50 N given at line 5), beyond this skill's force limit of 20 N, which bounds its "
+        f"sub-skills too (`p` = q = 50 N, `fl` = 20 N given at {tmp_path / 'top.mpnet'}:4)")
 
 
 WORKSPACE_SKILL = """skill edge {{

@@ -171,6 +171,21 @@ def test_a_diamond_of_shared_sub_skills_22_deep_is_checked_once_per_file(tmp_pat
     assert depth == 22 and model.params["speed"].value == pytest.approx(0.004)
 
 
+def test_a_finding_met_through_every_path_of_a_diamond_is_kept_once_per_caller_line(tmp_path: Path):
+    """Each level uses the next twice, so the leaf is reached along 2^22 paths; its finding at the value its
+    caller gave (beyond its own velocity limit) is kept once per `with` line that gave it, not once per path."""
+    from amp_dsl.lang.checker.skill import SkillChecker
+    from amp_dsl.pipeline import UsedSkills
+
+    root = diamond(tmp_path, 22)
+    for file in tmp_path.glob("d*.mpnet"):
+        file.write_text(file.read_text().replace("with (speed = 4 mm/s)", "with (speed = 400 mm/s)"))
+    source, _ = parse(root.read_text(), str(root))
+    _, found = SkillChecker(source.skill, str(root), {}, UsedSkills(), (root.resolve(),)).run()
+    leaf = sorted(Path(d.message.rsplit("given at ", 1)[1]).name for d in found if d.file.endswith("d22.mpnet"))
+    assert leaf == ["d21.mpnet:5)", "d21.mpnet:6)"] and len(found) < 100  # the two `use` lines of d21
+
+
 def test_a_shared_sub_skill_reports_a_wrong_override_at_each_caller(tmp_path: Path):
     (tmp_path / "lib.mpnet").write_text(skill(declarations="param speed = 5 mm/s\n    signal v = speed", name="lib",
                                               condition="force.z > 1 N and v > 0 mm/s"))

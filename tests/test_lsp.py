@@ -408,3 +408,22 @@ def test_a_used_files_finding_is_shown_at_the_use_that_gave_its_value(client, tm
     for (line, message), force in zip(shown, (150, 150, 160)):
         assert message.startswith("in lib/press.mpnet, line 14: the set-point on axis z reaches")
         assert message.endswith(f"(`push` = {force} N given at line {line + 1})")
+
+
+def test_a_nested_finding_names_files_beside_the_open_one_and_stays_at_the_first_use(client, tmp_path):
+    """The editor's server runs in some other folder: `given at` names files beside the opened one, as the
+    `in ...` prefix does. A finding that does not depend on the values stays at the first of two uses."""
+    (tmp_path / "lib").mkdir()
+    (tmp_path / "lib" / "press.mpnet").write_text(PRESS_SKILL.replace("    param push = 10 N\n",
+                                                                      "    param push = 10 N\n    param spare = 1 N\n"))
+    mid = ("skill mid {\n    world surface\n    param p = 10 N\n    use pr from \"press.mpnet\" with (push = p * 10)\n"
+           "    limits {\n        time 10 s\n    }\n    start pr\n    call pr {\n        on success -> success\n    }\n}\n")
+    (tmp_path / "lib" / "mid.mpnet").write_text(mid)
+    text = ("skill top {\n    world surface\n    use m1 from \"lib/mid.mpnet\" with (p = 20 N)\n"
+            "    use m2 from \"lib/mid.mpnet\" with (p = 20 N)\n    limits {\n        time 10 s\n    }\n    start m1\n"
+            "    call m1 {\n        on success -> m2\n    }\n    call m2 {\n        on success -> success\n    }\n}\n")
+    (tmp_path / "top.mpnet").write_text(text)
+    found = {d["code"]: d for d in client.open(tmp_path / "top.mpnet", text)["diagnostics"]}
+    assert found["E050"]["message"].endswith("(`push` = p * 10 = 200 N given at lib/mid.mpnet:4)")
+    assert found["W105"]["message"].startswith("in lib/press.mpnet, line 4: param `spare` is never used")
+    assert found["W105"]["range"]["start"]["line"] == 2 == found["E050"]["range"]["start"]["line"]

@@ -111,14 +111,14 @@ class Reporter:
             self.about[id(self.diagnostics[-1])] = (self.diagnostics[-1], about)
 
     def spans_about(self, d: Diagnostic) -> tuple[Span, ...]:
-        """Where the values a finding is about are written: as its report said, or else its own span if that
-        is one line (a finding that spans lines is about a whole declaration, not a value in it)."""
-        if id(d) in self.about:
-            return self.about[id(d)][1]
-        return (d.span,) if d.span.line == d.span.end_line else ()
+        """Where the values a finding is about are written: as its report said (nothing, for a finding about
+        a whole declaration), or else its own span."""
+        return self.about[id(d)][1] if id(d) in self.about else (d.span,)
 
     def extend(self, diagnostics: Iterable[Diagnostic]) -> None:
-        self.diagnostics.extend(diagnostics)
+        """Add findings not yet here (a used file's, met again through another `use`, are the same)."""
+        known = set(self.diagnostics)
+        self.diagnostics.extend(d for d in dict.fromkeys(diagnostics) if d not in known)
 
     @property
     def has_errors(self) -> bool:

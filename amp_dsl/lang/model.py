@@ -360,7 +360,7 @@ class GivenValue(Model):
     """What one `use ... with` entry gave: the value as a finding names it, and the entry's line."""
 
     value: str  # as written, with what it comes to when that is not a plain quantity
-    line: int
+    span: Span  # of the `with` entry
 
 
 class Skill(Model):

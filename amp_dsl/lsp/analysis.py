@@ -103,10 +103,22 @@ def _here(diagnostics: list[Diagnostic], path: str, checker: SkillChecker) -> li
             out.append(d)
         elif id(d) in checker.through:
             use = checker.through[id(d)][1]
-            shown = os.path.relpath(d.file, Path(path).parent)
-            message = d.message.replace(f" given at {path}:", " given at line ")  # this file's own lines
-            out.append(Diagnostic(path, use.path_span, d.code, f"in {shown}, line {d.span.line}: {message}"))
+            message = _GIVEN_AT.sub(lambda found: _given_at(found, path), d.message)
+            out.append(Diagnostic(path, use.path_span, d.code,
+                                  f"in {os.path.relpath(d.file, Path(path).parent)}, line {d.span.line}: {message}"))
     return out
+
+
+#: where a finding names a value as given (`given at FILE:LINE)`), FILE as the checker names files
+_GIVEN_AT = re.compile(r" given at (.+?):(\d+)\)")
+
+
+def _given_at(found: re.Match, path: str) -> str:
+    """`given at` as the editor of `path` shows it: its own lines by number, other files beside it."""
+    file, line = found[1], found[2]
+    if Path(file).absolute() == Path(path).absolute():
+        return f" given at line {line})"
+    return f" given at {os.path.relpath(file, Path(path).parent)}:{line})"
 
 
 def _declarations(skill: n.Skill, text: str) -> Iterator[Declaration]:

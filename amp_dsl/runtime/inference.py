@@ -112,8 +112,6 @@ class OnnxPolicy:
     the model, the header (with the fingerprint) in its metadata, refused unless it fits the primitive."""
 
     def __init__(self, path: Path, skill: m.Skill, prim: m.Primitive):
-        import json
-
         try:
             import onnxruntime
         except ImportError:

@@ -56,7 +56,7 @@ def check_reachability(ck: "SkillChecker") -> None:
                 todo.append(nxt)
     for item in ck.skill.items:
         if isinstance(item, (n.Primitive, n.CallState)) and item.name.name not in reached:
-            ck.r.report("W100", item.span, f"`{item.name.name}` is never reached from `start {ck.start}`")
+            ck.r.report("W100", item.span, f"`{item.name.name}` is never reached from `start {ck.start}`", about=())
     if "success" not in reached:
         start = next(i for i in ck.skill.items if isinstance(i, n.StartDecl))
         ck.r.report("W103", start.span, f"no path leads from `{ck.start}` to `success`; "
@@ -79,48 +79,50 @@ def check_stop_conditions(ck: "SkillChecker") -> None:
         transitions = [i for i in prim.items if isinstance(i, n.Transition)]
         if not transitions:
             ck.r.report("W101", prim.span, f"primitive `{prim.name.name}` has no stop condition and never ends; "
-                        "add `until COND -> TARGET` or `timeout Q -> TARGET`")
+                        "add `until COND -> TARGET` or `timeout Q -> TARGET`", about=())
             continue
         if not any(t.kind == "timeout" or _time_bound(t.condition) is not None for t in transitions):
             ck.r.report("W102", prim.span, f"primitive `{prim.name.name}` has no time bound and may wait forever; "
-                        "add e.g. `timeout 5 s -> failure`")
+                        "add e.g. `timeout 5 s -> failure`", about=())
         _unreachable_conditions(ck, prim, transitions)
 
 
 def _unreachable_conditions(ck, prim: n.Primitive, transitions: list[n.Transition]) -> None:
     seen: dict[str, int] = {}
-    earliest_timeout = None  # (seconds, line)
-    blocked_by = None
+    earliest_timeout = None  # (seconds, line, where its bound is written)
+    blocked_by = None  # (line, where the condition that always holds is written)
     for priority, t in enumerate(transitions):
         info = ck.transition_infos.get((prim.name.name, priority), (None, None))[1]
         key = ck.transitions_text(t)
         seconds = _timeout_seconds(ck, prim, priority, t)
         if blocked_by is not None:
             ck.r.report("W104", t.condition.span, f"this condition can never fire: the condition on line "
-                        f"{blocked_by} always holds first")
+                        f"{blocked_by[0]} always holds first", about=(blocked_by[1],))
         elif key in seen:
             ck.r.report("W104", t.condition.span, f"this condition can never fire: the same condition on line "
-                        f"{seen[key]} is checked first")
+                        f"{seen[key]} is checked first", about=())
         elif seconds is not None and earliest_timeout is not None and seconds >= earliest_timeout[0]:
             ck.r.report("W104", t.condition.span, f"this time bound can never fire: the one on line "
-                        f"{earliest_timeout[1]} is reached first")
+                        f"{earliest_timeout[1]} is reached first", about=(t.condition.span, earliest_timeout[2]))
         elif info is not None and info.node is not None and (beyond := _beyond_limit(info.node, ck.limits)):
-            ck.r.report("W104", t.condition.span, f"this condition can never fire: {beyond}")
+            limit = ck.limit_spans.get(beyond[1])
+            ck.r.report("W104", t.condition.span, f"this condition can never fire: {beyond[0]}",
+                        about=(t.condition.span,) + ((limit,) if limit else ()))
         seen.setdefault(key, t.span.line)
         if seconds is not None and (earliest_timeout is None or seconds < earliest_timeout[0]):
-            earliest_timeout = (seconds, t.span.line)
+            earliest_timeout = (seconds, t.span.line, t.condition.span)
         # always true when it is first checked (a primitive's second tick): `true`, or a time bound of 0 s (alone
         # or as an `or` alternative)
         bound = _bound_seconds(ck, t.condition) if t.kind == "until" else None
         always = (info is not None and info.const is True) or (bound is not None and bound <= 0.0)
         if always and t.kind == "until" and blocked_by is None:
-            blocked_by = t.span.line
+            blocked_by = (t.span.line, t.condition.span)
 
 
-def _beyond_limit(expr: m.Expr, limits: m.Limits) -> Optional[str]:
-    """Why a condition cannot hold before a limit ends the run, if it compares a force or torque reading
-    (an axis, its `abs`, or a `norm` of axes) with a constant beyond the skill's force or torque limit:
-    the filtered reading conditions see never exceeds the raw one the limit judges."""
+def _beyond_limit(expr: m.Expr, limits: m.Limits) -> Optional[tuple[str, str]]:
+    """Why a condition cannot hold before a limit ends the run, and that limit's kind, if it compares a force
+    or torque reading (an axis, its `abs`, or a `norm` of axes) with a constant beyond the skill's force or
+    torque limit: the filtered reading conditions see never exceeds the raw one the limit judges."""
     if expr.kind == "bool":
         left, right = _beyond_limit(expr.left, limits), _beyond_limit(expr.right, limits)
         return (left or right) if expr.op == "and" else (left and right)
@@ -144,7 +146,7 @@ def _beyond_limit(expr: m.Expr, limits: m.Limits) -> Optional[str]:
     unit = "N" if quantity == "force" else "Nm"
     source = "the skill's" if given is not None else "the default"
     return (f"the run ends first, at a {quantity} above {limit:g} {unit} ({source} `{quantity}` limit), so the reading "
-            f"never gets past {value:g} {unit}; lower the bound, or raise the limit if the cell allows it")
+            f"never gets past {value:g} {unit}; lower the bound, or raise the limit if the cell allows it", quantity)
 
 
 def _constant(expr: m.Expr) -> Optional[float]:

@@ -11,7 +11,7 @@ parenthesis per place.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Iterable, Optional
+from typing import Iterable
 
 from amp_dsl.lang import nodes as n
 
@@ -20,7 +20,7 @@ from amp_dsl.lang import nodes as n
 class Given:
     param: str
     value: str  # as written, with what it comes to when that is not a plain quantity
-    origin: Optional[tuple[str, int]]  # the file and line of a `with` entry; None: `--set`
+    where: str  # "from --set", "given at top.mpnet:3", or in the file the finding is in "given at line 3"
 
 
 def literal(node: n.Expr) -> bool:
@@ -30,18 +30,18 @@ def literal(node: n.Expr) -> bool:
 
 def suffix(given: Iterable[Given]) -> str:
     """`` (`a` = 1 N, `b` = 2 mm given at top.mpnet:3)``: each param once, grouped by where it was given."""
-    groups: dict[Optional[tuple[str, int]], dict[str, str]] = {}
+    groups: dict[str, dict[str, str]] = {}
     for g in given:
-        groups.setdefault(g.origin, {}).setdefault(g.param, g.value)
-    return "".join(" (" + ", ".join(f"`{param}` = {value}" for param, value in params.items())
-                   + (" from --set)" if origin is None else f" given at {origin[0]}:{origin[1]})")
-                   for origin, params in groups.items())
+        groups.setdefault(g.where, {}).setdefault(g.param, g.value)
+    return "".join(" (" + ", ".join(f"`{param}` = {value}" for param, value in params.items()) + f" {where})"
+                   for where, params in groups.items())
 
 
-def sources(params: list[n.Param], reads: dict[str, set[n.Span]], given: set[str]) -> dict[str, set[str]]:
-    """Param -> the given params its value comes from: itself if it is given, else those its definition
-    reads, through other params too (`param push2 = push * 2` comes from a given `push`)."""
-    found = {name: {name} for name in given}
+def sources(params: list[n.Param], reads: dict[str, set[n.Span]], given: set[str]) -> dict[str, list[str]]:
+    """Param -> the given params its value comes from, in the order its definition reads them: itself if it
+    is given, else those its definition reads, through other params too (`param push2 = push * 2` comes from
+    a given `push`)."""
+    found = {name: [name] for name in given}
     changed = True
     while changed:  # params may be defined in any order
         changed = False
@@ -49,19 +49,19 @@ def sources(params: list[n.Param], reads: dict[str, set[n.Span]], given: set[str
             name = item.name.name
             if name in given:
                 continue
-            came = set().union(*(found.get(other, set()) for other, spans in reads.items()
-                                 if other != name and any(s.within(item.value.span) for s in spans)))
-            if came - found.get(name, set()):
-                found[name] = found.get(name, set()) | came
+            inside = sorted((s.line, s.column, other) for other, spans in reads.items() if other != name
+                            for s in spans if s.within(item.value.span))
+            came = [source for *_, other in inside for source in found.get(other, ())]
+            if set(came) - set(found.get(name, ())):
+                found[name] = list(dict.fromkeys([*found.get(name, ()), *came]))
                 changed = True
     return found
 
 
 def read_within(spans: tuple[n.Span, ...], reads: dict[str, set[n.Span]],
-                came_from: dict[str, set[str]]) -> list[str]:
+                came_from: dict[str, list[str]]) -> list[str]:
     """The given params that the values written at `spans` read, span by span, each in the order of its
     reads."""
-    hits = sorted((k, read.line, read.column, source) for name, places in reads.items() if name in came_from
-                  for read in places for k, span in enumerate(spans) if read.within(span)
-                  for source in sorted(came_from[name]))
-    return list(dict.fromkeys(source for *_, source in hits))
+    hits = sorted((k, read.line, read.column, name) for name, places in reads.items() if name in came_from
+                  for read in places for k, span in enumerate(spans) if read.within(span))
+    return list(dict.fromkeys(source for *_, name in hits for source in came_from[name]))

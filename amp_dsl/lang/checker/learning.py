@@ -125,14 +125,14 @@ def check_learn(ck: "SkillChecker", prim: n.Primitive, learn: n.Learn, ctx: Cont
         ok = False
     if not observe and "observe" not in seen:
         ck.r.report("E043", learn.span, "the learn block has no `observe` line; list what the policy sees, "
-                    "e.g. `observe force.x, force.y, pose.z`")
+                    "e.g. `observe force.x, force.y, pose.z`", about=())
         ok = False
     if "reward" not in seen:
-        ck.r.report("E042", learn.span, "the learn block has no `reward`; add e.g. `reward -depth / 1 mm`")
+        ck.r.report("E042", learn.span, "the learn block has no `reward`; add e.g. `reward -depth / 1 mm`", about=())
         ok = False
     if "success" not in seen:
         ck.r.report("W107", learn.span, "the learn block has no `success` predicate, so training and `eval` "
-                    "cannot count successes; add e.g. `success depth < 0.5 mm`")
+                    "cannot count successes; add e.g. `success depth < 0.5 mm`", about=())
     if not ok or any(values.get(k, 0) is None for k in ("episodes", "horizon", "noise", "curriculum", "reward")):
         return None
     rate = values.get("rate", DEFAULT_RATE_HZ)

@@ -282,7 +282,7 @@ def _speed_without_effect(ck: "SkillChecker", prim: n.Primitive, lines: list[tup
             has = (f"axis {axes_text} has a velocity set-point, which already is its speed" if len(hit) == 1 else
                    f"axes {axes_text} have velocity set-points, which already are their speeds")
             ck.r.report("W109", line.span, f"`speed` has no effect on a velocity axis: in primitive "
-                        f"`{prim.name.name}`, {has}; remove {axes_text} from this line")
+                        f"`{prim.name.name}`, {has}; remove {axes_text} from this line", about=())
 
 
 def check_defaults(ck: "SkillChecker") -> Defaults:
@@ -384,7 +384,8 @@ def check_primitive(ck: "SkillChecker", prim: n.Primitive, defaults: Defaults) -
     missing = [a for a in AXES if a not in axes]
     if missing:
         ck.r.report("E021", prim.span, f"primitive `{prim.name.name}` does not command axis "
-                    + " ".join(missing) + "; every primitive controls x y z a b c, in the primitive or in `defaults`")
+                    + " ".join(missing) + "; every primitive controls x y z a b c, in the primitive or in `defaults`",
+                    about=())
         ok = False
     if any(cmd is None for cmd in axes.values()):
         ok = False
@@ -400,10 +401,10 @@ def check_primitive(ck: "SkillChecker", prim: n.Primitive, defaults: Defaults) -
     learned = [a for a, cmd in axes.items() if cmd is not None and cmd.learned]
     if prim.adaptive and not learned and ok:
         ck.r.report("E025", prim.span, f"adaptive primitive `{prim.name.name}` has no learned axis; give one axis "
-                    "e.g. `x, y: velocity in [-10, 10] mm/s`")
+                    "e.g. `x, y: velocity in [-10, 10] mm/s`", about=())
         ok = False
     if prim.adaptive and not learns:
-        ck.r.report("E025", prim.span, f"adaptive primitive `{prim.name.name}` has no `learn` block")
+        ck.r.report("E025", prim.span, f"adaptive primitive `{prim.name.name}` has no `learn` block", about=())
         ok = False
     if not prim.adaptive and learns:
         ck.r.report("E024", learns[0].span, f"a `learn` block needs an adaptive primitive; "
@@ -549,30 +550,38 @@ def check_call_against_limits(ck: "SkillChecker", call: n.CallState, sub: m.Skil
     in the world frame outside this skill's workspace. The defaults are left out: they bound the top skill
     only, and a sub-skill's own are checked where it is written."""
     limits, seen = ck.limits, set()
+    #: what a skill's `with` gave it: param -> (the values to name, this one first and then those of the
+    #: caller's callers it reads; the spans in this file of this file's own `with` entries among them)
+    Gave = dict[str, tuple[tuple[Given, ...], tuple[n.Span, ...]]]
 
-    def gave(file: str, values: dict[str, m.GivenValue]) -> dict[str, Given]:
-        """What a `use ... with` in `file` gave, as this file's findings name it."""
-        return {param: Given(param, v.value, (os.path.relpath(file, ck.base_dir), v.line)) for param, v in values.items()}
+    def given_by(skill: m.Skill, use: str, given_to: Gave) -> Gave:
+        """What `skill`'s `use ... with` gives the skill it uses, with what each value reads of `given_to`."""
+        out = {}
+        for param, v in skill.use_values.get(use, {}).items():
+            into = [given_to[g.param] for g in skill.given if g.param in given_to and g.span.within(v.span)]
+            where = f"given at {os.path.relpath(skill.file, ck.base_dir)}:{v.span.line}"
+            out[param] = ((Given(param, v.value, where), *(x for chain, _ in into for x in chain)),
+                          tuple(x for _, spans in into for x in spans))
+        return out
 
-    def visit(skill: m.Skill, via: str, given_to: dict[str, Given]) -> None:
+    def visit(skill: m.Skill, via: str, given_to: Gave) -> None:
         """`skill`, used with the values `given_to` (named where its values read them)."""
-        key = (id(skill), tuple(sorted(given_to.items())))  # a shared sub-skill once per values given to it
-        if key in seen:
+        if id(skill) in seen:  # a sub-skill used along several paths, once (naming the first path's values)
             return
-        seen.add(key)
+        seen.add(id(skill))
         for state in skill.states.values():
             if isinstance(state, m.CallState):
                 if state.name in skill.uses:
-                    visit(skill.uses[state.name], f"{via} -> `{state.name}`",
-                          gave(skill.file, skill.use_values.get(state.name, {})))
+                    visit(skill.uses[state.name], f"{via} -> `{state.name}`", given_by(skill, state.name, given_to))
                 continue
             where = os.path.relpath(skill.file, ck.base_dir)
 
-            def given(spans: tuple[n.Span, ...]) -> str:
-                """What the caller gave that a value written at `spans` reads, and where (as this file names
-                files)."""
-                return suffix(given_to[g.param] for g in skill.given
-                              if g.param in given_to and any(g.span.within(span) for span in spans))
+            def given(spans: tuple[n.Span, ...]) -> tuple[str, tuple[n.Span, ...]]:
+                """What the callers gave that a value written at `spans` reads, named, and where in this file
+                its own `with` entries that gave it are written."""
+                hits = [given_to[g.param] for g in skill.given
+                        if g.param in given_to and any(g.span.within(span) for span in spans)]
+                return suffix(x for chain, _ in hits for x in chain), tuple(x for _, own in hits for x in own)
 
             values = [(kind, value, span, reads, f"{what} on axis {axis}") for axis, cmd in state.axes.items()
                       if cmd is not None
@@ -582,22 +591,26 @@ def check_call_against_limits(ck: "SkillChecker", call: n.CallState, sub: m.Skil
             for kind, value, span, reads, what in values:
                 limit = getattr(limits, kind)
                 if limit is not None and _beyond(value, limit):
+                    named, own = given(reads)
                     ck.r.report("E050", call.name.span, f"{via} runs {where}:{span.line}, whose {what} in "
-                                f"`{state.name}` reaches {_limit_text(kind, value)}{given(reads)}, beyond this "
+                                f"`{state.name}` reaches {_limit_text(kind, value)}{named}, beyond this "
                                 f"skill's {kind} limit of {_limit_text(kind, limit)}, which bounds its sub-skills too",
-                                about=_limit_span(ck, kind))
+                                about=own + _limit_span(ck, kind))
             if limits.workspace is not None and _is_world(skill.frames, state.frame):
                 for i, axis in enumerate(LINEAR_AXES):
                     cmd = state.axes.get(axis)
                     outside = [] if cmd is None or cmd.mode != "position" else _outside(cmd, i, limits.workspace)
                     if outside:
+                        named, own = given((cmd.span,))
                         ck.r.report("E050", call.name.span, f"{via} runs {where}:{cmd.span.line}, whose position "
                                     f"on axis {axis} in `{state.name}` reaches {outside[0] * 1e3:g} mm in the world "
-                                    f"frame{given((cmd.span,))}, outside this skill's workspace limit "
+                                    f"frame{named}, outside this skill's workspace limit "
                                     f"{_range_text(limits.workspace, i)}, which bounds its sub-skills too",
-                                    about=_limit_span(ck, "workspace"))
+                                    about=own + _limit_span(ck, "workspace"))
 
-    visit(sub, f"`call {call.name.name}`", gave(ck.path, ck.use_values.get(call.name.name, {})))
+    mine = {param: ((Given(param, v.value, f"given at line {v.span.line}"),), (v.span,))  # this file's own `with`
+            for param, v in ck.use_values.get(call.name.name, {}).items()}
+    visit(sub, f"`call {call.name.name}`", mine)
 
 
 def _is_world(frames: dict[str, m.Frame], frame: str) -> bool:

@@ -40,7 +40,7 @@ class Override:
     def given(self, param: str) -> Given:
         """This value as a finding at a read of `param` names it."""
         shown = self.text if self.literal else f"{self.text} = {quantity_text(self.value, self.dim)}"
-        return Given(param, shown, None if self.file is None else (self.file, self.span.line))
+        return Given(param, shown, "from --set" if self.file is None else f"given at {self.file}:{self.span.line}")
 
     def apply(self, ck: "SkillChecker", item: n.Param, dim: Dim, default: float) -> float:
         if self.dim == dim or (self.value == 0 and self.dim.is_dimensionless):
@@ -100,7 +100,7 @@ class SkillChecker:
         self.given_findings: dict[int, tuple[Diagnostic, tuple[str, ...]]] = {}
         self.use_values: dict[str, dict[str, m.GivenValue]] = {}  # use name -> what its `with` gave
 
-    def _given_sources(self) -> dict[str, set[str]]:
+    def _given_sources(self) -> dict[str, list[str]]:
         """Param -> the given params (whose values stand) that its value comes from."""
         params = [i for i in self.skill.items if isinstance(i, n.Param)]
         given = {name for name in self.overrides if name not in self.rejected}
@@ -195,13 +195,14 @@ class SkillChecker:
                 if value is not None:
                     overrides[kw.name.name] = Override(value, info.dim, expression_text(kw.value),
                                                        file=self.path, span=kw.span, literal=literal(kw.value))
-            self.use_values[name] = {param: m.GivenValue(value=o.given(param).value, line=o.span.line)
+            self.use_values[name] = {param: m.GivenValue(value=o.given(param).value, span=o.span)
                                      for param, o in overrides.items()}
             if self.loader is None:
                 continue
             sub, diagnostics = self.loader(path, overrides, self.stack)
             self.r.extend(diagnostics)
-            self.through.update({id(d): (d, item) for d in diagnostics})
+            for d in diagnostics:  # a finding met through two uses stays at the first
+                self.through.setdefault(id(d), (d, item))
             if sub is None:
                 continue
             if self.world is not None and sub.world.name != self.world.name:

@@ -324,7 +324,7 @@ def test_a_finding_about_a_whole_primitive_names_no_value_and_is_reported_once(t
 
 
 def test_the_values_behind_a_finding_are_named_however_it_is_laid_out_and_whatever_it_compares(tmp_path: Path):
-    """A `uniform` spread over lines names both ends; W104 beyond the force limit names the limit's value
+    """A `uniform` spread over lines names the end given; W104 beyond the force limit names the limit's value
     too; W109 (about a line's axis) and W104 for a repeated condition name nothing, so checking both files
     shows each once; an intermediate skill's call names where the value its own `with` passes on came from."""
     (tmp_path / "sub.mpnet").write_text("""skill sub {

@@ -254,16 +254,16 @@ def plot(mode: str, rows: list[dict], out: Path) -> None:
         fig, grid = plt.subplots(2, 2, figsize=(10, 7), dpi=110, constrained_layout=True)
         per_angle = (("successes", "share of episodes extracted"), ("mean_reward", "mean reward"),
                      ("mean_length", "mean length (decisions)"))
-        for row in rows:
+        for row, colour in zip(rows, _shades(rows, plt)):
             cases = row["cases"]
             angles = [c["angle_deg"] for c in cases]
             label = row["row"] if row.get("session") is None else f"{row['row']} session {row['session']}"
             for axis, (key, _) in zip(grid.flat, per_angle):
                 values = [np.nan if c[key] is None else c[key] / (c["episodes"] if key == "successes" else 1)
                           for c in cases]
-                axis.plot(angles, values, marker=".", label=label)
+                axis.plot(angles, values, marker=".", label=label, color=colour)
             actions = np.array([a for c in cases for a in c["actions"]])
-            grid[1][1].scatter(*(actions.T if len(actions) else ([], [])), s=2, alpha=0.3, label=label)
+            grid[1][1].scatter(*(actions.T if len(actions) else ([], [])), s=2, alpha=0.3, label=label, color=colour)
         for axis, (_, title) in zip(grid.flat, per_angle):
             axis.set_xlabel("slot rotation (deg)")
             axis.set_ylabel(title)
@@ -293,6 +293,21 @@ def plot(mode: str, rows: list[dict], out: Path) -> None:
         fig.colorbar(image, ax=axes, label="share extracted")
     fig.savefig(out / f"{mode}.png", bbox_inches="tight")
     plt.close(fig)
+
+
+#: one colour family per row, so that the two algorithms' sessions read apart (the paper's Fig. 6 contrast)
+FAMILIES = {"ddpg": "Blues", "td3": "Oranges", "guided": "Greens"}
+
+
+def _shades(rows: list[dict], plt) -> list:
+    """A colour per row: its algorithm's family, a darker shade for each further session."""
+    count = {name: sum(r["row"] == name for r in rows) for name in FAMILIES}
+    seen: dict[str, int] = {}
+    shades = []
+    for row in rows:
+        k = seen[row["row"]] = seen.get(row["row"], -1) + 1
+        shades.append(plt.get_cmap(FAMILIES[row["row"]])(0.45 + 0.5 * k / max(1, count[row["row"]] - 1)))
+    return shades
 
 
 def combine(parts: list[dict]) -> tuple[str, list[dict]]:

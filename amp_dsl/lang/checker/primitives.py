@@ -554,14 +554,20 @@ def check_call_against_limits(ck: "SkillChecker", call: n.CallState, sub: m.Skil
     #: caller's callers it reads; the spans in this file of this file's own `with` entries among them)
     Gave = dict[str, tuple[tuple[Given, ...], tuple[n.Span, ...]]]
 
+    def read(skill: m.Skill, spans: tuple[n.Span, ...], given_to: Gave) -> tuple[tuple[Given, ...], tuple[n.Span, ...]]:
+        """What of `given_to` the values `skill` writes at `spans` read: the values to name, and this file's own
+        `with` entries among them."""
+        hits = [given_to[g.param] for g in skill.given
+                if g.param in given_to and any(g.span.within(span) for span in spans)]
+        return tuple(x for chain, _ in hits for x in chain), tuple(x for _, own in hits for x in own)
+
     def given_by(skill: m.Skill, use: str, given_to: Gave) -> Gave:
         """What `skill`'s `use ... with` gives the skill it uses, with what each value reads of `given_to`."""
         out = {}
         for param, v in skill.use_values.get(use, {}).items():
-            into = [given_to[g.param] for g in skill.given if g.param in given_to and g.span.within(v.span)]
+            chain, own = read(skill, (v.span,), given_to)
             where = f"given at {os.path.relpath(skill.file, ck.base_dir)}:{v.span.line}"
-            out[param] = ((Given(param, v.value, where), *(x for chain, _ in into for x in chain)),
-                          tuple(x for _, spans in into for x in spans))
+            out[param] = ((Given(param, v.value, where), *chain), own)
         return out
 
     def visit(skill: m.Skill, via: str, given_to: Gave) -> None:
@@ -577,11 +583,10 @@ def check_call_against_limits(ck: "SkillChecker", call: n.CallState, sub: m.Skil
             where = os.path.relpath(skill.file, ck.base_dir)
 
             def given(spans: tuple[n.Span, ...]) -> tuple[str, tuple[n.Span, ...]]:
-                """What the callers gave that a value written at `spans` reads, named, and where in this file
-                its own `with` entries that gave it are written."""
-                hits = [given_to[g.param] for g in skill.given
-                        if g.param in given_to and any(g.span.within(span) for span in spans)]
-                return suffix(x for chain, _ in hits for x in chain), tuple(x for _, own in hits for x in own)
+                """What the callers gave that a value written at `spans` reads, named, and this file's own
+                `with` entries among it."""
+                chain, own = read(skill, spans, given_to)
+                return suffix(chain), own
 
             values = [(kind, value, span, reads, f"{what} on axis {axis}") for axis, cmd in state.axes.items()
                       if cmd is not None

@@ -106,11 +106,10 @@ class SkillChecker:
         given = {name for name in self.overrides if name not in self.rejected}
         return sources(params, self.expr.param_reads, given) if given else {}
 
-    def _name_given_values(self) -> None:
+    def _name_given_values(self, came_from: dict[str, list[str]]) -> None:
         """A finding about a value that reads a param given by `--set` names that value: it is not in the file.
         One that reads a param a caller's `with` gave is kept in `given_findings`, for each caller to name
         its own value and line (the checked sub-skill is shared by the callers that give the same values)."""
-        came_from = self._given_sources()
         if not came_from:
             return
         named = []
@@ -154,22 +153,23 @@ class SkillChecker:
         flow.check_reachability(self)
         flow.check_unused(self)
         declarations.place_param_misreads(self)
-        self._name_given_values()
+        came_from = self._given_sources()  # the checks are done: what reads what is known
+        self._name_given_values(came_from)
         if self.r.has_errors or self.world is None or self.start is None:
             return None, self.r.diagnostics
         return m.Skill.make(
             name=self.skill.name.name, description=self.skill.description, file=self.path, world=self.world,
             params=self.params, frames=self.frames, signals=self.signals, trajectories=self.trajectories,
             uses=self.uses, limits=self.limits, randomize=tuple(self.randomize), verify=self.verify,
-            start=self.start, states=self.states, span=self.skill.span, given=self._given_reads(),
+            start=self.start, states=self.states, span=self.skill.span, given=self._given_reads(came_from),
             use_values=self.use_values,
         ), self.r.diagnostics
 
-    def _given_reads(self) -> tuple[m.GivenRead, ...]:
+    def _given_reads(self, came_from: dict[str, list[str]]) -> tuple[m.GivenRead, ...]:
         """The reads of params whose values a caller's `use ... with` gave, for the caller's findings about
         this skill."""
         reads = self.expr.param_reads
-        return tuple(sorted((m.GivenRead(param=source, span=read) for name, found in self._given_sources().items()
+        return tuple(sorted((m.GivenRead(param=source, span=read) for name, found in came_from.items()
                              for source in found if self.overrides[source].file is not None
                              for read in reads.get(name, ())), key=lambda g: (g.span.line, g.span.column, g.param)))
 

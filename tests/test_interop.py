@@ -14,6 +14,7 @@ import pytest
 
 from amp_dsl.cli import run
 from amp_dsl.rl import AdaptivePrimitiveEnv
+from amp_dsl.runtime import policy_file
 
 ROOT = Path(__file__).parents[1]
 TUTORIAL = ROOT / "docs" / "tutorials" / "first_learned.mpnet"
@@ -141,6 +142,48 @@ def test_a_policy_of_td3_ddpg_or_a2c_imports_and_exports_as_a_zip(algorithm, tmp
                                model.predict(observations, deterministic=True)[0], atol=1e-6)
 
 
+def test_a_recurrent_model_imports_into_a_ppo_skill_as_train_algo_would_write_it(tmp_path, capsys):
+    """A zip names its policy class, not its algorithm: one class of one algorithm is that algorithm."""
+    from sb3_contrib import RecurrentPPO
+
+    skill = tmp_path / "first_learned.mpnet"
+    shutil.copy(TUTORIAL, skill)
+    env = AdaptivePrimitiveEnv(skill)
+    model = RecurrentPPO("MlpLstmPolicy", env, policy_kwargs={"net_arch": [64, 64]}, n_steps=8, batch_size=8,
+                         seed=3, verbose=0, device="cpu")
+    env.close()
+    model.save(tmp_path / "model.zip")
+    assert run(["policy", "import", str(tmp_path / "model.zip"), str(skill)]) == 0
+    policy = tmp_path / "policies" / "first_learned.search.safetensors"
+    assert policy_file.load(policy)[1]["fingerprint"]["algorithm"] == "recurrent_ppo"
+    assert run(["policy", "export", str(policy), "-o", str(tmp_path / "exported.zip")]) == 0
+    again = RecurrentPPO.load(tmp_path / "exported.zip", device="cpu")
+    observations = np.random.default_rng(4).normal(0.0, 3.0, (6, 1, 8)).astype(np.float32)
+    ours = theirs = None
+    for observation in observations:  # the memory carried along a sequence, in both
+        expected, theirs = model.predict(observation, state=theirs, deterministic=True)
+        actual, ours = again.predict(observation, state=ours, deterministic=True)
+        np.testing.assert_allclose(actual, expected, atol=1e-6)
+    capsys.readouterr()
+    assert run(["eval", str(skill), "--episodes", "1"]) == 0
+    assert "`search` runs a policy trained with recurrent_ppo (its learn block says ppo)" in capsys.readouterr().err
+
+
+def test_a_model_whose_policy_class_two_algorithms_train_is_refused_for_another_skill(tmp_path, capsys):
+    from stable_baselines3 import PPO
+
+    skill = tmp_path / "first_learned.mpnet"
+    skill.write_text(TUTORIAL.read_text().replace("algorithm ppo", "algorithm sac")
+                     .replace("n_steps = 200,", "").replace("batch_size = 100,", ""))
+    env = AdaptivePrimitiveEnv(skill)
+    PPO("MlpPolicy", env, n_steps=8, batch_size=8, device="cpu").save(tmp_path / "model.zip")
+    env.close()
+    capsys.readouterr()
+    assert run(["policy", "import", str(tmp_path / "model.zip"), str(skill)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "its policy is ActorCriticPolicy (a2c or ppo), but `search` learns with sac" in err[0]
+
+
 def test_normalisation_statistics_come_from_the_named_vecnormalize_file(tmp_path, capsys):
     from stable_baselines3 import PPO
     from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
@@ -231,8 +274,6 @@ def test_a_device_a_pipe_or_a_zip_bomb_is_refused_before_it_is_read(tmp_path, ca
 
 def test_policies_that_are_devices_pipes_or_crafted_are_refused_in_one_line(tmp_path, capsys):
     import zipfile
-
-    from amp_dsl.runtime import policy_file
 
     skill = ROOT / "skills" / "han_modular_plus.mpnet"
     policy = ROOT / "skills" / "policies" / "han_modular_plus.search.safetensors"

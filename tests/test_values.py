@@ -184,6 +184,8 @@ def test_the_checked_world_carries_the_world_files_sites():
     ("stiffness x, y: 5000 N/m", None), ("stiffness z: 5 N/mm", None), ("stiffness a b c: 300 Nm/rad", None),
     ("stiffness x: 5001 N/m", "E023"), ("stiffness z: 6 N/mm", "E023"), ("stiffness c: 301 Nm/rad", "E023"),
     ("stiffness x: 0 N/m", "E023"), ("stiffness x: -1 N/m", "E023"), ("stiffness x: 1e308 N/mm", "E031"),
+    ("stiffness x: 1 N/m", None), ("stiffness a: 0.1 Nm/rad", None), ("stiffness x: 0.9 N/m", "E023"),
+    ("stiffness y: 1e-320 N/m", "E023"), ("stiffness b: 0.09 Nm/rad", "E023"),
 ])
 def test_stiffness_lies_in_the_iiwas_cartesian_impedance_range(line: str, code):
     axes = f"x, y, z: velocity 0 mm/s\n        a, b, c: velocity 0 deg/s\n        {line}"

@@ -148,6 +148,20 @@ def _policy_class(data: dict) -> str:
     return found.group(1) if found else "an unknown policy class"
 
 
+def _trained_with(found: str, declared: str, model_zip: Path, name: str) -> str:
+    """The algorithm a zip's policy class was trained with (a zip names its policy, not its algorithm): the
+    learn block's where the class is its, else the one algorithm of that class, as `train --algo` would have
+    trained it (the runtime says so when it runs the policy)."""
+    if found == _POLICY_CLASSES[declared]:
+        return declared
+    matching = sorted(a for a, policy in _POLICY_CLASSES.items() if policy == found)
+    if len(matching) == 1:
+        return matching[0]
+    trained = f" ({' or '.join(matching)})" if matching else ""
+    raise InteropError(f"{model_zip}: its policy is {found}{trained}, but `{name}` learns with {declared} "
+                       f"({_POLICY_CLASSES[declared]}); train it with {declared} or change the learn block")
+
+
 def _net(state: dict, algorithm: str, use_sde: bool) -> Optional[list[int]]:
     """The hidden layer sizes of the actor in `state`, as SB3 names its layers for `algorithm`: the deepest
     layout whose layers are all there (TD3's output layer is named like a deeper hidden one)."""
@@ -221,7 +235,7 @@ def import_model(model_zip: Union[str, Path], skill: Union[str, Path, "m.Skill"]
     except ValueError as error:
         raise InteropError(f"{skill.file}: {error}")
     prim = instance.primitive
-    algorithm, learn = prim.learn.algorithm, prim.learn  # the learn block names the algorithm: a zip does not
+    learn = prim.learn
     data, state = _zip_parts(model_zip)
     n_obs, n_act = len(learn.observe), len(prim.learned_axes)
     shapes = _shape(data.get("observation_space")), _shape(data.get("action_space"))
@@ -231,9 +245,7 @@ def import_model(model_zip: Union[str, Path], skill: Union[str, Path, "m.Skill"]
         raise InteropError(f"{model_zip}: trained on observations {shown[0]} and actions {shown[1]}, but "
                            f"`{instance.name}` has {n_obs} observations and {n_act} learned axes")
     found = _policy_class(data)
-    if found != _POLICY_CLASSES[algorithm]:
-        raise InteropError(f"{model_zip}: its policy is {found}, but `{instance.name}` learns with {algorithm} "
-                           f"({_POLICY_CLASSES[algorithm]}); train it with {algorithm} or change the learn block")
+    algorithm = _trained_with(found, learn.algorithm, model_zip, instance.name)
     bounds = _bounds(data.get("action_space"))
     if bounds is None or not (np.all(bounds[0] == -1.0) and np.all(bounds[1] == 1.0)):
         shown = "actions of unreadable bounds" if bounds is None else \

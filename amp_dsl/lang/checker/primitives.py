@@ -37,6 +37,9 @@ DEFAULT_TRACKING = "fixed"
 
 #: the KUKA LBR iiwa's Cartesian impedance range, upper ends (SI): x y z up to 5000 N/m, a b c up to 300 Nm/rad
 MAX_STIFFNESS = {LINEAR_STIFFNESS: (5000.0, "N/m"), ANGULAR_STIFFNESS: (300.0, "Nm/rad")}
+#: the least stiffness that still holds an axis (1 mm off pulls with 1 mN; 1 deg off turns with 1.7 mNm):
+#: below it an axis is free, which `force 0 N` says, and the controller's gains (1/K) are not finite
+MIN_STIFFNESS = {LINEAR_STIFFNESS: 1.0, ANGULAR_STIFFNESS: 0.1}
 
 
 @dataclass
@@ -212,13 +215,19 @@ def _command(ck: "SkillChecker", sp: n.Setpoint, axis: str, label: str) -> Optio
 
 
 def _within_impedance_range(ck: "SkillChecker", line: n.AxisValueLine, what: str, axis: str, value: float) -> bool:
-    """E023 for a stiffness beyond the upper end of the iiwa's Cartesian impedance range."""
-    highest, unit = MAX_STIFFNESS[stiffness_dim(axis)]
-    if value <= highest:
-        return True
-    ck.r.report("E023", line.value.span, f"{what} is at most {highest:g} {unit}, the upper end of the "
-                "iiwa's Cartesian impedance range; choose a lower stiffness")
-    return False
+    """E023 for a stiffness beyond the upper end of the iiwa's Cartesian impedance range, or too low to hold."""
+    dim = stiffness_dim(axis)
+    highest, unit = MAX_STIFFNESS[dim]
+    if value > highest:
+        ck.r.report("E023", line.value.span, f"{what} is at most {highest:g} {unit}, the upper end of the "
+                    "iiwa's Cartesian impedance range; choose a lower stiffness")
+        return False
+    if value < (lowest := MIN_STIFFNESS[dim]):
+        free = "force 0 N" if dim == LINEAR_STIFFNESS else "force 0 Nm"
+        ck.r.report("E023", line.value.span, f"{what} is at least {lowest:g} {unit}: below it the axis holds "
+                    f"nothing; to leave it free, command `{free}` on it")
+        return False
+    return True
 
 
 def _within_velocity_limit(ck: "SkillChecker", line: n.AxisValueLine, what: str, axis: str, value: float) -> bool:

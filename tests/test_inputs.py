@@ -353,6 +353,18 @@ def test_an_object_line_needs_a_unit_quaternion_and_names_each_object_once(tmp_p
     assert message in next(d for d in found if d.code == "E070").message
 
 
+@pytest.mark.parametrize("scale, codes", [(1.0, ["W105"]), (1000.0, ["E070", "W105"])])
+def test_a_demonstration_beyond_the_arms_reach_is_taken_for_millimetres(tmp_path: Path, scale, codes):
+    rows = "".join(f"{0.1 * k:.1f},{0.6 * scale:g},0.0,{(0.3 - 0.001 * k) * scale:g},1,0,0,0\n" for k in range(12))
+    (tmp_path / "demo.csv").write_text(DEMO_HEADER + rows)
+    (tmp_path / "main.mpnet").write_text(skill(declarations='trajectory demo = demonstration "demo.csv" { via auto }'))
+    found = check_file(tmp_path / "main.mpnet").diagnostics
+    assert sorted(d.code for d in found) == codes
+    assert all("demo.csv:2: the TCP at x, y, z = 600, 0, 300 is 670.82 m from the robot's base, beyond the arm's "
+               "reach (1.5 m); positions are in metres (written in millimetres?)" in d.message
+               for d in found if d.code == "E070")
+
+
 def test_a_misspelt_unit_read_as_the_next_axis_names_the_unit_it_may_mean():
     text = skill().replace("x, y, z: velocity 0 mm/s", "x, y: velocity 0 mm/s\n        z: position 5 Mm")
     found = {d.code: d for d in check_text(text).diagnostics}

@@ -23,6 +23,10 @@ HEADER = ("time_s", "x", "y", "z", "qx", "qy", "qz", "qw")
 MIN_SAMPLES = 10
 #: the bottleneck is searched for between these canonical times (docs/reference.md section 8)
 BOTTLENECK_RANGE = (0.05, 0.95)
+#: how far from its base (the world's origin) the iiwa 14 can hold a TCP (m): stretched, its flange is
+#: 1.31 m from the base; with the hand and the held part, 1.5 m bounds it. A sample farther away was
+#: not recorded on this robot: most likely its positions are in millimetres
+REACH_M = 1.5
 
 
 class DemonstrationError(ValueError):
@@ -66,6 +70,7 @@ def read_demonstration(path: Path) -> tuple[list[tuple[float, ...]], dict[str, t
             raise DemonstrationError(f"{path.name}:{number}: expected {len(HEADER)} values, got {len(cells)}")
         row = _floats(cells, path, number)
         _unit_quaternion(row[4:], path, number)
+        _within_reach(row[1:4], path, number)
         if rows and row[0] <= rows[-1][0]:
             raise DemonstrationError(f"{path.name}:{number}: time must increase from row to row")
         rows.append(row)
@@ -81,6 +86,15 @@ def read_demonstration(path: Path) -> tuple[list[tuple[float, ...]], dict[str, t
                                  f"of its {duration:g} s, where its bottleneck is looked for (a gap in the "
                                  "recording?)")
     return rows, objects
+
+
+def _within_reach(position: tuple[float, ...], path: Path, number: int) -> None:
+    distance = math.sqrt(sum(v * v for v in position))
+    if distance > REACH_M:
+        shown = ", ".join(f"{v:g}" for v in position)
+        raise DemonstrationError(f"{path.name}:{number}: the TCP at x, y, z = {shown} is {distance:g} m from the "
+                                 f"robot's base, beyond the arm's reach ({REACH_M:g} m); positions are in metres "
+                                 "(written in millimetres?)")
 
 
 def _unit_quaternion(q: tuple[float, ...], path: Path, number: int) -> None:

@@ -842,26 +842,61 @@ class _Interrupts:
     """SIGINT and SIGTERM while a command runs. The first lets the command stop cleanly (it keeps the
     finished episodes, or writes a checkpoint and the policy), a second stops it where it is; any
     later one is ignored, so that nothing interrupts the line that says so. A signal that the
-    process was started to ignore stays ignored."""
+    process was started to ignore stays ignored.
+
+    A signal is raised where Python can raise it. While a module is imported it waits for the import
+    to end (an exception raised in torch's C++ initialisers aborts the process, one raised in a weakref
+    callback of the import machinery is printed as ignored and lost); one lost elsewhere (another
+    weakref callback, a `__del__`) is raised again. Both look again every `AGAIN_S` (SIGALRM)."""
 
     SIGNALS = (signal.SIGINT, signal.SIGTERM)
+    AGAIN_S = 0.005
 
     def __init__(self):
         self.raised = 0
         self.previous = {}
+        self.previous_hook = None
         if threading.current_thread() is threading.main_thread():  # only the main thread has signals
             for number in self.SIGNALS:
                 if signal.getsignal(number) not in (signal.SIG_IGN, None):
                     self.previous[number] = signal.signal(number, self)
+            self.previous_hook, sys.unraisablehook = sys.unraisablehook, self._unraisable
 
     def __call__(self, signum, frame):
-        if self.raised < 2:
-            self.raised += 1
-            raise KeyboardInterrupt
+        if self.raised >= 2:
+            return
+        if _importing(frame):
+            self._again()
+            return
+        self.raised += 1
+        raise KeyboardInterrupt
+
+    def _again(self) -> None:
+        self.previous.setdefault(signal.SIGALRM, signal.signal(signal.SIGALRM, self))
+        signal.setitimer(signal.ITIMER_REAL, self.AGAIN_S)
+
+    def _unraisable(self, unraisable) -> None:
+        if (unraisable.exc_type is KeyboardInterrupt and 0 < self.raised < 2
+                and threading.current_thread() is threading.main_thread()):
+            self.raised -= 1
+            self._again()
+            return
+        self.previous_hook(unraisable)
 
     def restore(self) -> None:
         for number, handler in self.previous.items():
             signal.signal(number, handler)
+        if self.previous_hook is not None:
+            sys.unraisablehook = self.previous_hook
+
+
+def _importing(frame) -> bool:
+    """Whether `frame` runs inside an import (the import machinery's frames are on its stack)."""
+    while frame is not None:
+        if frame.f_code.co_filename.startswith("<frozen importlib"):
+            return True
+        frame = frame.f_back
+    return False
 
 
 def run(argv: Optional[List[str]] = None) -> int:

@@ -365,6 +365,51 @@ def _says_interrupted(done: subprocess.CompletedProcess) -> bool:
             and done.stderr.count("amp-run: interrupted") == 1)
 
 
+def test_an_interrupt_during_an_import_is_raised_once_the_module_is_imported(tmp_path, monkeypatch):
+    """torch's C++ initialisers abort the process when a signal handler raises inside them."""
+    from amp_dsl import cli
+
+    (tmp_path / "slow_to_import.py").write_text("import signal, time\nsignal.raise_signal(signal.SIGINT)\n"
+                                                "time.sleep(0.05)\nwhole = True\n")
+    monkeypatch.syspath_prepend(str(tmp_path))
+    monkeypatch.delitem(sys.modules, "slow_to_import", raising=False)  # put back as it was afterwards
+    interrupts = cli._Interrupts()
+    try:
+        with pytest.raises(KeyboardInterrupt):
+            import slow_to_import  # noqa: F401
+            time.sleep(1.0)
+    finally:
+        interrupts.restore()
+    assert sys.modules["slow_to_import"].whole and interrupts.raised == 1
+    assert signal.getsignal(signal.SIGALRM) is signal.SIG_DFL
+
+
+def test_an_interrupt_landing_where_python_cannot_raise_it_is_raised_after_it(capsys):
+    """An import machinery's weakref callback, a `__del__`: Python prints an exception raised there as ignored."""
+    import weakref
+
+    from amp_dsl import cli
+
+    class Held:
+        pass
+
+    def callback(reference):
+        signal.raise_signal(signal.SIGINT)  # the handler runs here, inside the callback
+
+    interrupts = cli._Interrupts()
+    try:
+        held = Held()
+        reference = weakref.ref(held, callback)
+        with pytest.raises(KeyboardInterrupt):
+            del held
+            time.sleep(1.0)  # ... and again here, where it can be raised
+        assert reference() is None and interrupts.raised == 1
+    finally:
+        interrupts.restore()
+    assert "Exception ignored" not in capsys.readouterr().err
+    assert sys.unraisablehook is not interrupts._unraisable
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize("delay", [0.0, 0.15, 0.3])
 def test_a_double_ctrl_c_during_run_ends_in_one_line_and_whole_traces(tmp_path, delay):

@@ -91,10 +91,18 @@ class UsedSkills:
     where their values were written: each caller's copy of the findings names its own `with`
     (`` (`push` = 50 N given at top.mpnet:3) ``), and findings at a caller's `with` (a param of the
     wrong dimension, or unknown) are moved to that caller's.
+
+    `texts` (resolved path -> text) are read instead of those files: an editor's unsaved buffers.
     """
 
-    def __init__(self) -> None:
+    def __init__(self, texts: Optional[dict[Path, str]] = None) -> None:
         self._checked: dict[tuple, tuple[Optional[m.Skill], list[Diagnostic], dict, dict[str, Override]]] = {}
+        self.texts = texts or {}
+
+    @property
+    def files(self) -> set[Path]:
+        """Every used file read so far, at any depth."""
+        return {path for path, _ in self._checked}
 
     def __call__(self, path: Path, overrides: dict[str, Override], stack: tuple[Path, ...]):
         key = (path, tuple(sorted((name, o.value, o.dim, o.text) for name, o in overrides.items())))
@@ -105,7 +113,8 @@ class UsedSkills:
 
     def _check(self, path: Path, overrides: dict[str, Override], stack: tuple[Path, ...]):
         display = _shown(path)
-        text, diagnostics = read_source(path, display)
+        text, diagnostics = (self.texts[path].removeprefix("\ufeff"), []) if path in self.texts else \
+            read_source(path, display)
         if text is None:
             return None, diagnostics, {}
         source, diagnostics = parse(text, display)

@@ -427,3 +427,127 @@ def test_a_nested_finding_names_files_beside_the_open_one_and_stays_at_the_first
     assert found["E050"]["message"].endswith("(`push` = p * 10 = 200 N given at lib/mid.mpnet:4)")
     assert found["W105"]["message"].startswith("in lib/press.mpnet, line 4: param `spare` is never used")
     assert found["W105"]["range"]["start"]["line"] == 2 == found["E050"]["range"]["start"]["line"]
+
+
+GUARDED = HERE.parent / "skills" / "peg_guarded_insert.mpnet"
+
+
+def _inside(inner: dict, outer: dict) -> bool:
+    at = lambda p: (p["line"], p["character"])  # noqa: E731
+    return at(outer["start"]) <= at(inner["start"]) and at(inner["end"]) <= at(outer["end"])
+
+
+def test_the_outline_of_a_file_that_does_not_parse_holds_each_name_in_its_range(client, tmp_path):
+    """The protocol asks a symbol's selectionRange to lie in its range (VS Code drops the outline otherwise)."""
+    skill = tmp_path / "half.mpnet"
+    text = PLUS.read_text().replace("    param contact = 2 N\n", "    param contact = 2 N\n    primitive\n")
+    client.open(skill, text)
+    (root,) = client.request("textDocument/documentSymbol", {"textDocument": {"uri": skill.absolute().as_uri()}})
+    assert len(root["children"]) > 10
+    for child in root["children"]:
+        assert _inside(child["selectionRange"], child["range"]), child
+        assert _inside(child["range"], root["range"]), child
+    search = next(c for c in root["children"] if c["name"] == "search")
+    assert search["range"]["start"]["character"] == 4  # from `adaptive`, to the end of the line
+
+
+@pytest.mark.parametrize("separator", ["\f", "\u2028", "\x85", "\v", "\x1c"])
+def test_a_character_that_python_splits_lines_at_does_not_move_positions(client, tmp_path, separator):
+    skill = tmp_path / "page.mpnet"
+    text = f"# page{separator}break\n" + PLUS.read_text().replace("until force.z > contact -> search",
+                                                                  "until force.z > contcat -> search")
+    text = text.rstrip("\n") + "\n# done 😀😀"
+    (found,) = client.open(skill, text)["diagnostics"]
+    line, character = _position(text.replace(separator, " "), "contcat")
+    assert found["range"]["start"] == {"line": line, "character": character}
+    hover = client.at("textDocument/hover", skill, *_position(text.replace(separator, " "), "approach_speed", 2))
+    assert "param approach_speed" in hover["contents"]["value"]
+    (edit,) = client.request("textDocument/formatting", {"textDocument": {"uri": skill.absolute().as_uri()},
+                                                          "options": {"tabSize": 4, "insertSpaces": True}})
+    last = text.split("\n")[-1]
+    assert edit["range"]["end"] == {"line": text.count("\n"), "character": len(last.encode("utf-16-le")) // 2}
+
+
+def test_a_used_file_is_read_as_the_editor_has_it_and_its_users_are_checked_again(client, tmp_path):
+    shutil.copytree(HERE.parent / "skills" / "lib", tmp_path / "lib")
+    skill, used = tmp_path / "peg.mpnet", tmp_path / "lib" / "touch_down.mpnet"
+    skill.write_text(GUARDED.read_text())
+    assert client.open(skill, GUARDED.read_text(), version=1)["diagnostics"] == []
+    saved = used.read_text()
+    client.open(used, saved, version=1)
+    assert client.diagnostics(skill, 1)["diagnostics"] == []  # opening the used file checks its users again
+    client.send("textDocument/didChange", {"textDocument": {"uri": used.absolute().as_uri(), "version": 2},
+                                           "contentChanges": [{"text": saved.replace("param contact = 3 N",
+                                                                                     "param contact = 3 mm")}]})
+    found = client.diagnostics(skill, 1)["diagnostics"]  # published again, unsaved as it is
+    line, _ = _position(GUARDED.read_text(), 'use touch from "lib/touch_down.mpnet"')
+    assert found and all(d["range"]["start"]["line"] == line for d in found)  # at the `use` and its `with`
+    assert any("touch_down.mpnet, line" in d["message"] for d in found)
+    client.send("textDocument/didClose", {"textDocument": {"uri": used.absolute().as_uri()}})
+    assert client.diagnostics(skill, 1)["diagnostics"] == []  # closed unsaved: the file as it is on disk
+
+
+def test_while_a_file_does_not_parse_a_changed_params_old_value_is_not_shown(client, tmp_path):
+    skill = tmp_path / "peg.mpnet"
+    text = GUARDED.read_text()
+    shutil.copytree(HERE.parent / "skills" / "lib", tmp_path / "lib")
+    client.open(skill, text, version=1)
+    assert "3 N in SI" in client.at("textDocument/hover", skill, *_position(text, "z: force press", 10))["contents"][
+        "value"]
+    broken = text.replace("param press = 3 N", "param press = 5 N").replace("    primitive push {",
+                                                                             "    primitive half {\n    primitive push {")
+    client.change(skill, broken, 2)
+    shown = client.at("textDocument/hover", skill, *_position(broken, "z: force press", 10))["contents"]["value"]
+    assert "param press = 5 N" in shown and "3 N" not in shown
+    found = client.at("textDocument/definition", skill, *_position(broken, '"lib/touch_down.mpnet"', 3))
+    assert found["uri"] == (tmp_path / "lib" / "touch_down.mpnet").as_uri()
+    moved = "    param\n" + broken
+    client.change(skill, moved, 3)
+    found = client.at("textDocument/definition", skill, *_position(moved, '"lib/retract.mpnet"', 3))
+    assert found["uri"] == (tmp_path / "lib" / "retract.mpnet").as_uri()
+    assert client.at("textDocument/definition", skill, *_position(moved, '"Touch, spiral', 3)) is None
+
+
+def test_a_definition_in_a_folder_above_is_a_normalised_uri(client):
+    skill = HERE.parent / "benchmarks" / "skills" / "han_modular_hard.mpnet"
+    text = skill.read_text()
+    client.open(skill, text)
+    needle = next(line for line in text.splitlines() if line.strip().startswith("use "))
+    path = needle.split('"')[1]
+    found = client.at("textDocument/definition", skill, *_position(text, f'"{path}"', 3))
+    assert found["uri"] == (skill.parent / path).resolve().as_uri() and ".." not in found["uri"]
+
+
+def test_completion_offers_call_states_frame_axes_and_randomize_targets(client, tmp_path):
+    skill = tmp_path / "peg.mpnet"
+    shutil.copytree(HERE.parent / "skills" / "lib", tmp_path / "lib")
+    client.open(skill, GUARDED.read_text())  # what the names mean: from the text as it last parsed
+    text = GUARDED.read_text().replace("until depth < 0.5 mm -> lift", "until depth < 0.5 mm -> ")
+    client.change(skill, text, 2)
+    states = _labels(client, skill, *_position(text, "until depth < 0.5 mm -> ", len("until depth < 0.5 mm -> ")))
+    assert {"search", "push", "touch", "lift", "success", "failure"} <= states and "depth" not in states
+    text = GUARDED.read_text().replace("signal depth = pose(bottom).z", "signal depth = pose(bottom).")
+    client.change(skill, text, 3)
+    assert _labels(client, skill, *_position(text, "pose(bottom).", len("pose(bottom)."))) == {
+        "x", "y", "z", "a", "b", "c"}
+    text = GUARDED.read_text().replace("block.y ~ normal", "block.")
+    client.change(skill, text, 4)
+    assert _labels(client, skill, *_position(text, "        block.", len("        block."))) == {
+        "x", "y", "z", "a", "b", "c", "estimate"}
+
+
+def test_framing_an_editor_or_a_stream_may_send(tmp_path):
+    client = Client()
+    client.initialize()
+    stdin = client.process.stdin
+    body = b'{"jsonrpc":"2.0","id":900,"method":"shutdown"}'
+    stdin.write(b"Content-Length: 99999999999999999999\r\n\r\n" + body)  # beyond any body: skipped
+    body = b'{"jsonrpc":"1.0","id":901,"method":"textDocument/hover","params":{}}'
+    stdin.write(b"content-length: %d\r\n\r\n" % len(body) + body)  # a header's name in any case
+    stdin.flush()
+    reply = client.messages.get(timeout=10)
+    assert reply["id"] is None and reply["error"]["code"] == -32600 and "2.0" in reply["error"]["message"]
+    number = client.send("$/cancelRequest", {"id": 1}, request=True)
+    assert client.wait_for(lambda m: m.get("id") == number, timeout=10)["error"]["code"] == -32601
+    assert client.open(tmp_path / "plus.mpnet", PLUS.read_text())["diagnostics"] == []
+    assert client.close() == 0

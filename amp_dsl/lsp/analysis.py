@@ -69,6 +69,10 @@ class Analysis:
     source: Optional[n.SourceFile] = None
     checker: Optional[SkillChecker] = None
     ordered: list[Declaration] = field(default_factory=list)   # all declarations, in source order
+    #: the checker's values are of an earlier text whose declarations were written otherwise
+    stale: bool = False
+    #: the used files the check read (resolved paths, at any depth)
+    uses: frozenset = frozenset()
 
     @property
     def parsed(self) -> bool:
@@ -83,16 +87,18 @@ class Analysis:
         return named
 
 
-def analyse(text: str, path: str) -> Analysis:
+def analyse(text: str, path: str, texts: Optional[dict[Path, str]] = None) -> Analysis:
     """Parse and check `text` as the file `path` (its `use`, world and trajectory files are read from
-    beside it)."""
+    beside it; a used file in `texts`, by resolved path, as written there: the editor's other buffers)."""
     source, diagnostics = parse(text.removeprefix("\ufeff"), path)
     if source is None:  # the declarations as written, for a file opened while it does not parse
         return Analysis(text, path, diagnostics, ordered=written_declarations(text))
-    checker = SkillChecker(source.skill, path, {}, UsedSkills(), (Path(path).absolute(),))
+    used = UsedSkills(texts)
+    checker = SkillChecker(source.skill, path, {}, used, (Path(path).absolute(),))
     _, diagnostics = checker.run()
     ordered = sorted(_declarations(source.skill, text), key=lambda d: (d.span.line, d.span.column))
-    return Analysis(text, path, _here(unique_sorted(diagnostics), path, checker), source, checker, ordered)
+    return Analysis(text, path, _here(unique_sorted(diagnostics), path, checker), source, checker, ordered,
+                    uses=frozenset(used.files))
 
 
 def _here(diagnostics: list[Diagnostic], path: str, checker: SkillChecker) -> list[Diagnostic]:
@@ -149,10 +155,14 @@ def written_declarations(text: str) -> list[Declaration]:
         if kind != "word" or name[0] != "word" or not starts:
             continue
         if (wanted is not None and follows == wanted) or value in ("primitive", "call"):
-            declared = "adaptive primitive" if value == "primitive" and i and lexemes[i - 1][1] == "adaptive" else value
+            adaptive = value == "primitive" and i and lexemes[i - 1][1] == "adaptive"
+            declared = "adaptive primitive" if adaptive else value
             span = n.Span(name[2], name[3], name[2], name[3] + len(name[1]))
             detail = lines[line - 1].strip() if line <= len(lines) else ""
-            out.append(Declaration(declared, name[1], span, n.Span(line, column, line, column + len(value)), detail))
+            first = lexemes[i - 1] if adaptive else lexemes[i]
+            end = len(lines[name[2] - 1]) + 1 if name[2] <= len(lines) else span.end_column
+            # from its first word to the end of its name's line: a range that holds the name, as the protocol asks
+            out.append(Declaration(declared, name[1], span, n.Span(first[2], first[3], name[2], end), detail))
     return out
 
 
@@ -282,6 +292,8 @@ def _describe(analysis: Analysis, word: Word) -> Optional[str]:
 def _declared(analysis: Analysis, d: Declaration) -> str:
     checker = analysis.checker
     out = f"**{d.kind} {d.name}** (line {d.span.line})\n\n```mpnet\n{d.detail}\n```"
+    if analysis.stale and d.kind in ("param", "signal"):
+        return out + "\n\n(its value is shown again once the file parses)"
     if d.kind == "param" and checker is not None:
         info = checker.scope.params.get(d.name)
         if info is not None and info.const is not None and not isinstance(info.const, bool):
@@ -313,15 +325,19 @@ def definition(analysis: Analysis, line: int, column: int) -> Optional[tuple[str
     return analysis.path, declared.span
 
 
+#: the words before a string that is a file's path: `use NAME from "..."`, `world "..."`, `demonstration "..."`
+_PATH_AFTER = ("from", "world", "demonstration")
+
+
 def _path_at(analysis: Analysis, span: n.Span) -> Optional[str]:
-    if analysis.source is None:
+    """The file a path string names, read from the text as it is now (it may not parse)."""
+    lexemes = _lexemes(analysis.text)
+    at = next((i for i, lex in enumerate(lexemes) if (lex[2], lex[3]) == (span.line, span.column)), None)
+    if not at or lexemes[at - 1][1] not in _PATH_AFTER:
         return None
-    for item in analysis.source.skill.items:
-        path_span = getattr(item, "path_span", None)
-        if path_span is not None and path_span.line == span.line and path_span.column == span.column:
-            candidate = Path(analysis.path).absolute().parent / item.path
-            return str(candidate) if candidate.is_file() else None
-    return None
+    written = re.sub(r'\\(["\\])', r"\1", lexemes[at][1][1:-1])  # \" and \\, the language's two escapes
+    candidate = Path(analysis.path).absolute().parent / written
+    return str(candidate) if candidate.is_file() else None
 
 
 # ---- completion ----------------------------------------------------------------------------------
@@ -364,9 +380,9 @@ def completions(analysis: Analysis, line: int, column: int) -> list[Completion]:
     if previous in ("object", "truth"):
         objects = checker.world_spec.objects if checker is not None and checker.world_spec is not None else {}
         return [Completion(obj, "object", f"sites: {', '.join(sites)}") for obj, sites in objects.items()]
-    if previous == "->":
-        return [Completion(d.name, d.kind.split()[-1], d.detail) for d in analysis.declarations.values()
-                if d.kind in ("primitive", "adaptive primitive", "call")] + [
+    if previous == "->":  # a state: a primitive or a call (whose name a `use` declared first)
+        states = {d.name: d for d in analysis.ordered if d.kind in ("primitive", "adaptive primitive", "call")}
+        return [Completion(d.name, d.kind.split()[-1], d.detail) for d in states.values()] + [
             Completion("success", "keyword"), Completion("failure", "keyword", 'failure "reason"')]
     if previous == "(" and len(written) > 1 and written[-2][1] in FRAMED_SIGNALS:  # `pose(F)`: a frame
         return [Completion(d.name, "frame", d.detail) for d in analysis.declarations.values() if d.kind == "frame"
@@ -410,14 +426,24 @@ def _inside_comment_or_string(text: str, line: int, column: int) -> bool:
 
 def _members(analysis: Analysis, before: str) -> list[Completion]:
     words = [lex for lex in _lexemes(before)]
+    if len(words) >= 4 and words[-1][1] == ")" and words[-3][1] == "(" and words[-4][1] in FRAMED_SIGNALS:
+        meaning, _, members = SIGNALS[words[-4][1]]  # `pose(F).`: the signal read in frame F
+        return [Completion(axis, "axis", f"{meaning}, read in frame {words[-2][1]}") for axis in members]
     if not words or words[-1][0] != "word":
         return []
     head = words[-1][1]
     previous = words[-2][1] if len(words) > 1 else ""
     checker = analysis.checker
+    objects = checker.world_spec.objects if checker is not None and checker.world_spec is not None else {}
     if previous in ("object", "truth"):
-        sites = checker.world_spec.objects.get(head, ()) if checker and checker.world_spec else ()
-        return [Completion(site, "site", f"site of {head}") for site in sites]
+        return [Completion(site, "site", f"site of {head}") for site in objects.get(head, ())]
+    if _inside(before, "randomize"):  # targets: start.AXIS, OBJ.AXIS, OBJ.estimate.AXIS
+        if head == "start" or (head == "estimate" and len(words) >= 3 and words[-3][1] in objects):
+            of = "the start's offset" if head == "start" else f"the error in where {words[-3][1]} is believed"
+            return [Completion(axis, "axis", of) for axis in AXES]
+        if head in objects:
+            return [Completion(axis, "axis", f"offset of {head}'s true pose") for axis in AXES] + [
+                Completion("estimate", "keyword", f"where {head} is believed: `{head}.estimate.x`")]
     if head in analysis.declarations:
         kind = analysis.declarations[head].kind
         if kind == "frame":
@@ -434,6 +460,20 @@ def _members(analysis: Analysis, before: str) -> list[Completion]:
     if head in BUILTIN_FRAMES:
         return [Completion(axis, "axis", f"coordinate of {head}") for axis in AXES]
     return []
+
+
+def _inside(before: str, block: str) -> bool:
+    """Whether the text `before` ends inside a `block { ... }` (the last one opened is not closed)."""
+    depth = None
+    lexemes = _lexemes(before)
+    for k, (_, value, _, _) in enumerate(lexemes):
+        if value == block and k + 1 < len(lexemes) and lexemes[k + 1][1] == "{":
+            depth = -1  # the brace that follows opens it
+        elif depth is not None and value in "{}":
+            depth += 1 if value == "{" else -1
+            if depth < 0:
+                depth = None
+    return depth is not None and depth >= 0
 
 
 def _names(analysis: Analysis) -> list[Completion]:

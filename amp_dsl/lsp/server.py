@@ -1,24 +1,28 @@
 """`amp-run lsp`: the language server over stdio, on pygls.
 
 Every change is checked at once (a 100-primitive file checks in tens of milliseconds, so there is
-nothing to debounce) and its diagnostics published; hover, completion, definition and the outline
-use the last text of the file that parsed, so they keep working while a line is half written.
-Formatting is `amp-run fmt`'s, offered only for a file that parses.
+nothing to debounce) and its diagnostics published, then every open file that uses it is checked
+again (used files are read from the editor's buffers where they are open); hover, completion,
+definition and the outline use the last text of the file that parsed, so they keep working while a
+line is half written. Formatting is `amp-run fmt`'s, offered only for a file that parses.
 """
 
 from __future__ import annotations
 
+import os
+import re
 from pathlib import Path
 from typing import Optional
 
 from lsprotocol import types as t
-from pygls.exceptions import (JsonRpcException, JsonRpcInvalidParams, JsonRpcInvalidRequest, JsonRpcParseError,
-                              JsonRpcServerNotInitialized)
+from pygls.exceptions import (JsonRpcException, JsonRpcInvalidParams, JsonRpcInvalidRequest, JsonRpcMethodNotFound,
+                              JsonRpcParseError, JsonRpcServerNotInitialized)
 from pygls.lsp.server import LanguageServer
 from pygls.protocol import LanguageServerProtocol
 from pygls.uris import to_fs_path
 
 from amp_dsl import __version__
+from amp_dsl.lang import files
 from amp_dsl.lang import nodes as n
 from amp_dsl.lsp import analysis as a
 
@@ -38,10 +42,16 @@ _SYMBOL_KINDS = {
 }
 
 
+def _lines(document) -> list[str]:
+    """The document's lines as the protocol and the checker count them: ended by LF, CR LF or CR only
+    (pygls's own split also ends a line at a form feed, U+2028 and others, which editors do not)."""
+    return _lf(document.source).split("\n")
+
+
 def _range(span: n.Span, document) -> t.Range:
     """A checker span (from 1, in characters, end exclusive) as a protocol range (from 0, in the client's
     code units: UTF-16 unless it asked for another)."""
-    codec, lines = document.position_codec, document.lines
+    codec, lines = document.position_codec, _lines(document)
     start = t.Position(span.line - 1, max(span.column - 1, 0))
     end = t.Position(span.end_line - 1, max(span.end_column - 1, 0))
     return t.Range(codec.position_to_client_units(lines, start), codec.position_to_client_units(lines, end))
@@ -51,6 +61,15 @@ def _lf(text: str) -> str:
     """The text with the protocol's three line endings (CR LF, CR, LF) as LF: the checker counts lines by
     LF, and positions (line, character in the line) are the same either way."""
     return text.replace("\r\n", "\n").replace("\r", "\n")
+
+
+def _resolved(uri: str) -> Optional[Path]:
+    """The file a `file:` URI names, resolved as the checker resolves a used file; None for other URIs."""
+    path = to_fs_path(uri) if uri.startswith("file:") else None
+    try:
+        return files.resolved(Path(path)) if path else None
+    except files.FileProblem:
+        return None
 
 
 def _is_open(workspace, uri: str) -> bool:
@@ -71,7 +90,7 @@ def _document(ls: "SkillServer", params):
 def _at(ls: "SkillServer", params) -> tuple[int, int]:
     """A request's position as the checker counts: line and character from 1."""
     document = _document(ls, params)
-    position = document.position_codec.position_from_client_units(document.lines, params.position)
+    position = document.position_codec.position_from_client_units(_lines(document), params.position)
     return position.line + 1, position.character + 1
 
 
@@ -81,6 +100,7 @@ def _diagnostic(d, document) -> t.Diagnostic:
                         source="amp-run")
 
 
+NOT_JSON_RPC = 'not a JSON-RPC 2.0 message (it needs `"jsonrpc": "2.0"`, and `method` or `id`)'
 _ANSWERED = object()  # a request refused while it was read: its error is sent, nothing more to handle
 
 
@@ -123,6 +143,14 @@ class _Protocol(LanguageServerProtocol):
         if isinstance(data, dict) and "id" in data and not _valid_id(data["id"]):
             self.send_unattributed(JsonRpcInvalidRequest("a message's id is a number or a string"))
             return _ANSWERED
+        if isinstance(data, dict) and "id" in data and data.get("jsonrpc") != "2.0":  # pygls dropped "1.0"
+            self.send_unattributed(JsonRpcInvalidRequest(NOT_JSON_RPC))
+            return _ANSWERED
+        if isinstance(data, dict) and "id" in data and str(data.get("method", "")).startswith("$/"):
+            # the protocol's `$/` methods are notifications; as a request, the protocol asks for this error
+            self._send_response(data["id"], error=JsonRpcMethodNotFound(f"{data['method']} is not a request")
+                                .to_response_error())
+            return _ANSWERED
         try:
             return super().structure_message(data)
         except JsonRpcException as error:
@@ -146,18 +174,26 @@ class _Resynchronising:
     """The server's stdin as pygls reads it, able to find the next message after a malformed header.
     pygls reads headers line by line and skips what it cannot parse; after a header without a valid
     Content-Length it would take every later body together with the next header as one line and answer
-    nothing again. A line is cut before a `Content-Length:` that does not start it."""
+    nothing again. A line is cut before a `Content-Length:` that does not start it. Header names are
+    read in any case, as HTTP's; a length beyond `MAX_BODY` is a header skipped (pygls's read of it
+    ended the server)."""
 
-    MARK = b"Content-Length:"
+    MARK = b"content-length:"
+    MAX_BODY = 1 << 30
+    LENGTH = re.compile(rb"content-length:\s*(\d+)\s*$", re.IGNORECASE)
 
     def __init__(self, raw):
         self.raw, self.pending = raw, b""
 
     def readline(self) -> bytes:
         line, self.pending = self.pending or self.raw.readline(), b""
-        cut = line.find(self.MARK, 1)
+        cut = line.lower().find(self.MARK, 1)
         if cut > 0:
             line, self.pending = line[:cut], line[cut:]
+        length = self.LENGTH.match(line)
+        if length is not None:
+            size = int(length[1])
+            return b"Content-Length: %d\r\n" % size if size <= self.MAX_BODY else b"X-Refused: too long\r\n"
         return line
 
     def read(self, size: int) -> bytes:
@@ -175,13 +211,40 @@ class SkillServer(LanguageServer):
         self.parsed: dict[str, a.Analysis] = {}
 
     def check(self, uri: str) -> None:
+        """Check the file and publish its findings, then those of every open file that uses it."""
+        self._check(uri)
+        changed = _resolved(uri)
+        for other, analysis in list(self.latest.items()):
+            if other != uri and changed is not None and changed in analysis.uses:
+                self._check(other)
+
+    def _check(self, uri: str) -> None:
         document = self.workspace.get_text_document(uri)
-        analysis = a.analyse(_lf(document.source), to_fs_path(uri) or uri)
+        analysis = a.analyse(_lf(document.source), to_fs_path(uri) or uri, self._buffers(uri))
         self.latest[uri] = analysis
         if analysis.parsed:
             self.parsed[uri] = analysis
         self.text_document_publish_diagnostics(t.PublishDiagnosticsParams(
             uri=uri, version=document.version, diagnostics=[_diagnostic(d, document) for d in analysis.diagnostics]))
+
+    def _buffers(self, uri: str) -> dict[Path, str]:
+        """The other open files' texts as the editor has them, by resolved path (a used one is read so)."""
+        out = {}
+        for other, document in self.workspace.text_documents.items():
+            path = _resolved(other)
+            if other != uri and path is not None:
+                out[path] = _lf(document.source)
+        return out
+
+    def forget(self, uri: str) -> None:
+        """A closed file: its findings cleared, and the files that use it checked with it as saved."""
+        self.latest.pop(uri, None)
+        self.parsed.pop(uri, None)
+        self.text_document_publish_diagnostics(t.PublishDiagnosticsParams(uri=uri, diagnostics=[]))
+        closed = _resolved(uri)
+        for other, analysis in list(self.latest.items()):
+            if closed is not None and closed in analysis.uses:
+                self._check(other)
 
     def report_server_error(self, error: Exception, source) -> None:
         """A message that could not be read is answered as JSON-RPC asks (id null): -32700 for a body that
@@ -189,7 +252,7 @@ class SkillServer(LanguageServer):
         if source is JsonRpcException:  # raised while a message was read, before any handler ran
             unreadable = isinstance(error, ValueError)  # json's errors and a bad UTF-8 byte are ValueErrors
             self.protocol.send_unattributed(JsonRpcParseError(str(error)) if unreadable else JsonRpcInvalidRequest(
-                "not a JSON-RPC 2.0 message (it needs `jsonrpc`, and `method` or `id`)"))
+                NOT_JSON_RPC))
             return
         super().report_server_error(error, source)
 
@@ -213,9 +276,7 @@ def _changed(ls: SkillServer, params: t.DidChangeTextDocumentParams) -> None:
 
 @server.feature(t.TEXT_DOCUMENT_DID_CLOSE)
 def _closed(ls: SkillServer, params: t.DidCloseTextDocumentParams) -> None:
-    ls.latest.pop(params.text_document.uri, None)
-    ls.parsed.pop(params.text_document.uri, None)
-    ls.text_document_publish_diagnostics(t.PublishDiagnosticsParams(uri=params.text_document.uri, diagnostics=[]))
+    ls.forget(params.text_document.uri)
 
 
 def _current(ls: SkillServer, uri: str) -> Optional[a.Analysis]:
@@ -226,7 +287,9 @@ def _current(ls: SkillServer, uri: str) -> Optional[a.Analysis]:
     if known is None or latest is None or known is latest:
         return known
     written = a.written_declarations(latest.text)  # the lines of the text as it is now
-    return a.Analysis(latest.text, latest.path, latest.diagnostics, known.source, known.checker, written)
+    stale = sorted((d.kind, d.name, d.detail) for d in written) != sorted((d.kind, d.name, d.detail)
+                                                                          for d in known.ordered)
+    return a.Analysis(latest.text, latest.path, latest.diagnostics, known.source, known.checker, written, stale)
 
 
 @server.feature(t.TEXT_DOCUMENT_HOVER)
@@ -256,7 +319,8 @@ def _definition(ls: SkillServer, params: t.DefinitionParams) -> Optional[t.Locat
         return None
     path, span = found
     if path != analysis.path:  # a used, world or demonstration file: its start
-        return t.Location(uri=Path(path).absolute().as_uri(), range=t.Range(t.Position(0, 0), t.Position(0, 0)))
+        uri = Path(os.path.normpath(Path(path).absolute())).as_uri()  # `lib/../x.mpnet` is one document
+        return t.Location(uri=uri, range=t.Range(t.Position(0, 0), t.Position(0, 0)))
     document = _document(ls, params)
     return t.Location(uri=params.text_document.uri, range=_range(span, document))
 
@@ -284,8 +348,8 @@ def _format(ls: SkillServer, params: t.DocumentFormattingParams) -> list[t.TextE
     formatted, _ = reformat(text)
     if formatted is None or formatted == text:
         return []
-    lines = _lf(text).split("\n")
-    end = document.position_codec.position_to_client_units(document.lines, t.Position(len(lines) - 1, len(lines[-1])))
+    lines = _lines(document)
+    end = document.position_codec.position_to_client_units(lines, t.Position(len(lines) - 1, len(lines[-1])))
     return [t.TextEdit(range=t.Range(t.Position(0, 0), end), new_text=formatted)]
 
 

@@ -469,7 +469,7 @@ def _inside(before: str, block: str) -> bool:
     for k, (_, value, _, _) in enumerate(lexemes):
         if value == block and k + 1 < len(lexemes) and lexemes[k + 1][1] == "{":
             depth = -1  # the brace that follows opens it
-        elif depth is not None and value in "{}":
+        elif depth is not None and value in ("{", "}"):
             depth += 1 if value == "{" else -1
             if depth < 0:
                 depth = None

@@ -44,8 +44,13 @@ _SYMBOL_KINDS = {
 
 def _lines(document) -> list[str]:
     """The document's lines as the protocol and the checker count them: ended by LF, CR LF or CR only
-    (pygls's own split also ends a line at a form feed, U+2028 and others, which editors do not)."""
-    return _lf(document.source).split("\n")
+    (pygls's own split also ends a line at a form feed, U+2028 and others, which editors do not). Kept
+    with the text they were split from: a check converts every finding's range."""
+    source = document.source
+    kept = getattr(document, "amp_lines", None)
+    if kept is None or kept[0] is not source:
+        kept = document.amp_lines = (source, _lf(source).split("\n"))
+    return kept[1]
 
 
 def _range(span: n.Span, document) -> t.Range:
@@ -213,9 +218,12 @@ class SkillServer(LanguageServer):
     def check(self, uri: str) -> None:
         """Check the file and publish its findings, then those of every open file that uses it."""
         self._check(uri)
-        changed = _resolved(uri)
+        self._check_users(uri)
+
+    def _check_users(self, uri: str) -> None:
+        path = _resolved(uri)
         for other, analysis in list(self.latest.items()):
-            if other != uri and changed is not None and changed in analysis.uses:
+            if other != uri and path is not None and path in analysis.uses:
                 self._check(other)
 
     def _check(self, uri: str) -> None:
@@ -241,10 +249,7 @@ class SkillServer(LanguageServer):
         self.latest.pop(uri, None)
         self.parsed.pop(uri, None)
         self.text_document_publish_diagnostics(t.PublishDiagnosticsParams(uri=uri, diagnostics=[]))
-        closed = _resolved(uri)
-        for other, analysis in list(self.latest.items()):
-            if closed is not None and closed in analysis.uses:
-                self._check(other)
+        self._check_users(uri)
 
     def report_server_error(self, error: Exception, source) -> None:
         """A message that could not be read is answered as JSON-RPC asks (id null): -32700 for a body that

@@ -10,6 +10,7 @@ from pathlib import Path
 
 import pytest
 
+from amp_dsl.lang.checker.learning import DEFAULT_HORIZON
 from amp_dsl.pipeline import check_file, check_text
 
 FIXTURES = sorted((Path(__file__).parent / "slips").glob("*.mpnet"))
@@ -70,3 +71,27 @@ def test_a_byte_order_mark_is_not_a_syntax_error(tmp_path):
 def test_a_brace_after_words_that_open_no_block_is_named_the_block():
     (d,) = check_text("skill s {\n    world surface\n    y s K rQ {\n").diagnostics
     assert d.code == "E001" and "y s K" not in d.message
+
+
+@pytest.mark.parametrize("text", [
+    "skill s {\n    world surface param\n    param $ = 1 mm\n}\n", "skill s {\n  param\n  param $ = 1 mm\n}\n",
+    "skill s {\n  param p\n  $ = 1\n}\n", "skill s", "#", "# c\r\n# d", "skill s {\n    param x =\n",
+])
+def test_a_syntax_error_spans_text_of_its_line_and_quotes_only_what_is_written(text: str):
+    """An end at or after its start, within the line (one past its end at most); a declaration named
+    as written, on one line."""
+    (d,) = check_text(text).diagnostics
+    lines = text.replace("\r\n", "\n").split("\n")
+    assert d.code == "E001" and (d.span.line, d.span.column) <= (d.span.end_line, d.span.end_column)
+    assert d.span.end_line <= len(lines) and d.span.end_column <= len(lines[d.span.end_line - 1]) + 1, d
+    assert "param param" not in d.message and "`param p =`" not in d.message
+
+
+def test_a_timeout_too_long_to_count_in_decisions_leaves_the_default_horizon():
+    text = ("skill s {\n    world surface\n    start p\n    adaptive primitive p {\n"
+            "        x, y, z: velocity in [-5, 5] mm/s\n        a, b, c: velocity 0 deg/s\n"
+            "        timeout 1e308 s -> success\n        learn {\n            observe force.x\n"
+            "            reward 0\n            success time > 1 s\n        }\n    }\n"
+            "    limits { force 30 N  velocity 50 mm/s  time 20 s }\n}\n")
+    checked = check_text(text)
+    assert checked.ok and checked.model.states["p"].learn.horizon == DEFAULT_HORIZON

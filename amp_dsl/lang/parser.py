@@ -570,9 +570,7 @@ def _syntax_diagnostic(path: str, error: UnexpectedInput, text: str) -> Diagnost
     if isinstance(error, UnexpectedToken):
         tok = error.token
         if tok.type == "$END":
-            lines = source_lines(text) or [""]
-            line, column = len(lines), len(lines[-1]) + 1
-            span = n.Span(line=line, column=column, end_line=line, end_column=column + 1)
+            span = _end_of(text)
         else:
             span = _span_of_token(tok)
         slip, slip_span = ("", None) if tok.type == "$END" else unit_slip(text, tok.line, tok.column, str(tok),
@@ -592,14 +590,19 @@ def _syntax_diagnostic(path: str, error: UnexpectedInput, text: str) -> Diagnost
         span = n.Span(line=line, column=column, end_line=line, end_column=column + 1)
         message = f"unexpected character {char!r}; expected {_expected(error.allowed)}"
     elif isinstance(error, UnexpectedEOF):
-        lines = source_lines(text) or [""]
-        line, column = len(lines), len(lines[-1]) + 1
-        span = n.Span(line=line, column=column, end_line=line, end_column=column + 1)
+        span = _end_of(text)
         message = f"unexpected end of file; expected {_expected(error.expected)}"
     else:  # pragma: no cover - lark has no other UnexpectedInput kinds
         span = n.Span(line=line, column=column, end_line=line, end_column=column + 1)
         message = str(error).splitlines()[0]
     return Diagnostic(path, span, "E001", message)
+
+
+def _end_of(text: str) -> n.Span:
+    """Where a file ends, as an empty span after its last character: there is no token to span."""
+    lines = source_lines(text) or [""]
+    line, column = len(lines), len(lines[-1]) + 1
+    return n.Span(line=line, column=column, end_line=line, end_column=column)
 
 
 def _call_without_block(text: str, line: int) -> Optional[tuple[n.Span, str]]:

@@ -125,13 +125,28 @@ def _closed_by_repair(text: str, braces: list[tuple[str, _Brace]]) -> Optional[_
     return None
 
 
-def _arrow_without_target(text: str, path: str) -> Optional[Diagnostic]:
-    """The first `->` with nothing after it on its line (the parser would take the next line's first
-    word as its target)."""
+def _code(text: str) -> list[tuple[str, str, int, int]]:
+    """The lexemes of `text` but its comments, and an end after the last."""
     lexemes = [lexeme for lexeme in scan(text) if lexeme[0] != "comment"]
-    for here, after in zip(lexemes, lexemes[1:] + [("end", "", 0, 0)]):
-        kind, value, line, column = here
-        if value == "->" and (after[2] != line or after[0] != "word"):
+    last = lexemes[-1][2] if lexemes else 1
+    return lexemes + [("end", "", last + 1, 1), ("end", "", last + 1, 1)]
+
+
+def _stopped_by(lexemes, i: int, stopped: int) -> bool:
+    """Whether a slip whose last lexeme is lexemes[i] explains a parser that stopped on line `stopped`: on
+    the line of one of the two lexemes after it, the next line's first word taken for what is missing.
+    A value or target written on the next line is the language's too; a parser stopped further on is
+    another mistake."""
+    return stopped in (lexemes[i + 1][2], lexemes[i + 2][2])
+
+
+def _arrow_without_target(text: str, path: str, stopped: int) -> Optional[Diagnostic]:
+    """The `->` with nothing after it on its line where the parser stopped just after (it took the next
+    line's first word as its target)."""
+    lexemes = _code(text)
+    for i, (kind, value, line, column) in enumerate(lexemes[:-2]):
+        after = lexemes[i + 1]
+        if value == "->" and (after[2] != line or after[0] != "word") and _stopped_by(lexemes, i, stopped):
             return Diagnostic(path, n.Span(line, column, line, column + 2), "E001",
                               "`->` without a target: name the next primitive, `success` or `failure "
                               "\"reason\"` after it, on the same line")
@@ -163,13 +178,15 @@ def _misspelt_keyword(text: str, path: str, line: int) -> Optional[Diagnostic]:
     return None
 
 
-def _declaration_without_value(text: str, path: str) -> Optional[Diagnostic]:
-    """The first `param NAME =` (or `signal`, `frame`) with nothing after the `=` on its line."""
-    lexemes = [lexeme for lexeme in scan(text) if lexeme[0] != "comment"]
-    for i, (kind, value, line, column) in enumerate(lexemes[:-2]):
+def _declaration_without_value(text: str, path: str, stopped: int) -> Optional[Diagnostic]:
+    """The `param NAME =` (or `signal`, `frame`), written on one line with nothing after the `=`, where the
+    parser stopped just after."""
+    lexemes = _code(text)
+    for i, (kind, value, line, column) in enumerate(lexemes[:-4]):
         name, equals = lexemes[i + 1], lexemes[i + 2]
-        after = lexemes[i + 3] if i + 3 < len(lexemes) else ("end", "", 0, 0)
-        if value in ("param", "signal", "frame") and name[0] == "word" and equals[1] == "=" and after[2] != line:
+        if (value in ("param", "signal", "frame") and name[0] == "word" and name[1] not in _LINE_STARTS
+                and equals[1] == "=" and name[2] == equals[2] == line and lexemes[i + 3][2] != line
+                and _stopped_by(lexemes, i + 2, stopped)):
             return Diagnostic(path, n.Span(line, column, line, equals[3] + 1), "E001",
                               f"`{value} {name[1]} =` has no value: write it after the `=`, on the same line")
     return None
@@ -177,8 +194,8 @@ def _declaration_without_value(text: str, path: str) -> Optional[Diagnostic]:
 
 def explain(text: str, path: str, line: int) -> Optional[Diagnostic]:
     """The slip behind a syntax error in `text` that the parser noticed on `line`, if it is a common one."""
-    return (_unbalanced(text, path) or _arrow_without_target(text, path) or _declaration_without_value(text, path)
-            or _misspelt_keyword(text, path, line))
+    return (_unbalanced(text, path) or _arrow_without_target(text, path, line)
+            or _declaration_without_value(text, path, line) or _misspelt_keyword(text, path, line))
 
 
 _NUMBER_THEN_WORD = re.compile(r"\d\s*([A-Za-z]+)$")

@@ -191,7 +191,8 @@ def _default_horizon(ck, transitions: list[n.Transition], rate: float) -> int:
             info = ck.expr.check(t.condition, Context())
             if info.const is not None:
                 timeouts.append(float(info.const))
-    return max(1, math.ceil(min(timeouts) * rate)) if timeouts else DEFAULT_HORIZON
+    decisions = min(timeouts) * rate if timeouts else math.inf
+    return max(1, math.ceil(decisions)) if math.isfinite(decisions) else DEFAULT_HORIZON  # 1e308 s: none
 
 
 def _noise(ck, item: n.LearnNoise) -> Optional[m.Noise]:

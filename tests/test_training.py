@@ -58,8 +58,8 @@ def test_a_policy_for_another_range_is_refused(trained, tmp_path, capsys):
                      .replace("velocity 50 mm/s", "velocity 80 mm/s"))
     assert run(["run", str(other), "--policy", str(path)]) == 2
     err = capsys.readouterr().err
-    assert "trained for a different `insert` (learned axis x: trained for velocity in [-0.01, 0.01], the skill " \
-        "has velocity in [-0.02, 0.02] (SI)" in err and "retrain" in err
+    assert "trained for a different `insert` (learned axis x: trained for velocity in [-0.01, 0.01] m/s, the " \
+        "skill has velocity in [-0.02, 0.02] m/s" in err and "retrain" in err
 
 
 def test_a_policy_for_other_observations_is_refused(trained, tmp_path, capsys):
@@ -319,7 +319,7 @@ def test_resume_continues_the_interrupted_runs_budget_and_algorithm(tmp_path):
 
 @pytest.mark.parametrize("old, new, message", [
     ("velocity in [-10, 10] mm/s", "velocity in [-8, 8] mm/s",
-     r"\(learned axis x: trained for velocity in \[-0.01, 0.01\], the skill has velocity in \[-0.008, 0.008\] \(SI\); "
+     r"\(learned axis x: trained for velocity in \[-0.01, 0.01\] m/s, the skill has velocity in \[-0.008, 0.008\] m/s; "
      r"learned axis y"),
     ("net = [256, 256]", "net = [32]", r"\(net: trained for \[256, 256\], the skill has \[32\]"),
     ("net = [256, 256]", "net = [256, 256], normalize = false", r"\(normalize: trained for true, the skill has false"),

@@ -36,7 +36,7 @@ from amp_dsl.lang.hyperparameters import HYPERPARAMETERS, Value as Hyper, finger
 from amp_dsl.rl import replay
 from amp_dsl.rl.curriculum import Curriculum
 from amp_dsl.rl.env import AdaptivePrimitiveEnv, load_skill
-from amp_dsl.runtime import policy_file
+from amp_dsl.runtime import fingerprints, policy_file
 from amp_dsl.runtime.policy import choose_primitive, policy_path
 
 #: initial log standard deviation of the Gaussian policies of the on-policy learners: about 0.14 of
@@ -149,8 +149,8 @@ def train(skill_path: Path, primitive: Optional[str] = None, algorithm: Optional
     state = _resumed_state(work, algorithm) if resume else {"episodes": 0, "curve": [], "spread": None}
     trained_for, interface = state.get("fingerprint"), policy_file.fingerprint(skill, prim)
     # the network and its inputs' normalisation too: the checkpoint's model goes on training as it was built
-    resumable = (*policy_file.INTERFACE, "net", "normalize")
-    if trained_for is not None and (changed := policy_file.differences(trained_for, interface, resumable)):
+    resumable = (*fingerprints.INTERFACE, "net", "normalize")
+    if trained_for is not None and (changed := fingerprints.differences(trained_for, interface, resumable)):
         raise TrainingError(f"--resume: the checkpoint in {work} was trained for a different `{instance.name}` "
                             f"({changed}); train without --resume to start afresh")
     algorithm = algorithm or state.get("algorithm") or learn.algorithm

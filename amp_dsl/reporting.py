@@ -73,7 +73,7 @@ def run_table(summary) -> None:
 def demonstration_table(name: str, data: dict) -> None:
     """`demo show`: the demonstration's samples, duration and bottleneck, and its via-points (world mm)."""
     console.print(f"{escape(name)}: {data['samples']} samples over {data['duration_s']:.3f} s, bottleneck at "
-                  f"t = {data['t_m']:.3f}", soft_wrap=True)
+                  f"t = {data['t_m']:.3f} of it ({data['t_m'] * data['duration_s']:.3f} s in)", soft_wrap=True)
     table = Table()
     for column in ("via-point", "t", "x (mm)", "y (mm)", "z (mm)"):
         table.add_column(column, justify="left" if column == "via-point" else "right")

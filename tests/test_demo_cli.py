@@ -69,7 +69,7 @@ def test_show_plots_the_path_speed_and_vmp(recorded, tmp_path, capsys):
     assert run(["demo", "show", str(recorded), "--kernels", "10", "--via", "0.4", "-o", str(tmp_path / "d.png")]) == 0
     assert plt.imread(tmp_path / "d.png").ndim == 3
     err = capsys.readouterr().err
-    assert "bottleneck at t = 0.400" in err
+    assert "bottleneck at t = 0.400 of it (" in err
     rows = [line for line in err.splitlines() if line.startswith("│")]  # the via-points' table, as CLI.md has it
     assert [row.split("│")[1].strip() for row in rows] == ["start", "bottleneck", "goal"]
     assert rows[1].split("│")[2].strip() == "0.400" and "x (mm)" in err

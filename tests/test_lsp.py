@@ -551,3 +551,14 @@ def test_framing_an_editor_or_a_stream_may_send(tmp_path):
     assert client.wait_for(lambda m: m.get("id") == number, timeout=10)["error"]["code"] == -32601
     assert client.open(tmp_path / "plus.mpnet", PLUS.read_text())["diagnostics"] == []
     assert client.close() == 0
+
+
+def test_a_used_file_only_open_in_the_editor_is_read_from_there(client, tmp_path):
+    skill, used = tmp_path / "peg.mpnet", tmp_path / "lib" / "touch_down.mpnet"
+    text = GUARDED.read_text().replace('use lift from "lib/retract.mpnet" with (height = 40 mm)\n', "").replace(
+        "        on success -> success\n        on failure -> failure \"stuck in the hole\"\n", "").replace(
+        "    call lift {\n    }\n", "").replace("-> lift", "-> success")
+    assert "lift" not in text
+    client.open(used, (HERE.parent / "skills" / "lib" / "touch_down.mpnet").read_text())  # new, never saved
+    assert not used.exists()
+    assert client.open(skill, text)["diagnostics"] == []

@@ -228,6 +228,8 @@ class SkillChecker:
                           f"than {MAX_USE_DEPTH} files deep; flatten it by using the deeper skills directly")
             return None
         reason = files.problem(path)
+        if reason is not None and path in getattr(self.loader, "texts", {}):  # an editor's buffer, not yet saved
+            return path
         if reason == "does not exist":
             self.r.report("E002", item.path_span, f"used skill file `{item.path}` does not exist "
                           "(paths are relative to this skill's folder)")

@@ -562,3 +562,12 @@ def test_a_used_file_only_open_in_the_editor_is_read_from_there(client, tmp_path
     client.open(used, (HERE.parent / "skills" / "lib" / "touch_down.mpnet").read_text())  # new, never saved
     assert not used.exists()
     assert client.open(skill, text)["diagnostics"] == []
+
+
+def test_a_document_that_starts_with_a_byte_order_mark_is_formatted_and_keeps_it(client, tmp_path):
+    skill = tmp_path / "bom.mpnet"
+    text = "\ufeff" + PLUS.read_text().replace("    param contact = 2 N", "    param   contact=2 N")
+    client.open(skill, text)
+    (edit,) = client.request("textDocument/formatting", {"textDocument": {"uri": skill.absolute().as_uri()},
+                                                          "options": {"tabSize": 4, "insertSpaces": True}})
+    assert edit["newText"] == "\ufeff" + PLUS.read_text()

@@ -357,9 +357,11 @@ class _Layout:
 def reformat(text: str, path: str = "<input>") -> tuple[Optional[str], list]:
     """The canonical text of a file in its own line endings (the most common of LF, CRLF and old Mac
     CRs, throughout; a stray one does not convert the file), or None when it does not parse; and the
-    parser's diagnostics."""
+    parser's diagnostics. A byte-order mark that starts the text starts the canonical one too."""
     from amp_dsl.lang.parser import parse
 
+    mark = "\ufeff" if text.startswith("\ufeff") else ""
+    text = text[len(mark):]
     crlf = text.count("\r\n")
     counts = {"\n": text.count("\n") - crlf, "\r\n": crlf, "\r": text.count("\r") - crlf}
     ending = max(counts, key=counts.get)
@@ -368,7 +370,7 @@ def reformat(text: str, path: str = "<input>") -> tuple[Optional[str], list]:
     if source is None:
         return None, diagnostics
     formatted = format_source(source, plain)
-    return formatted.replace("\n", ending), diagnostics
+    return mark + formatted.replace("\n", ending), diagnostics
 
 
 def format_source(source: n.SourceFile, text: str) -> str:

@@ -11,7 +11,7 @@ from conftest import ROOT
 from amp_dsl.pipeline import check_file, check_text
 from amp_dsl.runtime.stack_machine import VALUE, WINDOW_COLUMNS, _norm, first_firing, update_windows
 from amp_dsl.runtime.expressions import Signals
-from amp_dsl.runtime.program import compile_skill
+from amp_dsl.runtime.program import compile_skill, seconds
 from amp_dsl.runtime.tick import FRAME_COLUMNS, FRAME_POSE
 
 SKILL_FILES = sorted((ROOT / "skills").rglob("*.mpnet")) + sorted((ROOT / "benchmarks" / "skills").glob("*.mpnet")) \
@@ -220,3 +220,29 @@ def test_a_named_window_read_by_two_conditions_is_one_and_fires_as_the_closures_
     fired = [closures for closures, compiled, _, _ in _run_both(primitive, np.random.default_rng(2), False, 300)
              if closures == compiled]
     assert len(fired) == 300 and {0, 1} <= set(fired)
+
+
+@pytest.mark.parametrize("condition, first_tick", [
+    ("time > 0.7 s", 701), ("time >= 0.7 s", 700), ("time > 700 ms", 701), ("time >= 700 ms", 700),
+    ("time > 2.3 s", 2301), ("time >= 2300 ms", 2300), ("time > 0.35 s", 351), ("time >= 1.4 s", 1400),
+])
+def test_the_clock_is_exact_so_a_time_condition_fires_on_the_tick_it_says(condition, first_tick):
+    """`time` is the primitive's ticks times the period, exactly (LANGUAGE.md section 4): 700 * 0.001 is a
+    step above 0.7, and `time > 0.7 s` fired at tick 700; `700 ms` in SI is the 0.7 that `0.7 s` is."""
+    primitive = compile_skill(check_text(SOURCE.format(condition=condition), "clock.mpnet").model).primitives["p"]
+    signals = Signals(())
+    fired = []
+    for tick in (first_tick - 1, first_tick):
+        signals.time = seconds(tick)
+        signals.stamp += 1
+        fired.append(bool(primitive.transitions[0].condition(signals)))
+        if primitive.stops is not None:  # the compiled program of the sensing agrees
+            assert bool(_fires_compiled(primitive, signals)) == fired[-1]
+    assert fired == [False, True]
+
+
+def _fires_compiled(primitive, signals):
+    programs = primitive.stops
+    return first_firing(programs.ops, programs.ints, programs.numbers, programs.starts, programs.stack,
+                        np.zeros((0, WINDOW_COLUMNS)), signals.task_force, signals.task_pose, signals.task_velocity,
+                        np.zeros((0, FRAME_COLUMNS)), signals.time, signals.net_time, 0.0, True, True, 0.0) == 0

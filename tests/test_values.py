@@ -8,6 +8,7 @@ import pytest
 from conftest import EXAMPLES
 
 from amp_dsl.lang.checker.learning import POLICY_EXTENSION
+from amp_dsl.lang.units import to_si
 from amp_dsl.pipeline import check_file, check_text
 
 LIMITS = "limits { force 50 N  time 60 s }"
@@ -279,3 +280,14 @@ def test_w108_is_reported_once_per_file_also_in_used_files(tmp_path: Path):
     (tmp_path / "main.mpnet").write_text(main)
     found = check_file(tmp_path / "main.mpnet").diagnostics
     assert [(Path(d.file).name, d.code, d.span.line) for d in found] == [("lib.mpnet", "W108", 1)]
+
+
+@pytest.mark.parametrize("written, unit, si", [
+    ("700", "ms", 0.7), ("0.3", "mm", 0.0003), ("2300", "ms", 2.3), ("7", "mm/s", 0.007), ("1.5", "N/mm", 1500.0),
+    ("35", "%", 0.35), ("-10", "mm/s", -0.01), ("12.5", "cm", 0.125),
+])
+def test_a_power_of_ten_unit_gives_the_si_value_its_decimal_is(written, unit, si):
+    """`700 ms` is the 0.7 that `0.7 s` is (700 * 1e-3 is a step above it, and `0.7 s == 700 ms` was false)."""
+    assert to_si(float(written), unit) == si
+    model = check_text(skill(declarations=f"param given = {written} {unit}")).model
+    assert model.params["given"].value == si

@@ -9,7 +9,9 @@ because its start-up alone exceeds the checker's whole budget.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
+from decimal import Decimal
 
 
 @dataclass(frozen=True)
@@ -129,6 +131,20 @@ UNITS: dict[str, tuple[float, Dim]] = {
     "g": (1e-3, MASS),
     "%": (1e-2, DIMENSIONLESS),
 }
+
+#: the units whose factor is a power of ten, and its exponent
+_DECIMAL_EXPONENTS = {unit: exponent for unit, (factor, _) in UNITS.items()
+                      if (exponent := round(math.log10(factor))) != 0 and float(f"1e{exponent}") == factor}
+
+
+def to_si(value: float, unit: str) -> float:
+    """`value` written in `unit`, in SI. A power-of-ten unit shifts the decimal and rounds once, so that
+    `700 ms` is the double nearest 0.7, as `0.7 s` is, and `time >= 700 ms` holds on the tick it says
+    (700 * 1e-3 is one step above it); other units multiply by their factor."""
+    exponent = _DECIMAL_EXPONENTS.get(unit)
+    if exponent is None or not math.isfinite(value):
+        return value * UNITS[unit][0]
+    return float(Decimal(repr(value)).scaleb(exponent))
 
 #: SI prefixes a person may put before one of the language's unprefixed units (`K` for `k` too)
 _PREFIXES = {"G": 1e9, "M": 1e6, "k": 1e3, "K": 1e3, "d": 1e-1, "c": 1e-2, "m": 1e-3, "u": 1e-6, "n": 1e-9}

@@ -25,7 +25,7 @@ from amp_dsl.compiled import entry
 from amp_dsl.runtime import tick
 from amp_dsl.runtime.activation import Activation
 from amp_dsl.runtime.expressions import STAMPS
-from amp_dsl.runtime.program import DT
+from amp_dsl.runtime.program import seconds
 from amp_dsl.sim.world import NO_GUARD
 from amp_dsl.sim.wrench import NO_CONTACTS
 
@@ -65,7 +65,7 @@ def run(episode, ignore: Optional[str], room: float) -> int:
     active.tick += done
     episode.net_tick += done
     if ended == tick.WHOLE:  # the clocks as the last tick's sensing left them, as in Python
-        s.time, s.net_time, s.stamp = (active.tick - 1) * DT, (episode.net_tick - 1) * DT, next(STAMPS)
+        s.time, s.net_time, s.stamp = seconds(active.tick - 1), seconds(episode.net_tick - 1), next(STAMPS)
     else:
         episode.sensed = (code, value, fired, ended != tick.NOT_FINITE)
     return done

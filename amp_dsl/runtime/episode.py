@@ -39,7 +39,7 @@ from amp_dsl.runtime.expressions import STAMPS, Signals
 from amp_dsl.runtime.following import fit_movements, followed_path, followed_segments
 from amp_dsl.runtime.limits import Bounds, bounds, describe
 from amp_dsl.runtime.policy import Policy
-from amp_dsl.runtime.program import AXES, DT, CompiledPrimitive, CompiledSkill, learned_columns
+from amp_dsl.runtime.program import AXES, DT, CompiledPrimitive, CompiledSkill, learned_columns, seconds
 from amp_dsl.runtime.randomize import sample
 from amp_dsl.runtime.results import ContactStatistics, EpisodeResult
 from amp_dsl.runtime.setpoints import Setpoints
@@ -176,7 +176,7 @@ class Episode:
     def result(self) -> EpisodeResult:
         c = self.contacts
         mean = [total / max(1, self.net_tick) for total in c.axis_sum]
-        return EpisodeResult(self.seed, self.outcome or "failure", self.reason, self.net_tick * DT, self.path,
+        return EpisodeResult(self.seed, self.outcome or "failure", self.reason, seconds(self.net_tick), self.path,
                              c.peak, self.net_tick, self.trace, tuple(float(v) for v in mean),
                              tuple(float(v) for v in c.axis_peak))
 
@@ -198,7 +198,7 @@ class Episode:
             if sensor.cursor[0] == sensor.BLOCK:
                 sensor.refill()
             code, value, fired = active.sense(world.robot.link(), world.contact_sum(), not moving,
-                                              self.net_tick * DT, active.tick * DT, float(s.steps), gripper.done,
+                                              seconds(self.net_tick), seconds(active.tick), float(s.steps), gripper.done,
                                               gripper.closed, evaluate and active.compiled_stops, *active.sensing)
         self._fill(active, frame_signals=moving)
         if not finite:
@@ -237,8 +237,8 @@ class Episode:
             kernels.task_signals(robot.tcp_p, robot.tcp_r, active.task.p, active.task.r, active.angle_ref,
                                  self.world.sensor.value, robot.twist, s.world_force, s.world_twist, s.task_force,
                                  s.task_velocity, s.task_pose)
-        s.time = active.tick * DT
-        s.net_time = self.net_tick * DT
+        s.time = seconds(active.tick)
+        s.net_time = seconds(self.net_tick)
         if active.setpoints.paths:
             active.setpoints.advance_phases(s.time)
         s.stamp = next(STAMPS)
@@ -279,7 +279,7 @@ class Episode:
             return
         robot.send(controller.tau.tolist())
         if self.trace is not None:
-            self.trace.add(self.net_tick * DT, active.name, robot.tcp_p, robot.tcp_r, active.signals.task_force,
+            self.trace.add(seconds(self.net_tick), active.name, robot.tcp_p, robot.tcp_r, active.signals.task_force,
                            active.signals.task_pose, world.contact_force, active.action_columns(self.learned_columns))
         world.step(robot.tcp_p)
         active.tick += 1
@@ -395,6 +395,6 @@ class Episode:
         self.outcome, self.reason = outcome, reason
         if self.trace is not None and self.net_tick > 0:
             robot = self.world.robot
-            self.trace.add(self.net_tick * DT, outcome, robot.tcp_p, robot.tcp_r, self.active.signals.task_force,
+            self.trace.add(seconds(self.net_tick), outcome, robot.tcp_p, robot.tcp_r, self.active.signals.task_force,
                            self.active.signals.task_pose, self.world.contact_force,
                            [math.nan] * len(self.learned_columns))

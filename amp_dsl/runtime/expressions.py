@@ -76,7 +76,7 @@ class Signals:
 def window_constants(name: str, param: float, dt: float) -> tuple[int, float, float]:
     """A windowed function's samples `n` (window / tick), its low-pass gain per tick and the sign its samples
     are taken with (min_over is max_over of the negated samples)."""
-    n = max(1, int(round(param / dt)))
+    n = max(1, math.ceil(param / dt - 1e-9))  # at least the window: `holds_for(c, 2.5 ms)` needs 3 ticks
     alpha = dt / (dt + 1.0 / (2.0 * math.pi * param)) if name == "lowpass" else 0.0
     return n, alpha, -1.0 if name == "min_over" else 1.0
 
@@ -129,8 +129,13 @@ class Window:
         if name == "change":
             self.value = x - (oldest if tick >= self.n else ring[0])
             return
-        # mean: a running sum over the last n samples
+        # mean: a running sum over the last n samples, summed anew while it is not finite (inf - inf would
+        # keep it NaN after the sample that made it so has left the window)
         self.sum += x - (oldest if tick >= self.n else 0.0)
+        if not math.isfinite(self.sum):
+            self.sum = 0.0
+            for back in range(min(self.count, self.n)):
+                self.sum += ring[(tick - back) % size]
         self.value = self.sum / min(self.count, self.n)
 
 
@@ -314,7 +319,20 @@ def _safe(fn):
     return call
 
 
-_POINTWISE = {"abs": abs, "exp": _safe(math.exp), "log": _safe(math.log), "sin": _safe(math.sin),
-              "cos": _safe(math.cos), "sqrt": _safe(math.sqrt)}
+def _exp(x: float) -> float:
+    """exp, infinite where it overflows (as its limit: `exp(f) > 10` stays true as f grows)."""
+    try:
+        return math.exp(x)
+    except OverflowError:
+        return math.inf
+
+
+def _log(x: float) -> float:
+    """log, -inf at 0 (its limit), NaN below."""
+    return -math.inf if x == 0.0 else math.log(x) if x > 0.0 else math.nan
+
+
+_POINTWISE = {"abs": abs, "exp": _exp, "log": _log, "sin": _safe(math.sin), "cos": _safe(math.cos),
+              "sqrt": _safe(math.sqrt)}
 _COMPARE = {"<": operator.lt, "<=": operator.le, ">": operator.gt, ">=": operator.ge, "==": operator.eq,
             "!=": operator.ne}

@@ -99,6 +99,10 @@ def _sample(w, x) -> None:
         w[VALUE] = x - (oldest if tick >= n else w[WINDOW_COLUMNS])
         return
     w[SUM] += x - (oldest if tick >= n else 0.0)
+    if not math.isfinite(w[SUM]):
+        w[SUM] = 0.0
+        for back in range(min(tick + 1, n)):
+            w[SUM] += w[WINDOW_COLUMNS + (tick - back) % size]
     w[VALUE] = w[SUM] / min(tick + 1, n)
 
 

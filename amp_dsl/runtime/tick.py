@@ -30,6 +30,7 @@ import math
 import numpy as np
 from numba import njit
 
+from amp_dsl.lang.worlds import CONTROL_RATE_HZ as RATE  # the clock: ticks / RATE, as program.seconds
 from amp_dsl.runtime import kernels
 from amp_dsl.runtime.stack_machine import first_firing, update_windows
 from amp_dsl.runtime.limits import check
@@ -151,7 +152,7 @@ def run(functions, ids, dofs, link_state, contact_info, contact_rows, guard, lin
             read_contact_wrench(functions, ids, contact_info, contact_rows, no_rows, contact)
         else:
             contact[:] = 0.0
-        code, value, fired = sense(link, contact, True, net_tick * dt, tick * dt, steps, tool_done, tool_closed,
+        code, value, fired = sense(link, contact, True, net_tick / RATE, tick / RATE, steps, tool_done, tool_closed,
                                    stops and tick > 0, noise, cursor, tcp, sensor, statistics, signals, frames,
                                    bounds, ops, ints, numbers, starts, stack, window_starts, windows)
         if code != 0 or fired >= 0 or (guard[0] != 0.0 and _height(tcp[0].p, guard) < guard[7]):

@@ -24,6 +24,7 @@ from amp_dsl.lang.units import (
     Dim,
     compound_unit,
     example_unit,
+    to_si,
 )
 from amp_dsl.lang.worlds import CONTROL_RATE_HZ
 
@@ -208,10 +209,10 @@ class ExpressionChecker:
         value = float(node.text)
         if node.unit is None:
             return Info(NUM, m.Const.make(value=value), DIMENSIONLESS, bare=True, const=value)
-        factor, dim = UNITS[node.unit]
-        if not self.finite(node, value * factor):  # `1e308 N/mm` overflows in SI
+        si, dim = to_si(value, node.unit), UNITS[node.unit][1]
+        if not self.finite(node, si):  # `1e308 N/mm` overflows in SI
             return ERR
-        return Info(NUM, m.Const.make(value=value * factor), dim, const=value * factor)
+        return Info(NUM, m.Const.make(value=si), dim, const=si)
 
     def _boolean(self, node: n.Boolean, ctx: Context) -> Info:
         return Info(BOOL, m.Const.make(value=node.value), const=node.value)

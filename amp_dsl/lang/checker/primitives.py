@@ -26,6 +26,7 @@ from amp_dsl.lang.units import (
     setpoint_dim,
     speed_dim,
     stiffness_dim,
+    to_si,
     unit_meant,
 )
 
@@ -82,7 +83,7 @@ def _range(ck, rng: n.Range, dim, what: str) -> Optional[tuple[float, float]]:
             if _has_unit(bound):
                 ck.r.report("E023", rng.unit_span, "give the unit either on the bounds or after the bracket, not both")
                 return None
-        factor, unit_dim = UNITS[rng.unit]
+        unit_dim = UNITS[rng.unit][1]
     values, dims = [], []
     for bound in (rng.low, rng.high):
         info = ck.expr.check(bound, Context())
@@ -95,9 +96,9 @@ def _range(ck, rng: n.Range, dim, what: str) -> Optional[tuple[float, float]]:
             if not info.bare:
                 ck.r.report("E023", bound.span, "a range bound must be a number when the unit follows the bracket")
                 return None
-            if not ck.expr.finite(bound, value * factor):
+            if not ck.expr.finite(bound, to_si(value, rng.unit)):
                 return None
-            values.append(value * factor)
+            values.append(to_si(value, rng.unit))
             dims.append(unit_dim)
         else:
             values.append(value)

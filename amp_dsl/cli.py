@@ -964,7 +964,7 @@ def _invoke(argv: Optional[List[str]], json_out: bool) -> int:
     except typer.Abort:  # typer's name for a KeyboardInterrupt in a command
         code = _stopped(json_out)
     except OSError as error:  # an I/O problem no command foresaw (a name too long, a full stdout): one line
-        where = f"{error.filename}: " if error.filename else "I/O error: "
+        where = f"{error.filename}: " if error.filename else "standard output: " if _full(error) else "I/O error: "
         _error(f"{where}{error.strerror or error}")
         code = _json_error(json_out, f"{where}{error.strerror or error}", EXIT_USAGE)
     except Exception as error:
@@ -974,6 +974,12 @@ def _invoke(argv: Optional[List[str]], json_out: bool) -> int:
         _error(error.format_message())
         code = _json_error(json_out, error.format_message(), EXIT_USAGE)
     return code if isinstance(code, int) else EXIT_OK
+
+
+def _full(error: OSError) -> bool:
+    """A write refused for room that names no file: the command's files are written through `files`, which
+    names them, so this is what it printed, to a stdout on a full disk or beyond a size limit."""
+    return error.errno in (errno.ENOSPC, errno.EFBIG, errno.EDQUOT)
 
 
 def _print_json(document: dict) -> None:

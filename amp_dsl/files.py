@@ -45,7 +45,8 @@ def check_writable(path: Path, folders: bool = False) -> None:
     if folders:
         check_folder(path.parent, path)
     elif not path.parent.is_dir():
-        raise WriteError(f"{path}: the folder {path.parent} does not exist")
+        found = "is a file, not a folder" if path.parent.exists() else "does not exist"
+        raise WriteError(f"{path}: the folder {path.parent} {found}")
     elif not _may_write(path.parent):
         raise WriteError(f"{path}: the folder {path.parent} is read-only")
 

@@ -184,6 +184,29 @@ def test_a_model_whose_policy_class_two_algorithms_train_is_refused_for_another_
     assert len(err) == 1 and "its policy is ActorCriticPolicy (a2c or ppo), but `search` learns with sac" in err[0]
 
 
+def test_an_import_whose_write_fails_names_the_policy_file_not_a_temporary_one(tmp_path, capsys, monkeypatch):
+    import errno
+
+    from stable_baselines3 import PPO
+
+    skill = tmp_path / "first_learned.mpnet"
+    shutil.copy(TUTORIAL, skill)
+    env = AdaptivePrimitiveEnv(skill)
+    PPO("MlpPolicy", env, n_steps=8, batch_size=8, device="cpu").save(tmp_path / "model.zip")
+    env.close()
+    target = tmp_path / "policies" / "first_learned.search.safetensors"
+
+    def full(self, data):
+        raise OSError(errno.EFBIG, "File too large")
+
+    monkeypatch.setattr(Path, "write_bytes", full)
+    capsys.readouterr()
+    assert run(["policy", "import", str(tmp_path / "model.zip"), str(skill)]) == 2
+    (line,) = capsys.readouterr().err.strip().splitlines()
+    assert line == f"amp-run: error: {target}: cannot write: File too large; the policy is as it was", line
+    assert not target.exists() and [p.name for p in target.parent.iterdir()] == []
+
+
 def test_normalisation_statistics_come_from_the_named_vecnormalize_file(tmp_path, capsys):
     from stable_baselines3 import PPO
     from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize

@@ -139,7 +139,7 @@ def test_an_io_error_no_command_foresaw_is_one_line_and_exit_2(tmp_path, capsys)
     with open("/dev/full", "w") as full:
         done = subprocess.run([sys.executable, "-m", "amp_dsl.cli", "graph", str(HAN)], stdout=full,
                               stderr=subprocess.PIPE, text=True)
-    assert done.returncode == 2 and done.stderr.strip() == "amp-run: error: I/O error: No space left on device"
+    assert done.returncode == 2 and done.stderr.strip() == "amp-run: error: standard output: No space left on device"
 
 
 def _interrupt_episode(monkeypatch, number: int) -> list:
@@ -267,6 +267,25 @@ def test_record_writes_an_mp4_and_says_so_in_one_line(tmp_path: Path, capsys):
     assert run(["run", str(SIM / "press.mpnet"), "--record", str(video), "--json"]) == 0
     assert capsys.readouterr().err == ""
     assert video.read_bytes()[4:8] == b"ftyp" and iio.imread(video, index=0).shape == (480, 640, 3)
+    assert [p.name for p in tmp_path.iterdir()] == ["press.mp4"]
+
+
+def test_an_mp4_that_a_file_size_limit_cuts_short_leaves_the_video_there_as_it_was(tmp_path: Path):
+    """ffmpeg stopped by the limit (SIGXFSZ) left a cut-off file, which replaced the good one, and run said
+    it wrote it."""
+    import resource
+    import subprocess
+    import sys
+
+    video = tmp_path / "press.mp4"
+    assert run(["run", str(SIM / "press.mpnet"), "--record", str(video)]) == 0
+    good = video.read_bytes()
+    limit = lambda: resource.setrlimit(resource.RLIMIT_FSIZE, (20_000, 20_000))  # noqa: E731
+    done = subprocess.run([sys.executable, "-m", "amp_dsl.cli", "run", str(SIM / "press.mpnet"), "--record",
+                           str(video)], capture_output=True, text=True, preexec_fn=limit, timeout=600)
+    assert done.returncode == 2 and "Traceback" not in done.stderr, done.stderr
+    assert done.stderr.splitlines()[-1].startswith(f"amp-run: error: --record {video}: ")
+    assert "the file there is as it was" in done.stderr and video.read_bytes() == good
     assert [p.name for p in tmp_path.iterdir()] == ["press.mp4"]
 
 

@@ -160,9 +160,11 @@ def test_an_interrupted_run_never_replaces_the_last_finished_policy(tmp_path):
     assert notes[0].startswith("interrupted before ppo updated its policy: no policy was written")
     assert notes[1].startswith(f"this fresh run replaces the checkpoint in {tmp_path / WORK} of an interrupted run "
                                "(1 of 8 episodes)")
-    assert train(HAN, "insert", episodes=8, out=tmp_path, seed=4, resume=True).episodes == 8  # the checkpoint resumes
-
+    resumed = train(HAN, "insert", episodes=8, out=tmp_path, seed=4, resume=True)  # the checkpoint resumes
     kept = policy.with_name("han_modular_insert.insert.prev.safetensors")
+    assert resumed.episodes == 8 and resumed.previous == str(kept)  # the finished policy it replaced is kept
+    assert kept.read_bytes() == trained
+
     kept.unlink(missing_ok=True)
     assert train(HAN, "insert", episodes=2, out=tmp_path, seed=5).previous == str(kept)
     finished_bytes = policy.read_bytes()
@@ -300,6 +302,28 @@ def test_a_folder_where_training_keeps_a_file_is_refused_before_training(tmp_pat
     with pytest.raises(TrainingError, match="replay.npz: is a folder where training keeps a file"):
         train(skill, "search", episodes=3, out=tmp_path, resume=True)
     assert (work / "state.json").read_text() == state
+
+
+def test_a_learning_curve_that_cannot_be_written_says_the_policy_was(tmp_path):
+    from amp_dsl import files
+
+    work = tmp_path / WORK
+    work.mkdir()
+    (work / "learning_curve.png").symlink_to("/dev/full")
+    with pytest.raises(files.WriteError, match=r"learning_curve\.png.*No space left on device; the policy was "
+                                                r"written to .*han_modular_insert\.insert\.safetensors"):
+        train(HAN, "insert", episodes=6, out=tmp_path, seed=3)
+    assert policy_file.is_policy_file(tmp_path / "han_modular_insert.insert.safetensors")
+
+
+def test_a_folder_where_the_replaced_policy_is_kept_is_refused_before_training(tmp_path):
+    train(HAN, "insert", episodes=1, out=tmp_path, seed=3)
+    (tmp_path / "han_modular_insert.insert.prev.safetensors").mkdir()
+    trained = []
+    with pytest.raises(TrainingError, match=r"insert\.prev\.safetensors: the policy this training replaces is kept "
+                                            "there, but it is a folder; move it away"):
+        train(HAN, "insert", episodes=2, out=tmp_path, progress=lambda *seen: trained.append(seen))
+    assert trained == []
 
 
 def test_resume_continues_the_interrupted_runs_budget_and_algorithm(tmp_path):

@@ -102,6 +102,8 @@ CASES = [
     ("graph-png-not-png", ["graph", "{han}", "--format", "png", "-o", "{w}/g.txt"], "must end in .png"),
     ("graph-json-folder", ["graph", "{han}", "-o", "{w}/adir"], "is a folder"),
     ("graph-dot-missing-folder", ["graph", "{han}", "--format", "dot", "-o", "{w}/missing/g.dot"], "does not exist"),
+    ("graph-json-folder-is-a-file", ["graph", "{han}", "-o", "{w}/file.txt/g.json"],
+     "the folder {w}/file.txt is a file, not a folder"),
     ("graph-json-read-only-folder", ["graph", "{han}", "-o", "{w}/ro/g.json"], "read-only"),
     ("graph-mermaid-read-only-file", ["graph", "{han}", "--format", "mermaid", "-o", "{w}/locked.txt"],
      "locked.txt: the file is read-only"),
@@ -186,6 +188,7 @@ def test_a_mistake_exits_2_with_one_line_and_changes_no_file(argv, words, w, cap
     argv = [a.format(w=w, han=HAN, press=PRESS, peg=PEG, learned=LEARNED) for a in argv]
     assert run(argv) == 2
     err = capsys.readouterr().err.strip().splitlines()
+    words = words.format(w=w)
     assert len(err) == 1 and err[0].startswith("amp-run: error: ") and words in err[0], err
     assert _snapshot(w) == before
 

@@ -294,7 +294,10 @@ def import_model(model_zip: Union[str, Path], skill: Union[str, Path, "m.Skill"]
     except files.WriteError as error:
         raise InteropError(f"{error}; the policy is not replaced")
     with files.replacing(target, suffix=".safetensors") as temporary:
-        policy_file.save(temporary, tensors, header)
+        try:
+            policy_file.save(temporary, tensors, header)
+        except files.WriteError as error:  # it names the temporary file, which is gone: say the policy's
+            raise files.WriteError(f"{target}: {str(error).split(': ', 1)[-1]}; the policy is as it was") from None
         try:
             policy_file.load(temporary, policy_file.fingerprint(skill, prim))
         except policy_file.PolicyFileError as error:  # tensors that are not the network the zip describes

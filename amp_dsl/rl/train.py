@@ -167,7 +167,9 @@ def train(skill_path: Path, primitive: Optional[str] = None, algorithm: Optional
         learn = _with_hyperparameters(learn, algorithm, hyper)
         prim = prim.model_copy(update={"learn": learn})
         instance = dataclasses.replace(instance, primitive=prim)
-    previous = policy_file.kept_previous(target) if not resume and policy_file.finished(target) else None
+    # a finished policy is kept whichever run replaces it: a resumed one too, when the run it resumes wrote
+    # no policy (interrupted or failed before its first update), so that the file there is another run's
+    previous = policy_file.kept_previous(target) if policy_file.finished(target) else None
     if not resume and note is not None and (unfinished := _unfinished_run(work)) is not None:
         note(f"this fresh run replaces the checkpoint in {work} of an interrupted run ({unfinished}); `--resume` "
              "would have continued it")
@@ -304,7 +306,11 @@ def train(skill_path: Path, primitive: Optional[str] = None, algorithm: Optional
                 if previous is not None:
                     files.copy(target, previous)
                 policy_file.save(target, tensors, header)
-            _write_curve(work, state["curve"], f"{skill.name}: {instance.name} ({algorithm})")
+            try:
+                _write_curve(work, state["curve"], f"{skill.name}: {instance.name} ({algorithm})")
+            except files.WriteError as error:  # after the policy: say that it is there
+                written = f"the policy was written to {target}" if learned else "no policy was written"
+                raise files.WriteError(f"{error}; {written}") from None
     recent = state["curve"][-20:]
     return TrainResult(instance.name, state["episodes"], int(model.num_timesteps), wall,
                        sum(r["success"] for r in recent) / len(recent) if recent else 0.0,
@@ -477,6 +483,10 @@ def _check_outputs(skill: m.Skill, out: Optional[Path], target: Path, work: Path
         raise TrainingError(f"{target}: the policy path is a folder; give {where} a file name")
     if target.exists() and not policy_file.is_policy_file(target):
         raise TrainingError(f"{target}: exists and is not a policy file; move it away or give {where} another path")
+    kept = policy_file.kept_previous(target)
+    if kept.is_dir() or (kept.exists() and not policy_file.is_policy_file(kept)):
+        raise TrainingError(f"{kept}: the policy this training replaces is kept there, but it is "
+                            f"{'a folder' if kept.is_dir() else 'not a policy file'}; move it away")
     try:
         files.check_writable(target, folders=True)
         files.check_folder(work)

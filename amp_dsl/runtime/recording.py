@@ -50,8 +50,7 @@ def record_episode(skill: m.Skill, seed: int, policy: str, path: Path) -> int:
                 handle.write(data)
         else:
             with files.replacing(path, suffix=path.suffix) as temporary:  # imageio picks the codec by the suffix
-                # blocks of 8 pixels: the frames (640 x 480) need no resizing for the codec
-                imageio.mimsave(temporary, frames, fps=FRAMES_PER_S, macro_block_size=8)
+                _write_video(imageio, temporary, frames, path)
     except files.WriteError as error:
         raise RecordingError(f"--record {error}")
     except (ValueError, ImportError) as error:  # imageio's own messages run over several lines: the first
@@ -76,3 +75,24 @@ def _captioned(image, title: str, episode: Episode):
     for k, line in enumerate(lines):
         draw.text((8, 4 + 19 * k), line, fill=(20, 20, 20), font=font)
     return np.asarray(picture)
+
+
+def _write_video(imageio, temporary: Path, frames: list, path: Path) -> None:
+    """Encode the frames into `temporary` with ffmpeg, then read the video back: an ffmpeg that a full disk
+    or a file-size limit stopped may leave a cut-off file without a word, which would replace a good one.
+    ffmpeg's own log stays quiet (it writes to the terminal, not into imageio's error)."""
+    likely = "a full disk, a file-size limit or a folder it may not write?"
+    try:
+        # blocks of 8 pixels: the frames (640 x 480) need no resizing for the codec
+        imageio.mimsave(temporary, frames, fps=FRAMES_PER_S, macro_block_size=8, ffmpeg_log_level="quiet")
+    except OSError:  # ffmpeg ended early
+        raise RecordingError(f"--record {path}: cannot write the video (the encoder stopped: {likely}); the file "
+                             "there is as it was") from None
+    try:
+        with imageio.get_reader(temporary) as reader:
+            readable = reader.count_frames()
+    except (OSError, RuntimeError, ValueError, IndexError):
+        readable = 0
+    if readable != len(frames):
+        raise RecordingError(f"--record {path}: the video came out cut short ({readable} of {len(frames)} frames "
+                             f"readable: {likely}); the file there is as it was")

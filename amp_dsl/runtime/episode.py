@@ -198,8 +198,9 @@ class Episode:
             if sensor.cursor[0] == sensor.BLOCK:
                 sensor.refill()
             code, value, fired = active.sense(world.robot.link(), world.contact_sum(), not moving,
-                                              seconds(self.net_tick), seconds(active.tick), float(s.steps), gripper.done,
-                                              gripper.closed, evaluate and active.compiled_stops, *active.sensing)
+                                              seconds(self.net_tick), seconds(active.tick), float(s.steps),
+                                              gripper.done, gripper.closed, evaluate and active.compiled_stops,
+                                              *active.sensing)
         self._fill(active, frame_signals=moving)
         if not finite:
             self._end("failure", NON_FINITE.format(active.name))
@@ -237,8 +238,7 @@ class Episode:
             kernels.task_signals(robot.tcp_p, robot.tcp_r, active.task.p, active.task.r, active.angle_ref,
                                  self.world.sensor.value, robot.twist, s.world_force, s.world_twist, s.task_force,
                                  s.task_velocity, s.task_pose)
-        s.time = seconds(active.tick)
-        s.net_time = seconds(self.net_tick)
+        s.time, s.net_time = seconds(active.tick), seconds(self.net_tick)
         if active.setpoints.paths:
             active.setpoints.advance_phases(s.time)
         s.stamp = next(STAMPS)

@@ -88,6 +88,8 @@ def _write_video(imageio, temporary: Path, frames: list, path: Path) -> None:
     except OSError:  # ffmpeg ended early
         raise RecordingError(f"--record {path}: cannot write the video (the encoder stopped: {likely}); the file "
                              "there is as it was") from None
+    if files.is_stream(temporary):  # a pipe or a device: written in place, nothing to read back or keep
+        return
     try:
         with imageio.get_reader(temporary) as reader:
             readable = reader.count_frames()

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 
 import pytest
@@ -291,3 +292,11 @@ def test_a_power_of_ten_unit_gives_the_si_value_its_decimal_is(written, unit, si
     assert to_si(float(written), unit) == si
     model = check_text(skill(declarations=f"param given = {written} {unit}")).model
     assert model.params["given"].value == si
+
+
+def test_a_norm_of_constants_folds_as_the_runtime_computes_it():
+    """Without squaring out of range: the checker had refused `norm(1e200 m, 1e200 m)` as not finite and
+    folded `norm(1e-200 m, 1e-200 m)` to 0, where the runtime's `math.hypot` gives both."""
+    big = check_text(skill(declarations="param given = norm(1e200 m, 1e200 m)")).model
+    small = check_text(skill(declarations="param given = norm(3e-200 m, 4e-200 m)")).model
+    assert big.params["given"].value == math.hypot(1e200, 1e200) and small.params["given"].value == 5e-200

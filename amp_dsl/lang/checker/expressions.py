@@ -581,7 +581,7 @@ def _fold(fn: str, args: list[float]) -> float:
         value = {
             "abs": lambda: abs(args[0]), "exp": lambda: math.exp(args[0]), "log": lambda: math.log(args[0]),
             "sin": lambda: math.sin(args[0]), "cos": lambda: math.cos(args[0]), "sqrt": lambda: math.sqrt(args[0]),
-            "min": lambda: min(args), "max": lambda: max(args), "norm": lambda: math.sqrt(sum(a * a for a in args)),
+            "min": lambda: min(args), "max": lambda: max(args), "norm": lambda: math.hypot(*args),
         }[fn]()
     except (ValueError, OverflowError):
         return math.nan

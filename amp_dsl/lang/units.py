@@ -146,6 +146,7 @@ def to_si(value: float, unit: str) -> float:
         return value * UNITS[unit][0]
     return float(Decimal(repr(value)).scaleb(exponent))
 
+
 #: SI prefixes a person may put before one of the language's unprefixed units (`K` for `k` too)
 _PREFIXES = {"G": 1e9, "M": 1e6, "k": 1e3, "K": 1e3, "d": 1e-1, "c": 1e-2, "m": 1e-3, "u": 1e-6, "n": 1e-9}
 _UNPREFIXED = ("m", "rad", "s", "Hz", "m/s", "rad/s", "N", "Nm", "N/m", "Nm/rad", "g")

@@ -27,6 +27,7 @@ from amp_dsl.runtime.frames import BUILTIN, FrameResolver
 from amp_dsl.runtime.movement import Demonstration
 
 DT = 1.0 / CONTROL_RATE_HZ
+AXES = "xyzabc"
 
 
 def seconds(ticks: int) -> float:
@@ -34,7 +35,6 @@ def seconds(ticks: int) -> float:
     nearest 0.7, which `0.7 s` and `700 ms` are too; 700 * DT is one step above it, so `time > 0.7 s`
     fired a tick early)."""
     return ticks / CONTROL_RATE_HZ
-AXES = "xyzabc"
 
 
 @dataclass(frozen=True)

@@ -300,3 +300,18 @@ def test_a_norm_of_constants_folds_as_the_runtime_computes_it():
     big = check_text(skill(declarations="param given = norm(1e200 m, 1e200 m)")).model
     small = check_text(skill(declarations="param given = norm(3e-200 m, 4e-200 m)")).model
     assert big.params["given"].value == math.hypot(1e200, 1e200) and small.params["given"].value == 5e-200
+
+
+@pytest.mark.parametrize("first, second, warned_line", [
+    ("until time > 0.7 s -> success", "timeout 0.7 s -> failure", 10),   # the timeout holds a tick sooner
+    ("until time >= 0.7 s -> success", "timeout 0.7 s -> failure", 11),  # the same tick: the first wins
+    ("until time > 0.7 s -> success", "timeout 0.701 s -> failure", 11),
+    ("timeout 0.7 s -> failure", "until time > 0.7 s -> success", 11),
+    ("until time > 0.7 s -> success", "timeout 0.702 s -> failure", 11),  # a tick after the until
+    ("until time > 0.7 s -> success", "timeout 0.69 s -> failure", 10),
+])
+def test_a_time_bound_that_never_fires_is_judged_on_the_exact_clock(first, second, warned_line):
+    axes = f"x, y, z: velocity 0 mm/s\n        a, b, c: velocity 0 deg/s\n        {first}\n        {second}"
+    text = skill(axes).replace("        timeout 2 s -> success\n", "")
+    lines = [d.span.line for d in check_text(text).diagnostics if d.code == "W104"]
+    assert lines == ([warned_line] if warned_line else []), (lines, text)

@@ -2,11 +2,14 @@
 
 from __future__ import annotations
 
+import math
+import sys
 from typing import TYPE_CHECKING, Optional
 
 from amp_dsl.lang import model as m
 from amp_dsl.lang import nodes as n
 from amp_dsl.lang.diagnostics import did_you_mean
+from amp_dsl.lang.worlds import CONTROL_RATE_HZ
 
 if TYPE_CHECKING:
     from amp_dsl.lang.checker.skill import SkillChecker
@@ -91,10 +94,14 @@ def _unreachable_conditions(ck, prim: n.Primitive, transitions: list[n.Transitio
     seen: dict[str, int] = {}
     earliest_timeout = None  # (seconds, line, where its bound is written)
     blocked_by = None  # (line, where the condition that always holds is written)
+    ticks = [_timeout_seconds(ck, prim, priority, t) for priority, t in enumerate(transitions)]
     for priority, t in enumerate(transitions):
         info = ck.transition_infos.get((prim.name.name, priority), (None, None))[1]
         key = ck.transitions_text(t)
-        seconds = _timeout_seconds(ck, prim, priority, t)
+        seconds = ticks[priority]
+        # a later time bound that holds on an earlier tick (`timeout 0.7 s` after `until time > 0.7 s`)
+        sooner = next((later for k, later in enumerate(transitions[priority + 1:], priority + 1)
+                       if seconds is not None and ticks[k] is not None and ticks[k] < seconds), None)
         if blocked_by is not None:
             ck.r.report("W104", t.condition.span, f"this condition can never fire: the condition on line "
                         f"{blocked_by[0]} always holds first", about=(blocked_by[1],))
@@ -104,6 +111,10 @@ def _unreachable_conditions(ck, prim: n.Primitive, transitions: list[n.Transitio
         elif seconds is not None and earliest_timeout is not None and seconds >= earliest_timeout[0]:
             ck.r.report("W104", t.condition.span, f"this time bound can never fire: the one on line "
                         f"{earliest_timeout[1]} is reached first", about=(t.condition.span, earliest_timeout[2]))
+        elif sooner is not None:
+            ck.r.report("W104", t.condition.span, f"this time bound can never fire: the one on line "
+                        f"{sooner.span.line} holds first (`time > Q` holds a tick after `time >= Q`)",
+                        about=(t.condition.span, sooner.condition.span))
         elif info is not None and info.node is not None and (beyond := _beyond_limit(info.node, ck.limits)):
             limit = ck.limit_spans.get(beyond[1])
             ck.r.report("W104", t.condition.span, f"this condition can never fire: {beyond[0]}",
@@ -186,11 +197,27 @@ def _bound_seconds(ck, condition: n.Expr) -> Optional[float]:
     return float(info.const) if info.const is not None and not isinstance(info.const, bool) else None
 
 
-def _timeout_seconds(ck, prim, priority: int, t: n.Transition):
+def _timeout_seconds(ck, prim, priority: int, t: n.Transition) -> Optional[int]:
+    """The tick a time bound first holds on (`timeout Q` and `time >= Q` at Q, `time > Q` a tick after
+    where Q is a whole tick: the clock is exact), or None for a condition that is not one."""
     if t.kind == "timeout":
         info = ck.transition_infos.get((prim.name.name, priority), (None, None))[1]
-        return float(info.const) if info is not None and info.const is not None else None
-    return _bound_seconds(ck, t.condition) if isinstance(t.condition, n.Compare) else None
+        seconds = float(info.const) if info is not None and info.const is not None else None
+        return None if seconds is None else _first_tick(seconds, strict=False)
+    if not isinstance(t.condition, n.Compare):
+        return None
+    seconds = _bound_seconds(ck, t.condition)
+    return None if seconds is None else _first_tick(seconds, strict=t.condition.ops[0] == ">")
+
+
+def _first_tick(seconds: float, strict: bool) -> int:
+    """The first tick k whose time k / rate is at least (`strict`: beyond) `seconds`."""
+    if not math.isfinite(seconds) or abs(seconds) > 1e9:  # beyond a tick's resolution in a double
+        return sys.maxsize if seconds > 0 else 0
+    tick = max(0, math.ceil(seconds * CONTROL_RATE_HZ) - 1)
+    while tick / CONTROL_RATE_HZ < seconds or (strict and tick / CONTROL_RATE_HZ == seconds):
+        tick += 1
+    return tick
 
 
 def check_unused(ck: "SkillChecker") -> None:

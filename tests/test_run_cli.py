@@ -270,6 +270,21 @@ def test_record_writes_an_mp4_and_says_so_in_one_line(tmp_path: Path, capsys):
     assert [p.name for p in tmp_path.iterdir()] == ["press.mp4"]
 
 
+@pytest.mark.parametrize("suffix", [".gif", ".mp4"])
+def test_an_episode_too_short_for_a_frame_records_nothing_and_says_so(tmp_path: Path, capsys, suffix):
+    skill = tmp_path / "short.mpnet"
+    text = (SIM / "press.mpnet").read_text()
+    assert text.count('timeout 3 s -> failure "no contact"') == 1
+    skill.write_text(text.replace('timeout 3 s -> failure "no contact"', 'timeout 20 ms -> failure "no contact"'))
+    video = tmp_path / f"short{suffix}"
+    video.write_bytes(b"an earlier video")
+    short = run(["run", str(skill), "--record", str(video)])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert short == 2 and err[-1] == (f"amp-run: error: --record {video}: the episode ended before its first frame "
+                                      "(one every 40 ms); nothing was written")
+    assert video.read_bytes() == b"an earlier video"
+
+
 def test_an_mp4_that_a_file_size_limit_cuts_short_leaves_the_video_there_as_it_was(tmp_path: Path):
     """ffmpeg stopped by the limit (SIGXFSZ) left a cut-off file, which replaced the good one, and run said
     it wrote it."""

@@ -42,6 +42,9 @@ def record_episode(skill: m.Skill, seed: int, policy: str, path: Path) -> int:
         Episode(compile_skill(skill), world, choose_policies(skill, policy), observer=capture).run(seed)
     finally:
         world.close()
+    if not frames:  # a frame every 40 ms: an episode that ended sooner gives none
+        raise RecordingError(f"--record {path}: the episode ended before its first frame (one every "
+                             f"{1000 // FRAMES_PER_S} ms); nothing was written")
     try:
         if path.suffix.lower() == ".gif":  # encoded in memory, so that only our own write can fail
             # imageio's pillow writer takes each frame's duration in milliseconds

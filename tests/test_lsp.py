@@ -571,3 +571,28 @@ def test_a_document_that_starts_with_a_byte_order_mark_is_formatted_and_keeps_it
     (edit,) = client.request("textDocument/formatting", {"textDocument": {"uri": skill.absolute().as_uri()},
                                                           "options": {"tabSize": 4, "insertSpaces": True}})
     assert edit["newText"] == "\ufeff" + PLUS.read_text()
+
+
+def test_a_user_opened_before_its_missing_used_file_is_checked_again_when_that_file_opens(client, tmp_path):
+    skill, used = tmp_path / "peg.mpnet", tmp_path / "lib" / "touch_down.mpnet"
+    text = GUARDED.read_text().replace('use lift from "lib/retract.mpnet" with (height = 40 mm)\n', "").replace(
+        "        on success -> success\n        on failure -> failure \"stuck in the hole\"\n", "").replace(
+        "    call lift {\n    }\n", "").replace("-> lift", "-> success")
+    found = client.open(skill, text)["diagnostics"]
+    assert [d["code"] for d in found] == ["E002"]  # not there yet
+    client.open(used, (HERE.parent / "skills" / "lib" / "touch_down.mpnet").read_text())
+    assert client.diagnostics(skill, 1)["diagnostics"] == []  # the user, checked again with the new buffer
+
+
+def test_a_used_file_with_a_hash_in_its_name_is_read_from_its_buffer(client, tmp_path):
+    used = tmp_path / "touch#1.mpnet"
+    used.write_text((HERE.parent / "skills" / "lib" / "touch_down.mpnet").read_text())
+    skill = tmp_path / "peg.mpnet"
+    user = ('skill s {\n    world peg_in_hole\n    limits { force 30 N  velocity 50 mm/s  time 20 s }\n'
+            '    use touch from "touch#1.mpnet"\n    start touch\n'
+            '    call touch {\n        on success -> success\n        on failure -> failure\n    }\n}\n')
+    assert client.open(skill, user)["diagnostics"] == []
+    client.send("textDocument/didOpen", {"textDocument": {"uri": used.as_uri(), "languageId": "mpnet", "version": 1,
+                                                          "text": used.read_text().replace("= 3 N", "= 3 mm")}})
+    found = client.diagnostics(skill, 1)["diagnostics"]
+    assert found and "touch#1.mpnet, line" in found[0]["message"], found

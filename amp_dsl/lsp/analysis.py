@@ -18,6 +18,7 @@ from typing import Iterator, Optional
 
 from lark.exceptions import UnexpectedInput
 
+from amp_dsl.lang import files
 from amp_dsl.lang import nodes as n
 from amp_dsl.lang.checker.expressions import BUILTIN_FRAMES, FRAMED_SIGNALS, FUNCTIONS, SEGMENTS
 from amp_dsl.lang.checker.skill import SkillChecker
@@ -97,8 +98,14 @@ def analyse(text: str, path: str, texts: Optional[dict[Path, str]] = None) -> An
     checker = SkillChecker(source.skill, path, {}, used, (Path(path).absolute(),))
     _, diagnostics = checker.run()
     ordered = sorted(_declarations(source.skill, text), key=lambda d: (d.span.line, d.span.column))
+    named = set()  # the files its `use` lines name, read or not (one missing now may be opened later)
+    for item in (i for i in source.skill.items if isinstance(i, n.Use)):
+        try:
+            named.add(files.resolved(Path(path).absolute().parent / item.path))
+        except files.FileProblem:
+            pass
     return Analysis(text, path, _here(unique_sorted(diagnostics), path, checker), source, checker, ordered,
-                    uses=frozenset(used.files))
+                    uses=frozenset(used.files | named))
 
 
 def _here(diagnostics: list[Diagnostic], path: str, checker: SkillChecker) -> list[Diagnostic]:

@@ -9,7 +9,6 @@ line is half written. Formatting is `amp-run fmt`'s, offered only for a file tha
 
 from __future__ import annotations
 
-import os
 import re
 from pathlib import Path
 from typing import Optional
@@ -68,9 +67,11 @@ def _lf(text: str) -> str:
     return text.replace("\r\n", "\n").replace("\r", "\n")
 
 
-def _resolved(uri: str) -> Optional[Path]:
-    """The file a `file:` URI names, resolved as the checker resolves a used file; None for other URIs."""
-    path = to_fs_path(uri) if uri.startswith("file:") else None
+def _resolved(uri: str, path: Optional[str] = None) -> Optional[Path]:
+    """The file a `file:` URI names (or its document's `path`, which pygls read from the URI as the editor
+    sent it: a `#` in a name is a fragment to the URI's unquoted form), resolved as the checker resolves a
+    used file; None for other URIs."""
+    path = path or (to_fs_path(uri) if uri.startswith("file:") else None)
     try:
         return files.resolved(Path(path)) if path else None
     except files.FileProblem:
@@ -239,7 +240,7 @@ class SkillServer(LanguageServer):
         """The other open files' texts as the editor has them, by resolved path (a used one is read so)."""
         out = {}
         for other, document in self.workspace.text_documents.items():
-            path = _resolved(other)
+            path = _resolved(other, getattr(document, "path", None))
             if other != uri and path is not None:
                 out[path] = _lf(document.source)
         return out
@@ -324,7 +325,7 @@ def _definition(ls: SkillServer, params: t.DefinitionParams) -> Optional[t.Locat
         return None
     path, span = found
     if path != analysis.path:  # a used, world or demonstration file: its start
-        uri = Path(os.path.normpath(Path(path).absolute())).as_uri()  # `lib/../x.mpnet` is one document
+        uri = Path(path).resolve().as_uri()  # the file the checker reads: `lib/../x.mpnet` and links resolved
         return t.Location(uri=uri, range=t.Range(t.Position(0, 0), t.Position(0, 0)))
     document = _document(ls, params)
     return t.Location(uri=params.text_document.uri, range=_range(span, document))

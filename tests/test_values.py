@@ -315,3 +315,9 @@ def test_a_time_bound_that_never_fires_is_judged_on_the_exact_clock(first, secon
     text = skill(axes).replace("        timeout 2 s -> success\n", "")
     lines = [d.span.line for d in check_text(text).diagnostics if d.code == "W104"]
     assert lines == ([warned_line] if warned_line else []), (lines, text)
+
+
+def test_a_long_literal_in_a_power_of_ten_unit_is_rounded_once():
+    """Its digits shifted as written, not first read as a double and then shifted (two roundings)."""
+    model = check_text(skill(declarations="param given = 0.73662585178128657 mm")).model
+    assert model.params["given"].value == 0.00073662585178128657

@@ -12,6 +12,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from decimal import Decimal
+from typing import Optional
 
 
 @dataclass(frozen=True)
@@ -137,14 +138,15 @@ _DECIMAL_EXPONENTS = {unit: exponent for unit, (factor, _) in UNITS.items()
                       if (exponent := round(math.log10(factor))) != 0 and float(f"1e{exponent}") == factor}
 
 
-def to_si(value: float, unit: str) -> float:
-    """`value` written in `unit`, in SI. A power-of-ten unit shifts the decimal and rounds once, so that
-    `700 ms` is the double nearest 0.7, as `0.7 s` is, and `time >= 700 ms` holds on the tick it says
-    (700 * 1e-3 is one step above it); other units multiply by their factor."""
+def to_si(value: float, unit: str, written: Optional[str] = None) -> float:
+    """`value` (as `written`, where the number is a literal) in `unit`, in SI. A power-of-ten unit shifts
+    the decimal and rounds once, so that `700 ms` is the double nearest 0.7, as `0.7 s` is, and
+    `time >= 700 ms` holds on the tick it says (700 * 1e-3 is one step above it); other units multiply
+    by their factor."""
     exponent = _DECIMAL_EXPONENTS.get(unit)
     if exponent is None or not math.isfinite(value):
         return value * UNITS[unit][0]
-    return float(Decimal(repr(value)).scaleb(exponent))
+    return float(Decimal(written if written is not None else repr(value)).scaleb(exponent))
 
 
 #: SI prefixes a person may put before one of the language's unprefixed units (`K` for `k` too)

@@ -209,7 +209,7 @@ class ExpressionChecker:
         value = float(node.text)
         if node.unit is None:
             return Info(NUM, m.Const.make(value=value), DIMENSIONLESS, bare=True, const=value)
-        si, dim = to_si(value, node.unit), UNITS[node.unit][1]
+        si, dim = to_si(value, node.unit, node.text), UNITS[node.unit][1]
         if not self.finite(node, si):  # `1e308 N/mm` overflows in SI
             return ERR
         return Info(NUM, m.Const.make(value=si), dim, const=si)

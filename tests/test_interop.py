@@ -207,6 +207,25 @@ def test_an_import_whose_write_fails_names_the_policy_file_not_a_temporary_one(t
     assert not target.exists() and [p.name for p in target.parent.iterdir()] == []
 
 
+def test_an_import_refuses_a_file_of_another_kind_where_the_replaced_policy_is_kept(tmp_path, capsys):
+    from stable_baselines3 import PPO
+
+    skill = tmp_path / "first_learned.mpnet"
+    shutil.copy(TUTORIAL, skill)
+    env = AdaptivePrimitiveEnv(skill)
+    PPO("MlpPolicy", env, n_steps=8, batch_size=8, device="cpu").save(tmp_path / "model.zip")
+    env.close()
+    assert run(["policy", "import", str(tmp_path / "model.zip"), str(skill)]) == 0
+    kept = tmp_path / "policies" / "first_learned.search.prev.safetensors"
+    kept.write_text("notes, not a policy")
+    capsys.readouterr()
+    assert run(["policy", "import", str(tmp_path / "model.zip"), str(skill)]) == 2
+    (line,) = capsys.readouterr().err.strip().splitlines()
+    assert line == (f"amp-run: error: {kept}: the policy this replaces is kept there, but it is not a policy "
+                    "file; move it away")
+    assert kept.read_text() == "notes, not a policy"
+
+
 def test_normalisation_statistics_come_from_the_named_vecnormalize_file(tmp_path, capsys):
     from stable_baselines3 import PPO
     from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize

@@ -320,8 +320,8 @@ def test_a_folder_where_the_replaced_policy_is_kept_is_refused_before_training(t
     train(HAN, "insert", episodes=1, out=tmp_path, seed=3)
     (tmp_path / "han_modular_insert.insert.prev.safetensors").mkdir()
     trained = []
-    with pytest.raises(TrainingError, match=r"insert\.prev\.safetensors: the policy this training replaces is kept "
-                                            "there, but it is a folder; move it away"):
+    with pytest.raises(TrainingError, match=r"insert\.prev\.safetensors: the policy this replaces is kept there, "
+                                            "but it is a folder; move it away"):
         train(HAN, "insert", episodes=2, out=tmp_path, progress=lambda *seen: trained.append(seen))
     assert trained == []
 

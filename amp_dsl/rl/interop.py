@@ -286,6 +286,8 @@ def import_model(model_zip: Union[str, Path], skill: Union[str, Path, "m.Skill"]
     if target.exists() and not policy_file.is_policy_file(target):
         raise InteropError(f"{target}: exists and is not a policy file; move it away or give the learn block's "
                            "`policy` another path")
+    if (problem := policy_file.unkeepable(target)) is not None:
+        raise InteropError(problem)
     try:
         target.parent.mkdir(parents=True, exist_ok=True)
         files.check_writable(target)

@@ -483,10 +483,8 @@ def _check_outputs(skill: m.Skill, out: Optional[Path], target: Path, work: Path
         raise TrainingError(f"{target}: the policy path is a folder; give {where} a file name")
     if target.exists() and not policy_file.is_policy_file(target):
         raise TrainingError(f"{target}: exists and is not a policy file; move it away or give {where} another path")
-    kept = policy_file.kept_previous(target)
-    if kept.is_dir() or (kept.exists() and not policy_file.is_policy_file(kept)):
-        raise TrainingError(f"{kept}: the policy this training replaces is kept there, but it is "
-                            f"{'a folder' if kept.is_dir() else 'not a policy file'}; move it away")
+    if (problem := policy_file.unkeepable(target)) is not None:
+        raise TrainingError(problem)
     try:
         files.check_writable(target, folders=True)
         files.check_folder(work)

@@ -67,6 +67,16 @@ def kept_previous(path: Path) -> Path:
     return path.with_name(f"{path.stem}.prev{path.suffix}")
 
 
+def unkeepable(path: Path) -> Optional[str]:
+    """Why the policy file at `path` could not be kept when replaced (a folder or a file of another kind
+    where it goes), as a sentence naming that place; None when it can."""
+    kept = kept_previous(path)
+    if kept.is_dir() or (kept.exists() and not is_policy_file(kept)):
+        return (f"{kept}: the policy this replaces is kept there, but it is "
+                f"{'a folder' if kept.is_dir() else 'not a policy file'}; move it away")
+    return None
+
+
 def policy_class(algorithm: str) -> str:
     """The SB3 policy class the trainer uses for `algorithm` (recorded in the header)."""
     return "MlpLstmPolicy" if algorithm == "recurrent_ppo" else "MlpPolicy"

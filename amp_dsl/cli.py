@@ -872,7 +872,8 @@ class _Interrupts:
         raise KeyboardInterrupt
 
     def _again(self) -> None:
-        self.previous.setdefault(signal.SIGALRM, signal.signal(signal.SIGALRM, self))
+        if signal.SIGALRM not in self.previous:  # installed once, put back by `restore`
+            self.previous[signal.SIGALRM] = signal.signal(signal.SIGALRM, self)
         signal.setitimer(signal.ITIMER_REAL, self.AGAIN_S)
 
     def _unraisable(self, unraisable) -> None:

@@ -101,7 +101,7 @@ def analyse(text: str, path: str, texts: Optional[dict[Path, str]] = None) -> An
     named = set()  # the files its `use` lines name, read or not (one missing now may be opened later)
     for item in (i for i in source.skill.items if isinstance(i, n.Use)):
         try:
-            named.add(files.resolved(Path(path).absolute().parent / item.path))
+            named.add(files.resolved(checker.base_dir / item.path))  # as the checker resolves a `use`
         except files.FileProblem:
             pass
     return Analysis(text, path, _here(unique_sorted(diagnostics), path, checker), source, checker, ordered,

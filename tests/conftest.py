@@ -1,10 +1,16 @@
-"""Shared test setup: repository paths and the golden-file regeneration flag."""
+"""Shared test setup: repository paths, the golden-file regeneration flag, Ctrl-C as a terminal sends it."""
 
 from __future__ import annotations
 
+import signal
 from pathlib import Path
 
 import pytest
+
+# A suite started in the background by a shell without job control has SIGINT ignored, and so would
+# every command it starts; the interrupt tests need it as a terminal delivers it.
+if signal.getsignal(signal.SIGINT) is signal.SIG_IGN:
+    signal.signal(signal.SIGINT, signal.default_int_handler)
 
 ROOT = Path(__file__).resolve().parent.parent
 SKILLS = ROOT / "skills"

@@ -1,10 +1,12 @@
 """How long the language server takes from a typo to its diagnostic, on a 100-primitive file.
 
 Opens tests/lsp/hundred_primitives.mpnet in `amp-run lsp` over stdio, then sends `--changes` edits,
-each misspelling the param read by a different primitive (and the next one restoring it), and
-times each from sending `didChange` to receiving its `publishDiagnostics`.
+each misspelling the param read by a different primitive (and the next one restoring it), one every
+so often as a typist makes them (after the server's check interval), and times each from sending
+`didChange` to receiving its `publishDiagnostics`. Then sends `--burst` edits at once, as a paste or
+a replayed undo does, and times the last one's diagnostics and counts the checks published.
 
-    python benchmarks/lsp_latency.py --changes 40
+    python benchmarks/lsp_latency.py --changes 40 --burst 50
 """
 
 from __future__ import annotations
@@ -15,6 +17,7 @@ import time
 from pathlib import Path
 
 from amp_dsl.lsp.client import Client
+from amp_dsl.lsp.server import SkillServer
 
 FILE = Path(__file__).parents[1] / "tests" / "lsp" / "hundred_primitives.mpnet"
 
@@ -22,6 +25,7 @@ FILE = Path(__file__).parents[1] / "tests" / "lsp" / "hundred_primitives.mpnet"
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--changes", type=int, default=40)
+    parser.add_argument("--burst", type=int, default=50)
     args = parser.parse_args()
     text = FILE.read_text()
     client = Client()
@@ -31,17 +35,32 @@ def main() -> None:
     for k in range(args.changes):
         step = k % 100
         typo = text.replace(f"contact + {step / 10:g} N -> ", f"contcat + {step / 10:g} N -> ", 1)
+        time.sleep(SkillServer.CHECK_INTERVAL_S)
         start = time.perf_counter()
         (found,) = client.change(FILE, typo, 2 * k + 2)["diagnostics"]
         typo_s.append(time.perf_counter() - start)
         assert found["code"] == "E011"
+        time.sleep(SkillServer.CHECK_INTERVAL_S)
         start = time.perf_counter()
         assert client.change(FILE, text, 2 * k + 3)["diagnostics"] == []
         clean_s.append(time.perf_counter() - start)
-    client.close()
     for what, times in (("typo -> E011", typo_s), ("fix -> no diagnostics", clean_s)):
         print(f"{what:22}  median {statistics.median(times) * 1e3:6.1f} ms  max {max(times) * 1e3:6.1f} ms  "
               f"({len(times)} changes, {len(text.splitlines())} lines)")
+    first = 2 * args.changes + 2
+    last = first + args.burst - 1
+    uri = FILE.absolute().as_uri()
+    start = time.perf_counter()
+    for version in range(first, last + 1):
+        client.send("textDocument/didChange", {"textDocument": {"uri": uri, "version": version},
+                                               "contentChanges": [{"text": text}]})
+    published = []
+    while not published or published[-1] != last:
+        published.append(client.wait_for(lambda m: m.get("method") == "textDocument/publishDiagnostics")
+                         ["params"]["version"])
+    print(f"burst of {args.burst} edits: the last one's diagnostics after {(time.perf_counter() - start) * 1e3:.1f} ms,"
+          f" {len(published)} checks published")
+    client.close()
 
 
 if __name__ == "__main__":

@@ -1,21 +1,28 @@
 """`amp-run lsp`: the language server over stdio, on pygls.
 
-Every change is checked at once (a 100-primitive file checks in tens of milliseconds, so there is
-nothing to debounce) and its diagnostics published, then every open file that uses it is checked
-again (used files are read from the editor's buffers where they are open); hover, completion,
-definition and the outline use the last text of the file that parsed, so they keep working while a
-line is half written. Formatting is `amp-run fmt`'s, offered only for a file that parses.
+A change is checked at once and its diagnostics published (a 100-primitive file checks in tens of
+milliseconds), unless a check ended less than `SkillServer.CHECK_INTERVAL_S` ago: then it is checked
+when that interval has passed, together with every change made meanwhile, so that a burst of edits
+costs a few checks, not one each behind which the last waits; a request, and `shutdown`, first run
+the checks still due. Then every open file that uses it is checked again (used files are read from
+the editor's buffers where they are open); hover, completion, definition and the outline use the last
+text of the file that parsed, so they keep working while a line is half written. Formatting is
+`amp-run fmt`'s, offered only for a file that parses.
 """
 
 from __future__ import annotations
 
+import asyncio
 import re
+import sys
+import time
 from pathlib import Path
 from typing import Optional
 
 from lsprotocol import types as t
-from pygls.exceptions import (JsonRpcException, JsonRpcInvalidParams, JsonRpcInvalidRequest, JsonRpcMethodNotFound,
-                              JsonRpcParseError, JsonRpcServerNotInitialized)
+from pygls.exceptions import (FeatureNotificationError, JsonRpcException, JsonRpcInternalError, JsonRpcInvalidParams,
+                              JsonRpcInvalidRequest, JsonRpcMethodNotFound, JsonRpcParseError,
+                              JsonRpcServerNotInitialized)
 from pygls.lsp.server import LanguageServer
 from pygls.protocol import LanguageServerProtocol
 from pygls.uris import to_fs_path
@@ -130,9 +137,13 @@ class _Protocol(LanguageServerProtocol):
             self._send_response(msg_id, error=JsonRpcInvalidRequest("the server is already initialized")
                                 .to_response_error())
             return
+        if method_name == t.SHUTDOWN:  # what was typed last is published before the answer
+            self._server.up_to_date()
         super()._handle_request(msg_id, method_name, params)
 
     def _handle_notification(self, method_name: str, params):
+        if method_name == t.EXIT:  # a check due after the output is closed would fail on every write
+            self._server.cancel_due()
         if self._workspace is None and method_name != t.EXIT:
             return
         if method_name in (t.TEXT_DOCUMENT_DID_CHANGE, t.TEXT_DOCUMENT_DID_CLOSE) and not (
@@ -210,16 +221,60 @@ class _Resynchronising:
 class SkillServer(LanguageServer):
     """The server plus, per open file, its latest analysis and the latest one of a text that parsed."""
 
+    #: the least time between the end of one check and the start of a check of an edit (s): 50 quick edits
+    #: of a 700-line file were 50 checks of 47 ms each, the last published 2.3 s after it was typed
+    CHECK_INTERVAL_S = 0.1
+
     def __init__(self):
         super().__init__("amp-run", __version__, text_document_sync_kind=t.TextDocumentSyncKind.Full,
                          protocol_cls=_Protocol)
         self.latest: dict[str, a.Analysis] = {}
         self.parsed: dict[str, a.Analysis] = {}
+        self._due: dict[str, asyncio.TimerHandle] = {}
+        self._checked_at = -float("inf")
+
+    def changed(self, uri: str) -> None:
+        """An edit: checked at once, or with the edits that follow it once the check interval has passed."""
+        if uri in self._due:
+            return  # the due check reads the text as it is then
+        wait = self._checked_at + self.CHECK_INTERVAL_S - time.monotonic()
+        if wait <= 0.0:
+            self.check(uri)
+        else:
+            self._due[uri] = asyncio.get_running_loop().call_later(wait, self._check_due, uri)
+
+    def _check_due(self, uri: str) -> None:
+        """A due check, of a file still open (closed under another spelling of its URI, it is not). It runs
+        outside any handler, so an error in it is reported as pygls reports one in a handler, to the editor,
+        instead of escaping into the request that ran it or into the event loop."""
+        self._cancel_due(uri)
+        if not _is_open(self.workspace, uri):
+            return
+        try:
+            self.check(uri)
+        except Exception:  # as pygls reports a handler's
+            self._report_server_error(JsonRpcInternalError.of(sys.exc_info()), FeatureNotificationError)
+
+    def _cancel_due(self, uri: str) -> None:
+        due = self._due.pop(uri, None)
+        if due is not None:
+            due.cancel()
+
+    def cancel_due(self) -> None:
+        for uri in list(self._due):
+            self._cancel_due(uri)
 
     def check(self, uri: str) -> None:
         """Check the file and publish its findings, then those of every open file that uses it."""
+        self._cancel_due(uri)
         self._check(uri)
         self._check_users(uri)
+        self._checked_at = time.monotonic()
+
+    def up_to_date(self) -> None:
+        """Before answering about a file: the due checks, now (one of them may be of a file it uses)."""
+        for uri in list(self._due):
+            self._check_due(uri)
 
     def _check_users(self, uri: str) -> None:
         path = _resolved(uri)
@@ -247,6 +302,7 @@ class SkillServer(LanguageServer):
 
     def forget(self, uri: str) -> None:
         """A closed file: its findings cleared, and the files that use it checked with it as saved."""
+        self._cancel_due(uri)
         self.latest.pop(uri, None)
         self.parsed.pop(uri, None)
         self.text_document_publish_diagnostics(t.PublishDiagnosticsParams(uri=uri, diagnostics=[]))
@@ -277,7 +333,7 @@ def _opened(ls: SkillServer, params: t.DidOpenTextDocumentParams) -> None:
 
 @server.feature(t.TEXT_DOCUMENT_DID_CHANGE)
 def _changed(ls: SkillServer, params: t.DidChangeTextDocumentParams) -> None:
-    ls.check(params.text_document.uri)
+    ls.changed(params.text_document.uri)
 
 
 @server.feature(t.TEXT_DOCUMENT_DID_CLOSE)
@@ -288,6 +344,7 @@ def _closed(ls: SkillServer, params: t.DidCloseTextDocumentParams) -> None:
 def _current(ls: SkillServer, uri: str) -> Optional[a.Analysis]:
     """The analysis for a position request: the current text for the words, the last parsed one for
     what they mean."""
+    ls.up_to_date()
     known = ls.known(uri)
     latest = ls.latest.get(uri)
     if known is None or latest is None or known is latest:
@@ -362,7 +419,5 @@ def _format(ls: SkillServer, params: t.DocumentFormattingParams) -> list[t.TextE
 def main() -> None:
     """Serve until `exit`; the process ends with 0 after `shutdown`, else 1, as the protocol asks (pygls's
     own exit code is lost in its event loop)."""
-    import sys
-
     server.start_io(stdin=_Resynchronising(sys.stdin.buffer))
     sys.exit(0 if server.protocol._shutdown else 1)

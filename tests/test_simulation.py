@@ -478,10 +478,10 @@ def test_a_far_position_target_is_approached_below_the_velocity_limit_and_held()
     assert abs(glide.mean() - 0.010) < 0.0005
 
 
-def _landing(tmp_path, line: str = ""):
+def _landing(tmp_path, line: str = "", force: str = "8 N"):
     path = tmp_path / "landing.mpnet"
     path.write_text((SKILLS / "force_landing.mpnet").read_text().replace("        z: force 8 N\n",
-                                                                        f"        z: force 8 N\n{line}"))
+                                                                        f"        z: force {force}\n{line}"))
     result = run_episodes(check_file(path).model, 1, 0, policy="zero", record=True).episodes[0]
     assert result.outcome == "success", result.reason
     rows = segment(result, "land")
@@ -503,6 +503,69 @@ def test_a_force_axis_crosses_free_space_at_a_bounded_speed_and_lands_gently(tmp
 def test_a_speed_line_bounds_a_force_axis_in_free_space(tmp_path):
     _, _, speed = _landing(tmp_path, "        speed z: 5 mm/s\n")
     assert 0.0045 < speed.max() < 0.0055
+
+
+def test_a_small_force_set_point_seeks_the_surface_at_the_free_space_speed(tmp_path):
+    """`z: force 2 N`, which the admittance alone takes across at 2 N / (K T_f) = 8 mm/s: the seek takes
+    it at the free-space speed, lands below 20 N and settles at 2 N within 0.1 N."""
+    from amp_dsl.runtime.control import FREE_SPEED
+
+    result, rows, speed = _landing(tmp_path, force="2 N")
+    assert FREE_SPEED * 0.95 < speed.max() < FREE_SPEED * 1.1
+    assert result.trace.column("contact_force_n")[rows].max() < 20.0
+    settled = result.trace.column("force_z")[rows][-500:]
+    assert abs(settled.mean() - 2.0) < 0.1 and settled.std() < 0.1
+
+
+def test_the_seek_acts_in_free_space_only():
+    """`kernels._seek`: the whole gap to the free-space speed once the axis has read no contact for
+    SEEK_AFTER_S, nothing before, nothing at once when it reads one (so that in contact the admittance
+    alone sets the force loop's gain), and nothing for a set-point the admittance takes across alone, or
+    for a zero one."""
+    g, largest, top, dt = 1.0 / (5000.0 * 0.05), 1.0 / (5000.0 * 0.025), 0.01, 0.001
+    gap = top - 2.0 * g  # 2 N: 10 mm/s wanted, 8 mm/s from the admittance
+    free = np.zeros(6)
+
+    def seek(f_d, f_meas, ticks=1):
+        return [kernels._seek(f_d, f_meas, top, g, largest, free, 0, dt) for _ in range(ticks)][-1]
+
+    assert seek(2.0, 0.0, 29) == 0.0 and seek(2.0, 0.0) == pytest.approx(gap)  # 30 ms without contact
+    assert seek(2.0, -3.0) == pytest.approx(gap)  # pulled away: still free space
+    assert seek(2.0, 0.25) == 0.0 and free[0] == 0.0  # a contact: at once
+    assert seek(2.0, 0.19, 29) == 0.0 and seek(2.0, 0.19) == pytest.approx(gap)  # below 10% of the set-point
+    free[0] = 0.0
+    assert seek(-2.0, 0.0, 30) == pytest.approx(-gap)
+    free[0] = 0.0
+    assert seek(8.0, 0.0, 30) == 0.0
+    free[0] = 0.0
+    assert seek(0.0, 0.0, 30) == 0.0
+    free[0] = 0.0
+    assert seek(0.1, 0.0, 30) == pytest.approx(0.1 * (largest - g))
+
+
+def test_a_light_press_in_contact_is_held_by_the_admittance_alone():
+    """0.7 N on the table, below the 2.5 N from which the admittance alone crosses free space at 10 mm/s:
+    the seek stays out of the contact, so the press holds at the sensor's noise and never lifts off (a
+    seek fading with the force error made it chatter, pressing 7% too hard)."""
+    result = episode("light_press")
+    assert result.outcome == "success", result.reason
+    rows = segment(result, "press", last_s=2.0)
+    reading = result.trace.column("force_z")[rows]
+    assert abs(reading.mean() - 0.7) < 0.005 and reading.std() < 0.03
+    assert result.trace.column("contact_force_n")[rows].min() > 0.3
+
+
+@pytest.mark.parametrize("force, line, expected", [
+    ("2 N", "        speed z: 20 mm/s\n", 2.0 / (5000.0 * 0.025)),  # the seek's bound: |f_d| / (K T_seek)
+    ("0.5 N", "", 0.5 / (5000.0 * 0.025)),
+])
+def test_the_seek_is_bounded_by_its_time_constant(tmp_path, force, line, expected):
+    from amp_dsl.runtime.control import SEEK_TIME_CONSTANT_S
+
+    assert SEEK_TIME_CONSTANT_S == 0.025
+    _, _, speed = _landing(tmp_path, line, force)
+    crossing = speed[500:2000]  # a steady part of the descent (both are still above the table at 2 s)
+    assert abs(np.median(crossing) - expected) < 0.05 * expected and speed.max() < expected * 1.15
 
 
 def test_an_impact_beyond_the_force_limit_ends_the_run_on_it():

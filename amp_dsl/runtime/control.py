@@ -6,8 +6,10 @@ that depends on the axis's kind:
     position: the commanded pose x_c, moved towards the set-point along a trapezoidal path
               (speed at most `speed`, acceleration a_max), with its velocity v_c and acceleration a_c
     velocity: a target moving at the set-point v_d, leading a blocked TCP by at most 6 mm
-    force:    a target moving at v = -clip(f_d - f_meas, +-) / (K T_f), at most at the axis's free-space
-              `speed`, leading the TCP by at most (|f_d| + margin) / K (admittance control)
+    force:    a target moving at v = -(f_d - f_meas) / (K T_f), at most at the axis's free-space `speed` v_f,
+              leading the TCP by at most (|f_d| + margin) / K (admittance control); in free space (no contact
+              read for 30 ms, `kernels._seek`) a set-point too small for that to reach v_f seeks:
+              v -= sign(f_d) s, s = max(0, min(v_f, |f_d| / (K T_s)) - |f_d| / (K T_f))
     follow:   the followed trajectory's pose x_d and velocity v_d (a feed-forward), tick by tick
     braking:  a primitive begun while the TCP translates as the last one commanded (v_0, per axis the
               smaller of the two where they agree, if faster than BRAKE_FROM) adds to its position and
@@ -21,11 +23,12 @@ that depends on the axis's kind:
 
 (task frame; L: task-space inertia; N: dynamically consistent null-space
 projector). A force axis regulates its force through the target it moves:
-in free space it travels at its bounded free-space speed, on a surface the
-stretch K (x_t - x) settles where the measured force equals the set-point,
-with the time constant T_f, and while the force cannot be reached the
-target stops at the stretch that pushes with the set-point plus the margin
-(no windup). Because every axis tracks its own target with its own
+in free space it travels at its bounded free-space speed (a set-point below
+K T_f v_f with the seek's help, which ends as soon as the axis reads a
+contact), on a surface the stretch K (x_t - x) settles where the measured
+force equals the set-point, with the time constant T_f, and while the
+force cannot be reached the target stops at the stretch that pushes with
+the set-point plus the margin (no windup). Because every axis tracks its own target with its own
 damping, a force axis moves nothing else: in a steady descent its damping
 term, which acts through L and would push the other axes through L's cross
 terms, is zero. The stiffness term is the skill's true Cartesian stiffness,
@@ -78,6 +81,10 @@ BRAKE_TURN_FROM = math.radians(2.0)                  # rad/s
 FREE_SPEED = 0.01                   # m/s
 FREE_ANGULAR_SPEED = math.radians(10.0)              # rad/s
 FORCE_TIME_CONSTANT_S = 0.05
+#: a set-point too small for the admittance to take it across free space at its speed (|f_d| < K T_f v)
+#: seeks there (`kernels.SEEK_BELOW`, `kernels.SEEK_AFTER_S`): its target moves at |f_d| / (K T_s), at most
+#: at the speed, so that a first contact grows with the set-point
+SEEK_TIME_CONSTANT_S = 0.025
 FORCE_MARGIN = np.array([5.0, 5.0, 5.0, 0.5, 0.5, 0.5])
 #: translations never move faster than this share of the velocity limit in force, whatever `speed` says
 SPEED_SHARE = 0.5
@@ -136,13 +143,14 @@ class ControlFault(Exception):
 #: the controller's state in one record, which the control loop's compiled command takes whole: the task
 #: frame's rotation and angle reference, the gains (`kernels` rows), the approach's accelerations and the
 #: stop deceleration, the commanded pose and velocity, the motion being braked (m/s, task axes), the
-#: angular velocity commanded and the stiffness term of the last tick (task axes), the dynamics terms
+#: angular velocity commanded and the stiffness term of the last tick (task axes), how long each force
+#: axis has read no contact (s, `kernels._seek`), the dynamics terms
 #: (`kernels.dynamics_terms`: the 7x12 torque map and the bias torques), the torques of the last tick
 #: (Nm), the effort limit (Nm) and the ticks since the dynamics were refreshed
 CONTROLLER_STATE = np.dtype([("frame_r", "f8", (3, 3)), ("angle_ref", "f8", (3, 3)),
                              ("gains", "f8", (kernels.GAIN_ROWS, 6)), ("approach", "f8", 4),
                              ("commanded", "f8", 6), ("commanded_velocity", "f8", 6), ("brake", "f8", 6),
-                             ("turn", "f8", 3), ("spring", "f8", 6),
+                             ("turn", "f8", 3), ("spring", "f8", 6), ("free", "f8", 6),
                              ("jt", "f8", (7, 12)),
                              ("bias", "f8", 7), ("tau", "f8", 7), ("effort", "f8"), ("age", "i8")])
 
@@ -173,8 +181,8 @@ class HybridController:
         self.stiffness = DEFAULT_STIFFNESS.copy()
         self.state = np.zeros(1, CONTROLLER_STATE)
         (self.frame_r, self.angle_ref, self.gains, self.approach, self.commanded, self.commanded_velocity, self.brake,
-         self.turn, self.spring, self.jt, self.bias, self.tau) = (self.state[name][0]
-                                                                  for name in CONTROLLER_STATE.names[:-2])
+         self.turn, self.spring, self.free, self.jt, self.bias, self.tau) = (self.state[name][0]
+                                                                             for name in CONTROLLER_STATE.names[:-2])
         self.age = self.state["age"]  # a view of one entry: age[0]
         self.frame_r[:] = np.eye(3)
         self.angle_ref[:] = np.eye(3)
@@ -202,6 +210,7 @@ class HybridController:
         self.commanded_velocity[:] = 0.0
         self.brake[:] = 0.0
         self.turn[:] = 0.0
+        self.free[:] = 0.0
         held = (modes == MOTION) | (modes == VELOCITY)
         for part, last, threshold in ((slice(0, 3), commanded, BRAKE_FROM), (slice(3, 6), turned, BRAKE_TURN_FROM)):
             now = velocity[part]
@@ -220,6 +229,7 @@ class HybridController:
         gains[kernels.MAX_ERROR] = np.where(force, np.inf, MAX_ERROR)  # a force axis's lead bounds it
         gains[kernels.SPEED] = speeds
         gains[kernels.ADMITTANCE] = 1.0 / (stiffness * FORCE_TIME_CONSTANT_S)
+        gains[kernels.SEEK_ADMITTANCE] = 1.0 / (stiffness * SEEK_TIME_CONSTANT_S)
         gains[kernels.FORCE_MARGIN] = FORCE_MARGIN
         self._refreshes = 0
 
@@ -229,6 +239,7 @@ class HybridController:
         self.brake[:] = 0.0
         self.turn[:] = 0.0
         self.spring[:] = 0.0
+        self.free[:] = 0.0
 
     def move_frame(self, frame_r: np.ndarray) -> None:
         """The task frame turned (a `moving` frame): new axes, the same gains and force integrators;

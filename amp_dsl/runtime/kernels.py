@@ -19,11 +19,12 @@ from amp_dsl.transforms import coordinates_kernel, matrix_kernel, rotvec_kernel
 #: rows of the `gains` array that `torques` reads (each 6 long, task axes): the stiffness, the damping
 #: rate, the axis's kind (1 in exactly one of the four mask rows), how far a moving target may lead the
 #: TCP (velocity axes, m or rad), the error saturation, the speed bound (position axes' approach, force
-#: axes' free-space speed; m/s or rad/s), the admittance of force axes (m/s per N, rad/s per Nm) and the
-#: push a force axis may add to its set-point when it cannot reach it (N, Nm)
+#: axes' free-space speed; m/s or rad/s), the admittance of force axes (m/s per N, rad/s per Nm), the
+#: push a force axis may add to its set-point when it cannot reach it (N, Nm) and the largest admittance
+#: its seek may reach (m/s per N, rad/s per Nm)
 (STIFFNESS, DAMPING_RATE, POSITION_MASK, VELOCITY_MASK, FORCE_MASK, LEAD, MAX_ERROR, SPEED, ADMITTANCE,
- FORCE_MARGIN, FOLLOW_MASK) = range(11)
-GAIN_ROWS = 11
+ FORCE_MARGIN, FOLLOW_MASK, SEEK_ADMITTANCE) = range(12)
+GAIN_ROWS = 12
 #: entries of the `approach` array: acceleration of the translation (m/s^2) and of each rotation
 #: angle (rad/s^2), and the decelerations that brake the motion a primitive starts in (m/s^2, rad/s^2)
 ACCELERATION, ANGULAR_ACCELERATION, STOP_DECELERATION, STOP_ANGULAR_DECELERATION = range(4)
@@ -35,6 +36,36 @@ def _approach_step(distance: float, speed: float, top: float, acceleration: floa
     and brake so as to arrive at rest (a trapezoidal profile)."""
     s = min(top, speed + acceleration * dt, math.sqrt(2.0 * acceleration * distance))
     return min(distance, max(s, acceleration * dt) * dt)
+
+
+#: a force axis reads no contact while its measured force, along its set-point, stays below this share of
+#: it or SEEK_FLOOR, whichever is larger (N on x y z, Nm on a b c: five standard deviations of the filtered
+#: reading's noise), and below half the set-point; after SEEK_AFTER_S of that it is in free space and
+#: seeks (s)
+SEEK_BELOW = 0.1
+SEEK_FLOOR_N, SEEK_FLOOR_NM = 0.15, 0.006
+SEEK_AFTER_S = 0.03
+
+
+@njit(cache=True)
+def _seek(f_d: float, f_meas: float, top: float, admittance: float, largest: float, free: np.ndarray, i: int,
+          dt: float) -> float:
+    """The speed a force axis's target adds to its admittance velocity in free space, signed as its
+    set-point: what takes the whole set-point across at the axis's speed `top` (at most at `largest`
+    times it), once the axis has read no contact for SEEK_AFTER_S (`free[i]`, s, counted here), and nothing
+    at once when it reads one. Zero for a set-point that the admittance alone takes across at `top`, and
+    for a zero set-point; in contact the admittance alone regulates the force, so the seek leaves the
+    force loop's gain as it is."""
+    size = abs(f_d)
+    along = f_meas if f_d > 0.0 else -f_meas
+    if along < min(0.5 * size, max(SEEK_BELOW * size, SEEK_FLOOR_N if i < 3 else SEEK_FLOOR_NM)):
+        free[i] += dt
+    else:
+        free[i] = 0.0
+    seek = min(top, size * largest) - size * admittance
+    if seek <= 0.0 or free[i] < SEEK_AFTER_S - 1e-9:
+        return 0.0
+    return math.copysign(seek, f_d)
 
 
 @njit(cache=True)
@@ -159,7 +190,7 @@ def _angular_target(target, target_v, target_a) -> None:
 
 @njit(cache=True)
 def torques(x, twist, x_d, v_d, a_d, f_d, f_meas, extra, tcp_r, frame_r, angle_ref, gains, approach_limits, x_c,
-            v_c, brake, turn, jt, bias, dt, tau, spring) -> None:
+            v_c, brake, turn, free, jt, bias, dt, tau, spring) -> None:
     """Joint torques `tau` of the hybrid law for one tick (`control.py` gives the law), updating in place
     the commanded pose `x_c` and velocity `v_c` of the position axes (`approach`), the moving targets
     `x_d` of velocity and force axes (`v_d`, `a_d`: a followed path's velocity and acceleration), and the
@@ -167,7 +198,7 @@ def torques(x, twist, x_d, v_d, a_d, f_d, f_meas, extra, tcp_r, frame_r, angle_r
     nonzero on position and velocity axes only): while it lasts, the targets of those axes carry it on as
     it slows down. `turn` gets the angular velocity the rotation targets make (task axes, rad/s), and
     `spring` the stiffness term K (x_t - x) applied (task axes, N and Nm): what a next primitive's force
-    axes take over.
+    axes take over. `free` counts how long each force axis has read no contact (s; `_seek`).
 
     `gains` rows are indexed by the constants above; `jt` is the 7x12 matrix
     [J^T R Lambda | J^T R] mapping task-space accelerations (damping) and task
@@ -207,7 +238,8 @@ def torques(x, twist, x_d, v_d, a_d, f_d, f_meas, extra, tcp_r, frame_r, angle_r
             # a force axis: its target moves against the force error (admittance), at most at its free-space
             # speed, and leads the TCP by no more than the stretch that pushes with the set-point plus a margin
             top = gains[SPEED, i]
-            wanted = min(max(-gains[ADMITTANCE, i] * (f_d[i] - f_meas[i]), -top), top)
+            seek = _seek(f_d[i], f_meas[i], top, gains[ADMITTANCE, i], gains[SEEK_ADMITTANCE, i], free, i, dt)
+            wanted = min(max(-gains[ADMITTANCE, i] * (f_d[i] - f_meas[i]) - seek, -top), top)
             lead = (abs(f_d[i]) + gains[FORCE_MARGIN, i]) / gains[STIFFNESS, i]
         # the target's velocity changes at most at the approach's acceleration, which is fed forward while
         # it ramps (smaller changes are not: a force axis's follow the sensor's noise, which it would amplify)

@@ -110,7 +110,7 @@ def command(signals, setpoints, tcp, controller, dt) -> bool:
     c.age += 1
     kernels.torques(s.task_pose, s.task_velocity, p.x, p.v, p.a, p.f, s.task_force, p.extra, tcp[0].r,
                     c.frame_r, c.angle_ref, c.gains, c.approach, c.commanded, c.commanded_velocity, c.brake, c.turn,
-                    c.jt, c.bias, dt, c.tau, c.spring)
+                    c.free, c.jt, c.bias, dt, c.tau, c.spring)
     effort = c.effort
     tau = c.tau
     for j in range(tau.shape[0]):

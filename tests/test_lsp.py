@@ -598,21 +598,32 @@ def test_a_used_file_with_a_hash_in_its_name_is_read_from_its_buffer(client, tmp
     assert found and "touch#1.mpnet, line" in found[0]["message"], found
 
 
-def test_a_burst_of_edits_is_checked_a_few_times_and_its_last_text_published(tmp_path):
-    """30 edits sent at once: the last one's diagnostics arrive after at most a few checks (one check each
-    had kept the last one 30 checks behind), and a hover at once after a burst reads its last text."""
-    path = tmp_path / "hundred.mpnet"
+def _bursting(path: Path):
+    """A fresh server with the 100-primitive file open at `path`, and a function sending edits of its param
+    `contact` at once, one per version given (the version is the new value in newtons)."""
     text = HUNDRED.read_text()
     client = Client()
     client.initialize()
     client.open(path, text)
-    uri = path.absolute().as_uri()
 
     def burst(versions):
+        uri = path.absolute().as_uri()
         for version in versions:
-            client.send("textDocument/didChange", {"textDocument": {"uri": uri, "version": version}, "contentChanges": [
-                {"text": text.replace("contact = 2 N", f"contact = {version} N")}]})
+            client.send("textDocument/didChange", {"textDocument": {"uri": uri, "version": version},
+                                                   "contentChanges": [{"text": _edited(text, version)}]})
 
+    return client, burst
+
+
+def _edited(text: str, version: int) -> str:
+    return text.replace("contact = 2 N", f"contact = {version} N")
+
+
+def test_a_burst_of_edits_is_checked_a_few_times_and_its_last_text_published(tmp_path):
+    """30 edits sent at once: the last one's diagnostics arrive after at most a few checks (one check each
+    had kept the last one 30 checks behind), and a hover at once after a burst reads its last text."""
+    path = tmp_path / "hundred.mpnet"
+    client, burst = _bursting(path)
     burst(range(2, 32))
     published = []
     while not published or published[-1] != 31:
@@ -620,7 +631,7 @@ def test_a_burst_of_edits_is_checked_a_few_times_and_its_last_text_published(tmp
                          ["params"]["version"])
     assert len(published) <= 5, published
     burst(range(32, 42))
-    last = text.replace("contact = 2 N", "contact = 41 N")
+    last = _edited(HUNDRED.read_text(), 41)
     hover = client.at("textDocument/hover", path, *_position(last, "contact = 41 N", len("contact = ")))
     assert "41 N" in hover["contents"]["value"]
     assert client.close() == 0
@@ -629,15 +640,8 @@ def test_a_burst_of_edits_is_checked_a_few_times_and_its_last_text_published(tmp
 def test_shutdown_publishes_what_was_typed_last_and_exit_ends_quietly(tmp_path):
     """A check still due at `shutdown` is published before the answer (it had come after it, or, due at
     `exit`, failed on every write to the closed output and flooded stderr)."""
-    path = tmp_path / "hundred.mpnet"
-    text = HUNDRED.read_text()
-    client = Client()
-    client.initialize()
-    client.open(path, text)
-    uri = path.absolute().as_uri()
-    for version in range(2, 12):
-        client.send("textDocument/didChange", {"textDocument": {"uri": uri, "version": version}, "contentChanges": [
-            {"text": text.replace("contact = 2 N", f"contact = {version} N")}]})
+    client, burst = _bursting(tmp_path / "hundred.mpnet")
+    burst(range(2, 12))
     number = client.send("shutdown", {}, request=True)
     before = []
     while not before or before[-1].get("id") != number:

@@ -1,8 +1,8 @@
 """How long the language server takes from a typo to its diagnostic, on a 100-primitive file.
 
 Opens tests/lsp/hundred_primitives.mpnet in `amp-run lsp` over stdio, then sends `--changes` edits,
-each misspelling the param read by a different primitive (and the next one restoring it), one every
-so often as a typist makes them (after the server's check interval), and times each from sending
+each misspelling the param read by a different primitive (and the next one restoring it), 50 ms
+after the last diagnostics as a typist makes them, and times each from sending
 `didChange` to receiving its `publishDiagnostics`. Then sends `--burst` edits at once, as a paste or
 a replayed undo does, and times the last one's diagnostics and counts the checks published.
 
@@ -17,9 +17,9 @@ import time
 from pathlib import Path
 
 from amp_dsl.lsp.client import Client
-from amp_dsl.lsp.server import SkillServer
 
 FILE = Path(__file__).parents[1] / "tests" / "lsp" / "hundred_primitives.mpnet"
+PAUSE_S = 0.05  # between edits: faster than anyone types, slow enough that no edit waits for a check
 
 
 def main() -> None:
@@ -35,12 +35,12 @@ def main() -> None:
     for k in range(args.changes):
         step = k % 100
         typo = text.replace(f"contact + {step / 10:g} N -> ", f"contcat + {step / 10:g} N -> ", 1)
-        time.sleep(SkillServer.CHECK_INTERVAL_S)
+        time.sleep(PAUSE_S)
         start = time.perf_counter()
         (found,) = client.change(FILE, typo, 2 * k + 2)["diagnostics"]
         typo_s.append(time.perf_counter() - start)
         assert found["code"] == "E011"
-        time.sleep(SkillServer.CHECK_INTERVAL_S)
+        time.sleep(PAUSE_S)
         start = time.perf_counter()
         assert client.change(FILE, text, 2 * k + 3)["diagnostics"] == []
         clean_s.append(time.perf_counter() - start)

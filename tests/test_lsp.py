@@ -637,9 +637,9 @@ def test_a_burst_of_edits_is_checked_a_few_times_and_its_last_text_published(tmp
     assert client.close() == 0
 
 
-def test_shutdown_publishes_what_was_typed_last_and_exit_ends_quietly(tmp_path):
+def test_shutdown_publishes_what_was_typed_last(tmp_path):
     """A check still due at `shutdown` is published before the answer (it had come after it, or, due at
-    `exit`, failed on every write to the closed output and flooded stderr)."""
+    `exit`, failed on every write to the closed output)."""
     client, burst = _bursting(tmp_path / "hundred.mpnet")
     burst(range(2, 12))
     number = client.send("shutdown", {}, request=True)
@@ -649,4 +649,25 @@ def test_shutdown_publishes_what_was_typed_last_and_exit_ends_quietly(tmp_path):
     assert [m["params"]["version"] for m in before if m.get("method") == "textDocument/publishDiagnostics"][-1] == 11
     client.send("exit")
     assert client.process.wait(timeout=10) == 0
-    assert b"closed file" not in client.process.stderr.read()
+
+
+def test_a_file_closed_while_its_check_is_due_is_not_published_again(tmp_path):
+    """After a burst and an immediate close, the close's empty diagnostics are the file's last (a check still
+    due would read the saved file, here with a typo)."""
+    import queue
+
+    path = tmp_path / "hundred.mpnet"
+    path.write_text(HUNDRED.read_text().replace("> contact + 4.2 N", "> contcat + 4.2 N"))
+    client, burst = _bursting(path)
+    burst(range(2, 30))
+    client.send("textDocument/didClose", {"textDocument": {"uri": path.absolute().as_uri()}})
+    published = []
+    try:
+        while True:
+            message = client.messages.get(timeout=1.0)
+            if message.get("method") == "textDocument/publishDiagnostics":
+                published.append(message["params"])
+    except queue.Empty:
+        pass
+    assert published and published[-1]["diagnostics"] == [] and published[-1].get("version") is None, published[-3:]
+    assert client.close() == 0

@@ -1,9 +1,10 @@
 """`amp-run lsp`: the language server over stdio, on pygls.
 
 A change is checked at once and its diagnostics published (a 100-primitive file checks in tens of
-milliseconds), unless a check ended less than `SkillServer.CHECK_INTERVAL_S` ago: then it is checked
-when that interval has passed, together with every change made meanwhile, so that a burst of edits
-costs a few checks, not one each behind which the last waits; a request, and `shutdown`, first run
+milliseconds), unless it waited while a check ran: then it is checked `SkillServer.BACKLOG_WAIT_S`
+after that check, together with every change that waited with it. So a burst of edits costs a check
+or two, not one each behind which the last waits, and edits the checker keeps up with are checked at
+once; a request, and `shutdown`, first run
 the checks still due. Then every open file that uses it is checked again (used files are read from
 the editor's buffers where they are open); hover, completion, definition and the outline use the last
 text of the file that parsed, so they keep working while a line is half written. Formatting is
@@ -221,9 +222,11 @@ class _Resynchronising:
 class SkillServer(LanguageServer):
     """The server plus, per open file, its latest analysis and the latest one of a text that parsed."""
 
-    #: the least time between the end of one check and the start of a check of an edit (s): 50 quick edits
-    #: of a 700-line file were 50 checks of 47 ms each, the last published 2.3 s after it was typed
-    CHECK_INTERVAL_S = 0.1
+    #: an edit handled this soon after a check ended waited while it ran (s): reading a message takes well
+    #: under a millisecond. It is checked BACKLOG_WAIT_S after that check, with the edits that waited with it
+    #: (50 quick edits of a 700-line file were 50 checks of 47 ms each, the last published 2.3 s late)
+    QUEUED_S = 0.01
+    BACKLOG_WAIT_S = 0.02
 
     def __init__(self):
         super().__init__("amp-run", __version__, text_document_sync_kind=t.TextDocumentSyncKind.Full,
@@ -231,17 +234,16 @@ class SkillServer(LanguageServer):
         self.latest: dict[str, a.Analysis] = {}
         self.parsed: dict[str, a.Analysis] = {}
         self._due: dict[str, asyncio.TimerHandle] = {}
-        self._checked_at = -float("inf")
+        self._check_ended = -float("inf")
 
     def changed(self, uri: str) -> None:
-        """An edit: checked at once, or with the edits that follow it once the check interval has passed."""
+        """An edit: checked at once, or, if it waited while a check ran, with the edits that waited with it."""
         if uri in self._due:
             return  # the due check reads the text as it is then
-        wait = self._checked_at + self.CHECK_INTERVAL_S - time.monotonic()
-        if wait <= 0.0:
-            self.check(uri)
+        if time.monotonic() - self._check_ended < self.QUEUED_S:
+            self._due[uri] = asyncio.get_running_loop().call_later(self.BACKLOG_WAIT_S, self._check_due, uri)
         else:
-            self._due[uri] = asyncio.get_running_loop().call_later(wait, self._check_due, uri)
+            self.check(uri)
 
     def _check_due(self, uri: str) -> None:
         """A due check, of a file still open (closed under another spelling of its URI, it is not). It runs
@@ -269,7 +271,7 @@ class SkillServer(LanguageServer):
         self._cancel_due(uri)
         self._check(uri)
         self._check_users(uri)
-        self._checked_at = time.monotonic()
+        self._check_ended = time.monotonic()
 
     def up_to_date(self) -> None:
         """Before answering about a file: the due checks, now (one of them may be of a file it uses)."""

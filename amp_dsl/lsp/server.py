@@ -4,11 +4,11 @@ A change is checked at once and its diagnostics published (a 100-primitive file 
 milliseconds), unless it waited while a check ran: then it is checked `SkillServer.BACKLOG_WAIT_S`
 after that check, together with every change that waited with it. So a burst of edits costs a check
 or two, not one each behind which the last waits, and edits the checker keeps up with are checked at
-once; a request, and `shutdown`, first run
-the checks still due. Then every open file that uses it is checked again (used files are read from
-the editor's buffers where they are open); hover, completion, definition and the outline use the last
-text of the file that parsed, so they keep working while a line is half written. Formatting is
-`amp-run fmt`'s, offered only for a file that parses.
+once; a request, and `shutdown`, first run the checks still due. Then every open file that uses it
+is checked again (used files are read from the editor's buffers where they are open); hover,
+completion, definition and the outline use the last text of the file that parsed, so they keep
+working while a line is half written. Formatting is `amp-run fmt`'s, offered only for a file that
+parses.
 """
 
 from __future__ import annotations
@@ -274,7 +274,7 @@ class SkillServer(LanguageServer):
         self._check_ended = time.monotonic()
 
     def up_to_date(self) -> None:
-        """Before answering about a file: the due checks, now (one of them may be of a file it uses)."""
+        """Before answering a request or `shutdown`: the due checks, now (one may be of a file it uses)."""
         for uri in list(self._due):
             self._check_due(uri)
 

@@ -28,10 +28,10 @@ K T_f v_f with the seek's help, which ends as soon as the axis reads a
 contact), on a surface the stretch K (x_t - x) settles where the measured
 force equals the set-point, with the time constant T_f, and while the
 force cannot be reached the target stops at the stretch that pushes with
-the set-point plus the margin (no windup). Because every axis tracks its own target with its own
-damping, a force axis moves nothing else: in a steady descent its damping
-term, which acts through L and would push the other axes through L's cross
-terms, is zero. The stiffness term is the skill's true Cartesian stiffness,
+the set-point plus the margin (no windup). Because every axis tracks its
+own target with its own damping, a force axis moves nothing else: in a
+steady descent its damping term, which acts through L and would push the
+other axes through L's cross terms, is zero. The stiffness term is the skill's true Cartesian stiffness,
 so a blocked translation does not tilt the tool (shaping it through L
 would); the damping acts through L, which keeps the light wrist stable at
 1 kHz (damping unscaled by the task-space inertia made it chatter).

@@ -533,14 +533,9 @@ def test_the_seek_acts_in_free_space_only():
     assert seek(2.0, -3.0) == pytest.approx(gap)  # pulled away: still free space
     assert seek(2.0, 0.25) == 0.0 and free[0] == 0.0  # a contact: at once
     assert seek(2.0, 0.19, 29) == 0.0 and seek(2.0, 0.19) == pytest.approx(gap)  # below 10% of the set-point
-    free[0] = 0.0
-    assert seek(-2.0, 0.0, 30) == pytest.approx(-gap)
-    free[0] = 0.0
-    assert seek(8.0, 0.0, 30) == 0.0
-    free[0] = 0.0
-    assert seek(0.0, 0.0, 30) == 0.0
-    free[0] = 0.0
-    assert seek(0.1, 0.0, 30) == pytest.approx(0.1 * (largest - g))
+    for f_d, expected in ((-2.0, -gap), (8.0, 0.0), (0.0, 0.0), (0.1, 0.1 * (largest - g))):
+        free[0] = 0.0  # 30 ms of free space from the start
+        assert seek(f_d, 0.0, 30) == pytest.approx(expected), f_d
 
 
 def test_a_light_press_in_contact_is_held_by_the_admittance_alone():

@@ -517,8 +517,8 @@ def test_a_small_force_set_point_seeks_the_surface_at_the_free_space_speed(tmp_p
     assert abs(settled.mean() - 2.0) < 0.1 and settled.std() < 0.1
 
 
-@pytest.mark.xfail(strict=True, reason="a known shortcoming (docs/runtime.md, 'Where the controller falls short'): "
-                          "light presses chatter on some landings; this test is to pass once they do not")
+@pytest.mark.xfail(strict=True, reason="a known shortcoming (docs/runtime.md, 'Presses that ring'): the held part's "
+                          "friction anchors keep some landings ringing; this test is to pass once they do not")
 def test_a_light_press_settles_on_every_landing(tmp_path):
     """`z: force 2 N` from 30 mm above the table, seeds 0-3: the true force's standard deviation from a second
     after the touch below 0.1 N (today 0.019, 0.591, 0.018 and 0.514 N; the filtered reading the other tests
@@ -530,6 +530,23 @@ def test_a_light_press_settles_on_every_landing(tmp_path):
         truth = result.trace.column("contact_force_n")[segment(result, "land")]
         settled = truth[int(np.argmax(truth > 0.5)) + 1000:]
         assert len(settled) > 1000 and settled.std() < 0.1, (result.seed, settled.std())
+
+
+@pytest.mark.parametrize("force", ["2 N", "8 N"])
+def test_a_soft_force_axis_settles_on_the_table(tmp_path, force):
+    """`stiffness z: 1000 N/m` landing from the nominal start, seeds 0-3: the true force's standard deviation
+    from two seconds after the touch below 0.1 N, at the set-point. With an admittance of 1 / (K T_f), which
+    grew as the stiffness fell, the wrist's reading reached the torques through the damping with 2.4 times
+    the gain it has at 5000 N/m, and every landing rang at 250 Hz (0.77-0.79 N at 2 N)."""
+    path = tmp_path / "landing.mpnet"
+    path.write_text((SKILLS / "force_landing.mpnet").read_text().replace("z: position 30 mm", "z: position 10 mm")
+                    .replace("        z: force 8 N\n", f"        z: force {force}\n        stiffness z: 1000 N/m\n")
+                    .replace("timeout 4 s -> success", "timeout 7 s -> success"))
+    for result in run_episodes(check_file(path).model, 4, 0, policy="zero", record=True).episodes:
+        truth = result.trace.column("contact_force_n")[segment(result, "land")]
+        settled = truth[int(np.argmax(truth > 0.5)) + 2000:]
+        assert len(settled) > 1000 and settled.std() < 0.1, (result.seed, settled.std())
+        assert abs(settled.mean() - float(force.split()[0])) < 0.1, (result.seed, settled.mean())
 
 
 def test_the_seek_acts_in_free_space_only():

@@ -6,10 +6,11 @@ that depends on the axis's kind:
     position: the commanded pose x_c, moved towards the set-point along a trapezoidal path
               (speed at most `speed`, acceleration a_max), with its velocity v_c and acceleration a_c
     velocity: a target moving at the set-point v_d, leading a blocked TCP by at most 6 mm
-    force:    a target moving at v = -(f_d - f_meas) / (K T_f), at most at the axis's free-space `speed` v_f,
-              leading the TCP by at most (|f_d| + margin) / K (admittance control); in free space (no contact
-              read for 30 ms, `kernels._seek`) a set-point too small for that to reach v_f seeks:
-              v -= sign(f_d) s, s = max(0, min(v_f, |f_d| / (K T_s)) - |f_d| / (K T_f))
+    force:    a target moving at v = -(f_d - f_meas) / (K_0 T_f), at most at the axis's free-space `speed` v_f,
+              leading the TCP by at most (|f_d| + margin) / K (admittance control; K_0 the default stiffness,
+              whatever the axis's own); in free space (no contact read for 30 ms, `kernels._seek`) a set-point
+              too small for that to reach v_f seeks:
+              v -= sign(f_d) s, s = max(0, min(v_f, |f_d| / (K_0 T_s)) - |f_d| / (K_0 T_f))
     follow:   the followed trajectory's pose x_d and velocity v_d (a feed-forward), tick by tick
     braking:  a primitive begun while the TCP translates as the last one commanded (v_0, per axis the
               smaller of the two where they agree, if faster than BRAKE_FROM) adds to its position and
@@ -24,9 +25,11 @@ that depends on the axis's kind:
 (task frame; L: task-space inertia; N: dynamically consistent null-space
 projector). A force axis regulates its force through the target it moves:
 in free space it travels at its bounded free-space speed (a set-point below
-K T_f v_f with the seek's help, which ends as soon as the axis reads a
+K_0 T_f v_f with the seek's help, which ends as soon as the axis reads a
 contact), on a surface the stretch K (x_t - x) settles where the measured
-force equals the set-point, with the time constant T_f, and while the
+force equals the set-point, with the time constant T_f K_0 / K (the
+admittance is the default stiffness's on every axis: one that grew as the
+stiffness fell made soft force axes ring at 250 Hz on the table), and while the
 force cannot be reached the target stops at the stretch that pushes with
 the set-point plus the margin (no windup). Because every axis tracks its
 own target with its own damping, a force axis moves nothing else: in a
@@ -76,13 +79,14 @@ BRAKE_FROM = 0.005                  # m/s
 STOP_ANGULAR_DECELERATION = math.radians(300.0)      # rad/s^2
 BRAKE_TURN_FROM = math.radians(2.0)                  # rad/s
 #: force axes: the speed at which they cross free space (a first contact at it stays below 20 N), the
-#: time constant of the force loop in contact (s), and how much harder than its set-point a force axis
+#: time constant of the force loop in contact at the default stiffness (s; T_f K_0 / K at K, the admittance
+#: 1 / (K_0 T_f) being the same on every axis), and how much harder than its set-point a force axis
 #: may push while it cannot reach it (N, Nm)
 FREE_SPEED = 0.01                   # m/s
 FREE_ANGULAR_SPEED = math.radians(10.0)              # rad/s
 FORCE_TIME_CONSTANT_S = 0.05
-#: a set-point too small for the admittance to take it across free space at its speed (|f_d| < K T_f v)
-#: seeks there (`kernels.SEEK_BELOW`, `kernels.SEEK_AFTER_S`): its target moves at |f_d| / (K T_s), at most
+#: a set-point too small for the admittance to take it across free space at its speed (|f_d| < K_0 T_f v)
+#: seeks there (`kernels.SEEK_BELOW`, `kernels.SEEK_AFTER_S`): its target moves at |f_d| / (K_0 T_s), at most
 #: at the speed, so that a first contact grows with the set-point
 SEEK_TIME_CONSTANT_S = 0.025
 FORCE_MARGIN = np.array([5.0, 5.0, 5.0, 0.5, 0.5, 0.5])
@@ -228,8 +232,8 @@ class HybridController:
         gains[kernels.LEAD, :3] = VELOCITY_LEAD_M  # rotations: unbounded (0)
         gains[kernels.MAX_ERROR] = np.where(force, np.inf, MAX_ERROR)  # a force axis's lead bounds it
         gains[kernels.SPEED] = speeds
-        gains[kernels.ADMITTANCE] = 1.0 / (stiffness * FORCE_TIME_CONSTANT_S)
-        gains[kernels.SEEK_ADMITTANCE] = 1.0 / (stiffness * SEEK_TIME_CONSTANT_S)
+        gains[kernels.ADMITTANCE] = 1.0 / (DEFAULT_STIFFNESS * FORCE_TIME_CONSTANT_S)
+        gains[kernels.SEEK_ADMITTANCE] = 1.0 / (DEFAULT_STIFFNESS * SEEK_TIME_CONSTANT_S)
         gains[kernels.FORCE_MARGIN] = FORCE_MARGIN
         self._refreshes = 0
 

@@ -394,12 +394,14 @@ def test_moving_the_task_frame_keeps_the_targets_motion_and_a_new_primitive_star
     controller.begin(np.eye(3), np.eye(3), modes, np.full(6, 1000.0), np.zeros(6), speeds, np.zeros(6))
     assert not controller.commanded_velocity.any() and not controller.brake.any()
     # begun while the TCP moves as the last primitive commanded: that motion is braked on the motion axes
-    # (the smaller of the two where they agree in direction), not on the force axis
-    controller.commanded_velocity[:3] = (0.03, 0.01, -0.02)
-    controller.turn[:] = (0.0, 0.0, 0.3)  # and a turn about z at 0.3 rad/s that it still makes in part
-    controller.begin(np.eye(3), np.eye(3), modes, np.full(6, 1000.0), np.zeros(6), speeds,
-                     np.array([0.025, -0.01, -0.02, 0.01, 0.0, 0.2]))
-    assert controller.brake.tolist() == [0.025, 0.0, 0.0, 0.0, 0.0, 0.2]
+    # (the smaller of the two where they agree in direction), and on the force axis where it is faster than
+    # the axis's own speed (10 mm/s), which 20 mm/s is and 8 mm/s is not
+    for down, braked in ((-0.02, -0.02), (-0.008, 0.0)):
+        controller.commanded_velocity[:3] = (0.03, 0.01, down)
+        controller.turn[:] = (0.0, 0.0, 0.3)  # and a turn about z at 0.3 rad/s that it still makes in part
+        controller.begin(np.eye(3), np.eye(3), modes, np.full(6, 1000.0), np.zeros(6), speeds,
+                         np.array([0.025, -0.01, down, 0.01, 0.0, 0.2]))
+        assert controller.brake.tolist() == [0.025, 0.0, braked, 0.0, 0.0, 0.2]
     for commanded, measured in (((0.0, 0.0, 0.0), (0.03, 0.0, 0.0)),     # a contact pushes the TCP
                                 ((0.03, 0.0, 0.0), (0.0, 0.0, 0.0)),     # a blocked axis
                                 ((0.004, 0.0, 0.0), (0.004, 0.0, 0.0))):  # slow: the impedance's own stop
@@ -547,6 +549,24 @@ def test_a_soft_force_axis_settles_on_the_table(tmp_path, force):
         settled = truth[int(np.argmax(truth > 0.5)) + 2000:]
         assert len(settled) > 1000 and settled.std() < 0.1, (result.seed, settled.std())
         assert abs(settled.mean() - float(force.split()[0])) < 0.1, (result.seed, settled.mean())
+
+
+def test_a_force_axis_begun_during_a_fast_move_brakes_it_and_keeps_its_free_space_speed():
+    """`z: force 8 N` begun while a position move rises at 50 mm/s: the force axis's target used to stop at
+    once, so the stretch the rise built up threw the TCP back down at 17.1 mm/s (0.45 mm above the switch);
+    now the rise is braked as a position axis's is, and the descent keeps within the 10 mm/s bound."""
+    from amp_dsl.runtime.control import FREE_SPEED
+
+    result = episode("force_after_rise")
+    assert result.outcome == "success", result.reason
+    t = result.trace
+    up, land = segment(result, "up"), segment(result, "land")
+    z = t.column("task_z")
+    assert np.diff(z[up]).max() / 1e-3 > 0.045  # the rise was fast
+    touch = land[int(np.argmax(t.column("contact_force_n")[land] > 0.5))]
+    descent = np.diff(z[land[0]:touch]) / 1e-3
+    assert -descent.min() < FREE_SPEED * 1.1
+    assert z[land[0]:touch].max() - z[land[0]] < 1e-4
 
 
 def test_the_seek_acts_in_free_space_only():

@@ -204,7 +204,7 @@ def torques(x, twist, x_d, v_d, a_d, f_d, f_meas, extra, tcp_r, frame_r, angle_r
     the commanded pose `x_c` and velocity `v_c` of the position axes (`approach`), the moving targets
     `x_d` of velocity and force axes (`v_d`, `a_d`: a followed path's velocity and acceleration), and the
     motion being braked (`brake`: the translation and the turn,
-    zero on force axes begun slower than their speed): while it lasts, the targets of those axes carry it on as
+    on the axes `HybridController.begin` brakes): while it lasts, the targets of those axes carry it on as
     it slows down. `turn` gets the angular velocity the rotation targets make (task axes, rad/s), and
     `spring` the stiffness term K (x_t - x) applied (task axes, N and Nm): what a next primitive's force
     axes take over. `free` counts how long each force axis has read no contact (s; `_seek`).

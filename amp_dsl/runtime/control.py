@@ -14,7 +14,7 @@ that depends on the axis's kind:
     follow:   the followed trajectory's pose x_d and velocity v_d (a feed-forward), tick by tick
     braking:  a primitive begun while the TCP translates as the last one commanded (v_0, per axis the
               smaller of the two where they agree, if faster than BRAKE_FROM) adds to its position and
-              velocity axes' targets, and to a force axis's where v_0 is faster than its speed, the motion
+              velocity axes' targets, and to a force axis's on x y z where v_0 is faster than its speed, the motion
               b, b(0) = v_0, |b| falling at STOP_DECELERATION to 0:
               x_t += b dt, v_t += b, a_t += db/dt (a controlled stop); a turn it commanded the same way
               (faster than BRAKE_TURN_FROM), its angular velocity falling at STOP_ANGULAR_DECELERATION,
@@ -67,8 +67,8 @@ APPROACH_ANGULAR_SPEED = math.radians(30.0)          # rad/s
 APPROACH_ACCELERATION = 0.5         # m/s^2
 APPROACH_ANGULAR_ACCELERATION = math.radians(300.0)  # rad/s^2
 #: a primitive that starts while the TCP translates as the last one commanded, faster than BRAKE_FROM,
-#: brakes that motion on its position and velocity axes (and on a force axis, where it is faster than that
-#: axis's own speed) at STOP_DECELERATION (a robot's controlled
+#: brakes that motion on its position and velocity axes (and on a force axis on x y z, where it is faster than
+#: that axis's own speed) at STOP_DECELERATION (a robot's controlled
 #: stop): the targets carry it meanwhile, so the TCP stops within v^2 / (2 STOP_DECELERATION), 0.06 mm
 #: from 50 mm/s. Slower, the impedance's own critically damped stop stays within 0.07 mm (from 5 mm/s)
 #: and nothing is added. Motion the last primitive did not command (a contact pushing the TCP) and
@@ -218,11 +218,14 @@ class HybridController:
         self.turn[:] = 0.0
         self.free[:] = 0.0
         held = (modes == MOTION) | (modes == VELOCITY)
+        # a force axis on x y z brakes motion faster than it may move itself (slower, its admittance takes it
+        # over); a torque axis does not: its stiffness stops a turn sooner than the brake would
+        pushing = np.zeros(6, bool)
+        pushing[:3] = modes[:3] == FORCE
         for part, last, threshold in ((slice(0, 3), commanded, BRAKE_FROM), (slice(3, 6), turned, BRAKE_TURN_FROM)):
             now = velocity[part]
             size = np.minimum(abs(last), abs(now))
-            # a force axis brakes only motion faster than it may move itself: slower, its admittance takes over
-            braked = held[part] | ((modes[part] == FORCE) & (size > speeds[part]))
+            braked = held[part] | (pushing[part] & (size > speeds[part]))
             carried = np.where(braked & (last * now > 0.0), np.sign(now) * size, 0.0)
             if np.linalg.norm(carried) > threshold:
                 self.brake[part] = carried

@@ -525,13 +525,8 @@ def test_a_light_press_settles_on_every_landing(tmp_path):
     """`z: force 2 N` from 30 mm above the table, seeds 0-3: the true force's standard deviation from a second
     after the touch below 0.1 N (today 0.019, 0.591, 0.018 and 0.514 N; the filtered reading the other tests
     judge varies far less)."""
-    path = tmp_path / "landing.mpnet"
-    path.write_text((SKILLS / "force_landing.mpnet").read_text().replace("z: force 8 N", "z: force 2 N")
-                    .replace("timeout 4 s -> success", "timeout 7 s -> success"))
-    for result in run_episodes(check_file(path).model, 4, 0, policy="zero", record=True).episodes:
-        truth = result.trace.column("contact_force_n")[segment(result, "land")]
-        settled = truth[int(np.argmax(truth > 0.5)) + 1000:]
-        assert len(settled) > 1000 and settled.std() < 0.1, (result.seed, settled.std())
+    for seed, settled in _settled_landings(tmp_path, "2 N", after_s=1.0):
+        assert len(settled) > 1000 and settled.std() < 0.1, (seed, settled.std())
 
 
 @pytest.mark.parametrize("force", ["2 N", "8 N"])
@@ -540,15 +535,21 @@ def test_a_soft_force_axis_settles_on_the_table(tmp_path, force):
     from two seconds after the touch below 0.1 N, at the set-point. With an admittance of 1 / (K T_f), which
     grew as the stiffness fell, the wrist's reading reached the torques through the damping with 2.4 times
     the gain it has at 5000 N/m, and every landing rang at 250 Hz (0.77-0.79 N at 2 N)."""
+    for seed, settled in _settled_landings(tmp_path, force, "        stiffness z: 1000 N/m\n", "10 mm", 2.0):
+        assert len(settled) > 1000 and settled.std() < 0.1, (seed, settled.std())
+        assert abs(settled.mean() - float(force.split()[0])) < 0.1, (seed, settled.mean())
+
+
+def _settled_landings(tmp_path, force: str, line: str = "", start: str = "30 mm", after_s: float = 1.0):
+    """`force_landing` at `force` (with `line` added to `land`, begun `start` above the table, 7 s long),
+    seeds 0-3: each seed and the true contact force from `after_s` after the touch."""
     path = tmp_path / "landing.mpnet"
-    path.write_text((SKILLS / "force_landing.mpnet").read_text().replace("z: position 30 mm", "z: position 10 mm")
-                    .replace("        z: force 8 N\n", f"        z: force {force}\n        stiffness z: 1000 N/m\n")
+    path.write_text((SKILLS / "force_landing.mpnet").read_text().replace("z: position 30 mm", f"z: position {start}")
+                    .replace("        z: force 8 N\n", f"        z: force {force}\n{line}")
                     .replace("timeout 4 s -> success", "timeout 7 s -> success"))
     for result in run_episodes(check_file(path).model, 4, 0, policy="zero", record=True).episodes:
         truth = result.trace.column("contact_force_n")[segment(result, "land")]
-        settled = truth[int(np.argmax(truth > 0.5)) + 2000:]
-        assert len(settled) > 1000 and settled.std() < 0.1, (result.seed, settled.std())
-        assert abs(settled.mean() - float(force.split()[0])) < 0.1, (result.seed, settled.mean())
+        yield result.seed, truth[int(np.argmax(truth > 0.5)) + int(round(after_s * 1000)):]
 
 
 def test_a_force_axis_begun_during_a_fast_move_brakes_it_and_keeps_its_free_space_speed():

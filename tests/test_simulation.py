@@ -480,11 +480,18 @@ def test_a_far_position_target_is_approached_below_the_velocity_limit_and_held()
     assert abs(glide.mean() - 0.010) < 0.0005
 
 
-def _landing(tmp_path, line: str = "", force: str = "8 N"):
+def _landing_skill(tmp_path, force: str, line: str = "", start: str = "30 mm", timeout: str = "4 s"):
+    """`force_landing` at `force`, with `line` added to `land`, begun `start` above the table, `land` lasting
+    `timeout`: its model."""
     path = tmp_path / "landing.mpnet"
-    path.write_text((SKILLS / "force_landing.mpnet").read_text().replace("        z: force 8 N\n",
-                                                                        f"        z: force {force}\n{line}"))
-    result = run_episodes(check_file(path).model, 1, 0, policy="zero", record=True).episodes[0]
+    path.write_text((SKILLS / "force_landing.mpnet").read_text().replace("z: position 30 mm", f"z: position {start}")
+                    .replace("        z: force 8 N\n", f"        z: force {force}\n{line}")
+                    .replace("timeout 4 s -> success", f"timeout {timeout} -> success"))
+    return check_file(path).model
+
+
+def _landing(tmp_path, line: str = "", force: str = "8 N"):
+    result = run_episodes(_landing_skill(tmp_path, force, line), 1, 0, policy="zero", record=True).episodes[0]
     assert result.outcome == "success", result.reason
     rows = segment(result, "land")
     return result, rows, -np.diff(result.trace.column("tcp_z")[rows]) / 1e-3
@@ -541,13 +548,10 @@ def test_a_soft_force_axis_settles_on_the_table(tmp_path, force):
 
 
 def _settled_landings(tmp_path, force: str, line: str = "", start: str = "30 mm", after_s: float = 1.0):
-    """`force_landing` at `force` (with `line` added to `land`, begun `start` above the table, 7 s long),
-    seeds 0-3: each seed and the true contact force from `after_s` after the touch."""
-    path = tmp_path / "landing.mpnet"
-    path.write_text((SKILLS / "force_landing.mpnet").read_text().replace("z: position 30 mm", f"z: position {start}")
-                    .replace("        z: force 8 N\n", f"        z: force {force}\n{line}")
-                    .replace("timeout 4 s -> success", "timeout 7 s -> success"))
-    for result in run_episodes(check_file(path).model, 4, 0, policy="zero", record=True).episodes:
+    """`_landing_skill` lasting 7 s, seeds 0-3: each seed and the true contact force from `after_s` after the
+    touch."""
+    model = _landing_skill(tmp_path, force, line, start, "7 s")
+    for result in run_episodes(model, 4, 0, policy="zero", record=True).episodes:
         truth = result.trace.column("contact_force_n")[segment(result, "land")]
         yield result.seed, truth[int(np.argmax(truth > 0.5)) + int(round(after_s * 1000)):]
 

@@ -195,6 +195,21 @@ def test_a_blocked_velocity_axis_does_not_feed_its_set_points_swing_into_the_con
     assert press.min() > 3.0 and np.ptp(press) < 1.4
 
 
+@pytest.mark.parametrize("by_force, fastest, hardest", [(0, 0.008, 12.0), (1, 0.017, 30.0)])
+def test_a_latch_that_gives_way_lets_go_of_no_more_push_than_the_wrist_read(by_force, fastest, hardest):
+    """Pushing the module through its 8 N latch stores that push in the target's lead; when the latch gave way,
+    0.4 mm above the seat, the whole stretch was let go: at 1 mm/s the module met the seat at 18.2 mm/s and
+    41.7 N (true contact force), with a 12 N force at 21.5 mm/s and 45.4 N. A target now stores at most 2 N
+    more push than the wrist reads: 6.1 mm/s and the latch's own 8 N; 14.8 mm/s and 25.0 N."""
+    result = episode("snap_release", by_force=by_force)
+    assert result.outcome == "success", result.reason
+    rows = segment(result, "snap_force" if by_force else "snap")
+    t = result.trace
+    assert t.column("task_z")[rows[-1]] - t.column("task_z")[rows[0]] < -0.0009  # through the latch, seated
+    assert np.abs(np.diff(t.column("task_z")[rows]) / 1e-3).max() < fastest
+    assert t.column("contact_force_n")[rows].max() < hardest
+
+
 def test_a_velocity_primitive_takes_over_the_motion_it_continues_and_brakes_the_rest():
     """Chained velocity primitives: each switch used to brake the carried motion while the new target started
     from rest, so the TCP fell from 10 to 0.8 mm/s and took 20 ms to come back. A set-point that continues the

@@ -6,11 +6,12 @@ that depends on the axis's kind:
     position: the commanded pose x_c, moved towards the set-point along a trapezoidal path
               (speed at most `speed`, acceleration a_max), with its velocity v_c and acceleration a_c
     velocity: a target moving at the set-point v_d (its rate of change fed forward), leading a blocked TCP by at
-              most 6 mm
+              most 6 mm, and by at most (|f_meas| + s) / K (s the store margin, plus K times a learned
+              offset's reach): a contact that gives way lets go of no more than s
     force:    a target moving at v = -(f_d - f_meas) / (K_0 T_f), at most at the axis's free-space `speed` v_f,
-              leading the TCP by at most (|f_d| + margin) / K (admittance control; K_0 the default stiffness,
-              whatever the axis's own); in free space (no contact read for 30 ms, `kernels._seek`) a set-point
-              too small for that to reach v_f seeks:
+              leading the TCP by at most min(|f_d| + margin, |f_meas| + s) / K (admittance control; K_0 the
+              default stiffness, whatever the axis's own); in free space (no contact read for 30 ms,
+              `kernels._seek`) a set-point too small for that to reach v_f seeks:
               v -= sign(f_d) s, s = max(0, min(v_f, |f_d| / (K_0 T_s)) - |f_d| / (K_0 T_f))
     follow:   the followed trajectory's pose x_d and velocity v_d (a feed-forward), tick by tick
     braking:  a primitive begun while the TCP translates as the last one commanded (v_0, per axis the
@@ -94,6 +95,10 @@ FORCE_TIME_CONSTANT_S = 0.05
 #: at the speed, so that a first contact grows with the set-point
 SEEK_TIME_CONSTANT_S = 0.025
 FORCE_MARGIN = np.array([5.0, 5.0, 5.0, 0.5, 0.5, 0.5])
+#: how much harder than the wrist reads (plus a force fed forward) the moving target of a velocity or force
+#: axis may push (N, Nm): a contact that gives way (a latch, an edge) lets go of no more than this, where it
+#: let go of the whole stretch the contact had held
+STORE_MARGIN = np.array([2.0, 2.0, 2.0, 0.2, 0.2, 0.2])
 #: translations never move faster than this share of the velocity limit in force, whatever `speed` says
 SPEED_SHARE = 0.5
 #: motion errors are saturated (a guard: targets are approached along a bounded path)
@@ -202,11 +207,14 @@ class HybridController:
         self._refreshes = 0
 
     def begin(self, frame_r: np.ndarray, angle_ref: np.ndarray, modes: np.ndarray, stiffness: np.ndarray,
-              current: np.ndarray, speeds: np.ndarray, velocity: np.ndarray) -> None:
+              current: np.ndarray, speeds: np.ndarray, velocity: np.ndarray,
+              reach: np.ndarray | None = None) -> None:
         """A new task frame, axis modes, stiffness and speed bounds (`axis_speeds`), starting at the TCP's
-        coordinates `current` and twist `velocity` in the frame (m, rad; m/s, rad/s); the next tick
-        refreshes the dynamics. The motion the last primitive commanded and the TCP still makes is
-        braked (`STOP_DECELERATION`, `STOP_ANGULAR_DECELERATION`)."""
+        coordinates `current` and twist `velocity` in the frame (m, rad; m/s, rad/s); `reach`: how far a
+        learned offset may move each axis's target at a decision (m, rad), a lead its target may keep in
+        free space (`CompiledPrimitive.offset_reach`). The next tick refreshes the dynamics. The motion the
+        last primitive commanded and the TCP still makes is braked (`STOP_DECELERATION`,
+        `STOP_ANGULAR_DECELERATION`)."""
         commanded = frame_r.T @ (self.frame_r @ (self.commanded_velocity[:3] + self.brake[:3]))
         turned = frame_r.T @ (self.frame_r @ self.turn)
         self.spring[:3] = frame_r.T @ (self.frame_r @ self.spring[:3])  # the last tick's push, new axes
@@ -245,6 +253,7 @@ class HybridController:
         gains[kernels.ADMITTANCE] = 1.0 / (DEFAULT_STIFFNESS * FORCE_TIME_CONSTANT_S)
         gains[kernels.SEEK_ADMITTANCE] = 1.0 / (DEFAULT_STIFFNESS * SEEK_TIME_CONSTANT_S)
         gains[kernels.FORCE_MARGIN] = FORCE_MARGIN
+        gains[kernels.STORE_MARGIN] = STORE_MARGIN + (stiffness * reach if reach is not None else 0.0)
         self._refreshes = 0
 
     def at_rest(self) -> None:

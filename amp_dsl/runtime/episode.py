@@ -345,7 +345,7 @@ class Episode:
         controller, sensor = self.controller, world.sensor
         controller.begin(task.r, angle_ref, prim.modes, prim.stiffness, current,
                          axis_speeds(prim.modes, prim.speeds, self.bounds.velocity),
-                         np.concatenate((task.r.T @ robot.twist[:3], task.r.T @ robot.twist[3:])))
+                         np.concatenate((task.r.T @ robot.twist[:3], task.r.T @ robot.twist[3:])), prim.offset_reach)
         sensing = (sensor.noise, sensor.cursor, robot.tcp, sensor.state, self.contacts.values, s.state, frames,
                    self.bounds.packed, *programs)
         commanding = (s.state, setpoints.state, robot.tcp, controller.state, DT)

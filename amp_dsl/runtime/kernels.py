@@ -20,11 +20,11 @@ from amp_dsl.transforms import coordinates_kernel, matrix_kernel, rotvec_kernel
 #: rate, the axis's kind (1 in exactly one of the four mask rows), how far a moving target may lead the
 #: TCP (velocity axes, m or rad), the error saturation, the speed bound (position axes' approach, force
 #: axes' free-space speed; m/s or rad/s), the admittance of force axes (m/s per N, rad/s per Nm), the
-#: push a force axis may add to its set-point when it cannot reach it (N, Nm) and the largest admittance
-#: its seek may reach (m/s per N, rad/s per Nm)
+#: push a force axis may add to its set-point when it cannot reach it (N, Nm), the largest admittance its
+#: seek may reach (m/s per N, rad/s per Nm), the push a moving target may store beyond the force read (N, Nm)
 (STIFFNESS, DAMPING_RATE, POSITION_MASK, VELOCITY_MASK, FORCE_MASK, LEAD, MAX_ERROR, SPEED, ADMITTANCE,
- FORCE_MARGIN, FOLLOW_MASK, SEEK_ADMITTANCE) = range(12)
-GAIN_ROWS = 12
+ FORCE_MARGIN, FOLLOW_MASK, SEEK_ADMITTANCE, STORE_MARGIN) = range(13)
+GAIN_ROWS = 13
 #: entries of the `approach` array: acceleration of the translation (m/s^2) and of each rotation
 #: angle (rad/s^2), and the decelerations that brake the motion a primitive starts in (m/s^2, rad/s^2)
 ACCELERATION, ANGULAR_ACCELERATION, STOP_DECELERATION, STOP_ANGULAR_DECELERATION = range(4)
@@ -76,8 +76,7 @@ def _wrap(angle: float) -> float:
 
 @njit(cache=True)
 def _mm(a, b):
-    """The matrix product a b in plain loops: for matrices as small as the arm's (3x3 to 7x7) a call into
-    BLAS costs more than the arithmetic."""
+    """The matrix product a b in plain loops: for the arm's small matrices BLAS costs more than the sums."""
     n, k, m = a.shape[0], a.shape[1], b.shape[1]
     out = np.zeros((n, m))
     for i in range(n):
@@ -240,16 +239,17 @@ def torques(x, twist, x_d, v_d, a_d, f_d, f_meas, extra, tcp_r, frame_r, angle_r
             target_a[i] = a_d[i]
             v_c[i] = v_d[i]  # the commanded motion a next primitive brakes
             continue
+        # a moving target stores no more push than is read (or fed forward) plus a margin: what a latch lets go
+        stored = (abs(f_meas[i]) + abs(extra[i]) + gains[STORE_MARGIN, i]) / gains[STIFFNESS, i]
         if gains[VELOCITY_MASK, i]:
             wanted = v_d[i]
-            lead = gains[LEAD, i]
+            lead = min(gains[LEAD, i], stored) if gains[LEAD, i] > 0.0 else 0.0
         else:
-            # a force axis: its target moves against the force error (admittance), at most at its free-space
-            # speed, and leads the TCP by no more than the stretch that pushes with the set-point plus a margin
+            # a force axis: its target moves against the force error (admittance), at most at its free-space speed
             top = gains[SPEED, i]
             seek = _seek(f_d[i], f_meas[i], top, gains[ADMITTANCE, i], gains[SEEK_ADMITTANCE, i], free, i, dt)
             wanted = min(max(-gains[ADMITTANCE, i] * (f_d[i] - f_meas[i]) - seek, -top), top)
-            lead = (abs(f_d[i]) + gains[FORCE_MARGIN, i]) / gains[STIFFNESS, i]
+            lead = min((abs(f_d[i]) + gains[FORCE_MARGIN, i]) / gains[STIFFNESS, i], stored)
         # the target's velocity changes at most at the approach's acceleration, fed forward while it ramps and on
         # a velocity axis whose target moves (not held at its lead); a force axis's smaller changes follow noise
         step = approach_limits[ACCELERATION if i < 3 else ANGULAR_ACCELERATION] * dt

@@ -95,7 +95,7 @@ FORCE_TIME_CONSTANT_S = 0.05
 #: at the speed, so that a first contact grows with the set-point
 SEEK_TIME_CONSTANT_S = 0.025
 FORCE_MARGIN = np.array([5.0, 5.0, 5.0, 0.5, 0.5, 0.5])
-#: how much harder than the wrist reads (plus a force fed forward) the moving target of a velocity or force
+#: how much harder than the wrist reads (plus a force fed forward) the moving target of a velocity (x y z) or force
 #: axis may push (N, Nm): a contact that gives way (a latch, an edge) lets go of no more than this, where it
 #: let go of the whole stretch the contact had held
 STORE_MARGIN = np.array([2.0, 2.0, 2.0, 0.2, 0.2, 0.2])

@@ -195,12 +195,12 @@ def test_a_blocked_velocity_axis_does_not_feed_its_set_points_swing_into_the_con
     assert press.min() > 3.0 and np.ptp(press) < 1.4
 
 
-@pytest.mark.parametrize("by_force, fastest, hardest", [(0, 0.009, 20.0), (1, 0.017, 30.0)])
+@pytest.mark.parametrize("by_force, fastest, hardest", [(0, 0.008, 12.0), (1, 0.017, 30.0)])
 def test_a_latch_that_gives_way_lets_go_of_no_more_push_than_the_wrist_read(by_force, fastest, hardest):
     """Pushing the module through its 8 N latch stores that push in the target's lead; when the latch gave way,
     0.4 mm above the seat, the whole stretch was let go: at 1 mm/s the module met the seat at 18.2 mm/s and
-    41.7 N (true contact force), with a 12 N force at 21.5 mm/s and 45.4 N. The spring now pushes at most 2 N
-    harder than the wrist reads: 7.1 mm/s and 15.0 N; 14.8 mm/s and 25.0 N."""
+    41.7 N (true contact force), with a 12 N force at 21.5 mm/s and 45.4 N. A target now stores at most 2 N
+    more push than the wrist reads: 6.1 mm/s and the latch's own 8 N; 14.8 mm/s and 25.0 N."""
     result = episode("snap_release", by_force=by_force)
     assert result.outcome == "success", result.reason
     rows = segment(result, "snap_force" if by_force else "snap")
@@ -210,10 +210,13 @@ def test_a_latch_that_gives_way_lets_go_of_no_more_push_than_the_wrist_read(by_f
     assert t.column("contact_force_n")[rows].max() < hardest
 
 
+@pytest.mark.xfail(strict=True, reason="the store margin cuts a velocity axis's lead back at every dip of the "
+                   "reading: 21.9 N, 30.8 N before it (docs/runtime.md, 'Where the controller falls short')")
 def test_a_blocked_velocity_axis_keeps_its_push_when_the_reading_dips():
-    """The store margin bounds the spring, not the target's lead: with the lead cut back at each dip of the
-    reading (the tool slipping back and forth on the table), the blocked axis pushed with 21.9 N where it had
-    pushed with 30.8 N; keeping the lead, 29.5 N."""
+    """A velocity axis blocked on the table while the tool slips back and forth along it: each slip makes the
+    reading dip, and the lead cut back to the reading plus the store margin is built again only at the
+    set-point's 2 mm/s. Before the store margin it pressed with 30.8 N; bounding the spring instead of the lead
+    kept 29.5 N, but a learned search then trained far worse (tutorial 2, seed 0: 9%, where it inserts 77%)."""
     result = episode("press_wiggle")
     assert result.outcome == "success", result.reason
     assert result.trace.column("force_z")[segment(result, "wiggle", last_s=0.5)].mean() > 27.0

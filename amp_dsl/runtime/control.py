@@ -6,9 +6,8 @@ that depends on the axis's kind:
     position: the commanded pose x_c, moved towards the set-point along a trapezoidal path
               (speed at most `speed`, acceleration a_max), with its velocity v_c and acceleration a_c
     velocity: a target moving at the set-point v_d (its rate of change fed forward), leading a blocked TCP by at
-              most 6 mm; the spring pulls towards it from at most (|f_meas| + s) / K away (s the store margin,
-              plus K times a learned offset's reach), so that a contact that gives way lets go of no more than
-              s, and one that comes back meets the whole push again
+              most 6 mm, and by at most (|f_meas| + s) / K (s the store margin, plus K times a learned
+              offset's reach): a contact that gives way lets go of no more than s
     force:    a target moving at v = -(f_d - f_meas) / (K_0 T_f), at most at the axis's free-space `speed` v_f,
               leading the TCP by at most min(|f_d| + margin, |f_meas| + s) / K (admittance control; K_0 the
               default stiffness, whatever the axis's own); in free space (no contact read for 30 ms,
@@ -96,9 +95,9 @@ FORCE_TIME_CONSTANT_S = 0.05
 #: at the speed, so that a first contact grows with the set-point
 SEEK_TIME_CONSTANT_S = 0.025
 FORCE_MARGIN = np.array([5.0, 5.0, 5.0, 0.5, 0.5, 0.5])
-#: how much harder than the wrist reads (plus a force fed forward) the spring of a velocity (x y z) or force axis
-#: may push (N, Nm): a contact that gives way (a latch, an edge) lets go of no more than this, where it let go
-#: of the whole stretch the contact had held
+#: how much harder than the wrist reads (plus a force fed forward) the moving target of a velocity (x y z) or force
+#: axis may push (N, Nm): a contact that gives way (a latch, an edge) lets go of no more than this, where it
+#: let go of the whole stretch the contact had held
 STORE_MARGIN = np.array([2.0, 2.0, 2.0, 0.2, 0.2, 0.2])
 #: translations never move faster than this share of the velocity limit in force, whatever `speed` says
 SPEED_SHARE = 0.5
@@ -212,7 +211,7 @@ class HybridController:
               reach: np.ndarray | None = None) -> None:
         """A new task frame, axis modes, stiffness and speed bounds (`axis_speeds`), starting at the TCP's
         coordinates `current` and twist `velocity` in the frame (m, rad; m/s, rad/s); `reach`: how far a
-        learned offset may move each axis's target at a decision (m, rad), a stretch its spring may pull with in
+        learned offset may move each axis's target at a decision (m, rad), a lead its target may keep in
         free space (`CompiledPrimitive.offset_reach`). The next tick refreshes the dynamics. The motion the
         last primitive commanded and the TCP still makes is braked (`STOP_DECELERATION`,
         `STOP_ANGULAR_DECELERATION`)."""

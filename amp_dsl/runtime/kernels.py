@@ -232,17 +232,18 @@ def torques(x, twist, x_d, v_d, a_d, f_d, f_meas, extra, tcp_r, frame_r, angle_r
             target_a[i] = a_c[i] + change[i]
             continue
         if gains[FOLLOW_MASK, i]:
-            # a followed trajectory: its pose, velocity and acceleration (feed-forward) are the target, as they come
+            # a followed trajectory: its pose, its velocity and its acceleration (feed-forward) are the target,
+            # as they come
             target[i] = x_d[i]
             target_v[i] = v_d[i]
             target_a[i] = a_d[i]
             v_c[i] = v_d[i]  # the commanded motion a next primitive brakes
             continue
-        # the spring pushes no harder than is read (or fed forward) plus a margin: all a contact giving way lets go
+        # a moving target stores no more push than is read (or fed forward) plus a margin: what a latch lets go
         stored = (abs(f_meas[i]) + abs(extra[i]) + gains[STORE_MARGIN, i]) / gains[STIFFNESS, i]
         if gains[VELOCITY_MASK, i]:
             wanted = v_d[i]
-            lead = gains[LEAD, i]
+            lead = min(gains[LEAD, i], stored) if gains[LEAD, i] > 0.0 else 0.0
         else:
             # a force axis: its target moves against the force error (admittance), at most at its free-space speed
             top = gains[SPEED, i]
@@ -258,8 +259,7 @@ def torques(x, twist, x_d, v_d, a_d, f_d, f_meas, extra, tcp_r, frame_r, angle_r
         if v != wanted or (gains[VELOCITY_MASK, i] and x_d[i] == moved):
             target_a[i] = (v - v_c[i]) / dt
         v_c[i] = v
-        # a velocity axis keeps its lead, and its spring pulls from within `stored` (a force axis's lead is bounded)
-        target[i] = min(max(x_d[i], x[i] - stored), x[i] + stored) if gains[VELOCITY_MASK, i] and lead > 0.0 else x_d[i]
+        target[i] = x_d[i]
         target_v[i] = v + shift[i] / dt
         target_a[i] += change[i]
     _angular_target(target, target_v, target_a)

@@ -94,7 +94,7 @@ class CompiledPrimitive:
     @property
     def offset_reach(self) -> np.ndarray:
         """Per axis, how far a learned position offset of a velocity axis's moving target may move it at one
-        decision (m, rad): a stretch its spring may pull with although no force pushes back."""
+        decision (m, rad): the lead the target may keep although no force holds it."""
         reach = np.zeros(6)
         for axis in self.learning.axes if self.learning is not None else ():
             if axis.residual and axis.kind == "position" and self.modes[axis.index] == VELOCITY:

@@ -216,7 +216,7 @@ def test_a_blocked_velocity_axis_keeps_its_push_when_the_reading_dips():
     """A velocity axis blocked on the table while the tool slips back and forth along it: each slip makes the
     reading dip, and the lead cut back to the reading plus the store margin is built again only at the
     set-point's 2 mm/s. Before the store margin it pressed with 30.8 N; bounding the spring instead of the lead
-    kept 29.5 N, but a learned search then trained far worse (tutorial 2, seed 0: 9%, where it inserts 77%)."""
+    kept 29.5 N, but tutorial 2's search trained on it with seed 0 inserted 9% (77% as it is; seeds 1-2 66-79%)."""
     result = episode("press_wiggle")
     assert result.outcome == "success", result.reason
     assert result.trace.column("force_z")[segment(result, "wiggle", last_s=0.5)].mean() > 27.0

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import pickle
+import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -137,6 +138,16 @@ def test_a_fresh_run_keeps_the_previous_policy(tmp_path, capsys):
     assert run(argv) == 0
     assert json.loads(capsys.readouterr().out)["previous"] == str(kept)
     assert policy_file.load(kept)[1]["seed"] == 5  # an older .prev is replaced
+
+
+def test_training_leaves_no_log_folder_in_the_temporary_folder(tmp_path, monkeypatch):
+    """Given no logger, SB3 makes an empty log folder (`SB3-<date and time>`) in the temporary folder at every
+    `learn`: a user who trains often, or a sweep, collects hundreds of them."""
+    temporary = tmp_path / "temporary"
+    temporary.mkdir()
+    monkeypatch.setattr(tempfile, "tempdir", str(temporary))
+    train(HAN, "insert", episodes=2, out=tmp_path / "out", seed=0)
+    assert not list(temporary.glob("SB3-*"))  # (caches kept there, lark's and torch's, are reused, not added)
 
 
 WORK = "han_modular_insert.insert.training"

@@ -129,6 +129,7 @@ def train(skill_path: Path, primitive: Optional[str] = None, algorithm: Optional
     fail or replace a file that is not the policy's."""
     import torch
     from stable_baselines3.common.callbacks import BaseCallback
+    from stable_baselines3.common.logger import Logger
     from stable_baselines3.common.vec_env import VecNormalize
 
     from amp_dsl.rl.noise import advance as advance_noise
@@ -266,6 +267,7 @@ def train(skill_path: Path, primitive: Optional[str] = None, algorithm: Optional
         def out_of_steps() -> bool:
             return steps is not None and model.num_timesteps >= steps
 
+        model.set_logger(Logger(folder=None, output_formats=[]))  # else SB3 makes an empty folder in the temp dir
         start = time.perf_counter()
         try:
             if state["episodes"] < budget and not out_of_steps():
